@@ -1,0 +1,1 @@
+//! *I/O*: reading and writing BVH motion files (placeholder; being written).

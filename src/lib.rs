@@ -1,0 +1,16 @@
+//! motionwarp: real-time labelling of human motion with banded VDDTW and the
+//! probabilistic generic models of Kulbacki, Segen and Bak, "Unsupervised Learning
+//! Motion Models Using Dynamic Time Warping".
+//!
+//! Data flows one way: frames → [`motion::Motion`] → [`warp`] → models → labels.
+//! Everything in this crate except the modules marked *I/O* is pure and synchronous
+//! (no files, sockets, threads or async), so the same engine serves the daemon, the
+//! offline tools and a game that embeds the library.
+#![warn(missing_docs)]
+
+pub mod measure;
+pub mod motion;
+pub mod warp;
+
+pub mod bvh;
+pub mod synth;

@@ -1,0 +1,1 @@
+//! Synthetic labelled motions for fixtures and the demo (placeholder; being written).

@@ -1,0 +1,135 @@
+//! Sakoe-Chiba band geometry for series of unequal length.
+//!
+//! Row `i` of A (length `n`) is centred on column `i·(m−1)/(n−1)` of B (length `m`),
+//! the straight line from (0,0) to (n−1,m−1), and covers `radius` columns either side.
+//! Rows are widened where needed so that consecutive rows always connect (a warping
+//! path can only step right, down or diagonally), which matters when `m` is much
+//! larger than `n` and the diagonal is steeper than the band is wide. Each row is
+//! the union of the row-wise band `|j − i·s| ≤ K` and the column-wise band
+//! `|i − j/s| ≤ K` (`s = (m−1)/(n−1)`), so the band of (A, B) is the transpose of
+//! the band of (B, A), and a wider radius always gives a superset. A radius of at
+//! least `max(n, m)` covers the whole matrix: that is plain unbanded DTW.
+
+/// The columns `lo[i]..=hi[i]` of every row of a banded warping matrix.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Band {
+    /// First column of each row.
+    pub lo: Vec<u32>,
+    /// Last column of each row (inclusive).
+    pub hi: Vec<u32>,
+    /// The widest row, `max(hi − lo + 1)`: the stride of band-shaped buffers.
+    pub width: usize,
+    /// Total number of cells in the band.
+    pub cells: usize,
+}
+
+impl Band {
+    /// An empty band, to be filled by [`Band::compute`].
+    pub fn new() -> Self {
+        Band::default()
+    }
+
+    /// Recomputes the band for an `n × m` matrix (A has `n` rows, B has `m` columns), reusing storage.
+    pub fn compute(&mut self, n: usize, m: usize, radius: usize) {
+        self.lo.clear();
+        self.hi.clear();
+        self.width = 0;
+        self.cells = 0;
+        if n == 0 || m == 0 {
+            return;
+        }
+        let slope = if n > 1 {
+            (m - 1) as f64 / (n - 1) as f64
+        } else {
+            0.0
+        };
+        let r = radius as f64;
+        let last = (m - 1) as i64;
+        let mut prev_hi: i64 = -1;
+        for i in 0..n {
+            let x = i as f64;
+            let centre = x * slope;
+            // Union of the row-wise band |j − i·s| ≤ K and the column-wise band
+            // |i − j/s| ≤ K: symmetric in A and B, and growing with K.
+            let mut lo = ((centre.floor() - r).min(((x - r) * slope).ceil()) as i64).clamp(0, last);
+            let mut hi = ((centre.ceil() + r).max(((x + r) * slope).floor()) as i64).clamp(0, last);
+            if n == 1 {
+                // A one-row A must cover every column of B.
+                lo = 0;
+                hi = last;
+            }
+            if i == 0 {
+                lo = 0;
+            }
+            if i == n - 1 {
+                hi = last;
+            }
+            // Connect to the previous row: the path enters row i at a column ≤ prev_hi + 1.
+            // Only radius 0 with a slope above 1 needs this.
+            lo = lo.min(prev_hi + 1);
+            hi = hi.max(lo);
+            self.lo.push(lo as u32);
+            self.hi.push(hi as u32);
+            let w = (hi - lo + 1) as usize;
+            self.width = self.width.max(w);
+            self.cells += w;
+            prev_hi = hi;
+        }
+    }
+
+    /// Number of rows.
+    pub fn rows(&self) -> usize {
+        self.lo.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wide_radius_is_full_matrix() {
+        let mut b = Band::new();
+        b.compute(5, 7, 7);
+        assert!(b.lo.iter().all(|&l| l == 0));
+        assert!(b.hi.iter().all(|&h| h == 6));
+        assert_eq!(b.cells, 35);
+    }
+
+    #[test]
+    fn rows_connect_for_steep_diagonals() {
+        let mut b = Band::new();
+        b.compute(4, 40, 1);
+        for i in 1..b.rows() {
+            assert!(b.lo[i] <= b.hi[i - 1] + 1, "row {i} disconnected: {b:?}");
+            assert!(b.lo[i] >= b.lo[i - 1] && b.hi[i] >= b.hi[i - 1]);
+        }
+        assert_eq!(b.lo[0], 0);
+        assert_eq!(*b.hi.last().unwrap(), 39);
+    }
+
+    #[test]
+    fn wider_radius_is_a_superset_and_transposes() {
+        for (n, m) in [(2, 4), (7, 30), (30, 7), (12, 13), (1, 5)] {
+            let (mut a, mut b) = (Band::new(), Band::new());
+            for k in 0..8 {
+                a.compute(n, m, k);
+                b.compute(n, m, k + 1);
+                for i in 0..n {
+                    assert!(
+                        b.lo[i] <= a.lo[i] && b.hi[i] >= a.hi[i],
+                        "{n}x{m} k={k} row {i}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn radius_zero_equal_lengths_is_diagonal() {
+        let mut b = Band::new();
+        b.compute(6, 6, 0);
+        assert_eq!(b.lo, b.hi);
+        assert_eq!(b.cells, 6);
+    }
+}
