@@ -8,9 +8,24 @@
 //! offline tools and a game that embeds the library.
 #![warn(missing_docs)]
 
+// The engine: motions and warping.
 pub mod measure;
 pub mod motion;
 pub mod warp;
 
+// Motions in and out.
 pub mod bvh;
 pub mod synth;
+
+// Learning and labelling.
+pub mod classify;
+pub mod cluster;
+pub mod eval;
+pub mod features;
+pub mod model;
+pub mod train;
+
+// Live input.
+pub mod osc;
+pub mod recognizer;
+pub mod stream;

@@ -2,7 +2,15 @@
 
 use clap::{Parser, Subcommand};
 
+pub mod bench;
+pub mod classify;
+pub mod demo;
+pub mod eval;
 pub mod inspect;
+pub mod replay;
+pub mod serve;
+pub mod synth;
+pub mod train;
 
 /// Label human motion in real time with banded VDDTW and generic motion models.
 #[derive(Parser, Debug)]
@@ -16,10 +24,34 @@ pub struct Cli {
 pub enum Command {
     /// Print what a BVH file holds: frames, frame time, joints and curve names.
     Inspect(inspect::Args),
+    /// Generate labelled synthetic BVH gestures (fixtures, the demo model).
+    Synth(synth::Args),
+    /// Cluster primitive motions into generic models and write a model file.
+    Train(train::Args),
+    /// Label BVH clips with a model file.
+    Classify(classify::Args),
+    /// Measure a model's accuracy on labelled clips (optionally leave-one-group-out).
+    Eval(eval::Args),
+    /// The daemon: label live OSC motion frames.
+    Serve(serve::Args),
+    /// Stream BVH files over OSC exactly as a capture bridge would.
+    Replay(replay::Args),
+    /// Run the daemon on the shipped model against a generated stream and score it.
+    Demo(demo::Args),
+    /// Benchmarks of the warping kernel and the spotting path.
+    Bench(bench::Args),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Inspect(a) => inspect::run(a),
+        Command::Synth(a) => synth::run(a),
+        Command::Train(a) => train::run(a),
+        Command::Classify(a) => classify::run(a),
+        Command::Eval(a) => eval::run(a),
+        Command::Serve(a) => serve::run(a),
+        Command::Replay(a) => replay::run(a),
+        Command::Demo(a) => demo::run(a),
+        Command::Bench(a) => bench::run(a),
     }
 }
