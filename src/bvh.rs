@@ -1,1 +1,0 @@
-//! *I/O*: reading and writing BVH motion files (placeholder; being written).

@@ -1,0 +1,564 @@
+//! *I/O*: reading and writing BVH motion files.
+//!
+//! [`load`] turns a BVH file into a [`Motion`]: one curve per selected channel, named
+//! `Joint.Channel` (`Hand_L.Zrotation`, `Hips.Xposition`), in file order, with
+//! rotation channels unwrapped along time. [`read`] keeps everything the file holds
+//! ([`BvhData`]: the [`Skeleton`] and every raw channel) for inspection and for
+//! writing back with [`write`].
+//!
+//! Parsing is done by bvh_anim 0.4 behind a strict pre-scan of our own (see `scan`),
+//! because bvh_anim panics on some malformed hierarchies, takes NaN and inf silently
+//! and reports a wrong value count without a line. Every problem is a [`BvhError`]
+//! naming the file and the 1-based line; loading never panics.
+
+mod scan;
+mod write;
+
+pub use write::{to_string, write, write_file};
+
+use crate::motion::Motion;
+use std::fmt;
+use std::path::Path;
+
+/// One BVH channel: a translation or rotation about one axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ChannelKind {
+    /// Translation along X.
+    Xposition,
+    /// Translation along Y.
+    Yposition,
+    /// Translation along Z.
+    Zposition,
+    /// Rotation about X, degrees.
+    Xrotation,
+    /// Rotation about Y, degrees.
+    Yrotation,
+    /// Rotation about Z, degrees.
+    Zrotation,
+}
+
+impl ChannelKind {
+    /// The name as BVH spells it (`Zrotation`).
+    pub fn name(self) -> &'static str {
+        match self {
+            ChannelKind::Xposition => "Xposition",
+            ChannelKind::Yposition => "Yposition",
+            ChannelKind::Zposition => "Zposition",
+            ChannelKind::Xrotation => "Xrotation",
+            ChannelKind::Yrotation => "Yrotation",
+            ChannelKind::Zrotation => "Zrotation",
+        }
+    }
+
+    /// Parses a BVH channel name (case-sensitive, as BVH writers spell it).
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "Xposition" => ChannelKind::Xposition,
+            "Yposition" => ChannelKind::Yposition,
+            "Zposition" => ChannelKind::Zposition,
+            "Xrotation" => ChannelKind::Xrotation,
+            "Yrotation" => ChannelKind::Yrotation,
+            "Zrotation" => ChannelKind::Zrotation,
+            _ => return None,
+        })
+    }
+
+    /// Whether this is a rotation (degrees, unwrapped on load).
+    pub fn is_rotation(self) -> bool {
+        matches!(
+            self,
+            ChannelKind::Xrotation | ChannelKind::Yrotation | ChannelKind::Zrotation
+        )
+    }
+
+    /// Whether this is a translation (file units).
+    pub fn is_position(self) -> bool {
+        !self.is_rotation()
+    }
+
+    /// The axis letter: `'X'`, `'Y'` or `'Z'`.
+    pub fn axis(self) -> char {
+        match self {
+            ChannelKind::Xposition | ChannelKind::Xrotation => 'X',
+            ChannelKind::Yposition | ChannelKind::Yrotation => 'Y',
+            ChannelKind::Zposition | ChannelKind::Zrotation => 'Z',
+        }
+    }
+}
+
+impl fmt::Display for ChannelKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// One joint of a BVH hierarchy.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Joint {
+    /// Joint name as in the file.
+    pub name: String,
+    /// Index of the parent joint in [`Skeleton::joints`]; `None` for the root.
+    pub parent: Option<usize>,
+    /// Offset from the parent, file units.
+    pub offset: [f32; 3],
+    /// Channels in file order. The order of the rotation channels is the joint's
+    /// Euler rotation order (`Zrotation Xrotation Yrotation` = Z, then X, then Y).
+    pub channels: Vec<ChannelKind>,
+    /// The `End Site` offset, for leaf joints.
+    pub end_site: Option<[f32; 3]>,
+}
+
+impl Joint {
+    /// The rotation channels in file (= Euler) order.
+    pub fn rotations(&self) -> Vec<ChannelKind> {
+        self.channels
+            .iter()
+            .copied()
+            .filter(|c| c.is_rotation())
+            .collect()
+    }
+
+    /// The Euler order as axis letters, for example `"ZXY"`; empty without rotations.
+    pub fn rotation_order(&self) -> String {
+        self.rotations().iter().map(|c| c.axis()).collect()
+    }
+
+    /// Whether the joint has any position channel.
+    pub fn has_position(&self) -> bool {
+        self.channels.iter().any(|c| c.is_position())
+    }
+}
+
+/// A BVH hierarchy: joints in file order (parents before children), root first.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Skeleton {
+    joints: Vec<Joint>,
+    /// Index of each joint's first channel in a frame.
+    first_channel: Vec<usize>,
+}
+
+impl Skeleton {
+    /// Builds a skeleton from joints in file order.
+    ///
+    /// # Panics
+    /// When a parent index does not point to an earlier joint (a programming error;
+    /// the loader validates files before they get here).
+    pub fn new(joints: Vec<Joint>) -> Self {
+        let mut first_channel = Vec::with_capacity(joints.len());
+        let mut at = 0;
+        for (i, j) in joints.iter().enumerate() {
+            assert!(
+                !matches!(j.parent, Some(p) if p >= i),
+                "joint {:?}: parent must come first",
+                j.name
+            );
+            first_channel.push(at);
+            at += j.channels.len();
+        }
+        Skeleton {
+            joints,
+            first_channel,
+        }
+    }
+
+    /// The joints in file order.
+    pub fn joints(&self) -> &[Joint] {
+        &self.joints
+    }
+
+    /// The joint called `name` and its index.
+    pub fn find(&self, name: &str) -> Option<(usize, &Joint)> {
+        self.joints.iter().enumerate().find(|(_, j)| j.name == name)
+    }
+
+    /// Number of channels in one frame.
+    pub fn channel_count(&self) -> usize {
+        self.joints.iter().map(|j| j.channels.len()).sum()
+    }
+
+    /// Index in a frame of joint `j`'s first channel.
+    pub fn first_channel(&self, j: usize) -> usize {
+        self.first_channel[j]
+    }
+
+    /// Every channel name, `Joint.Channel`, in file (= frame) order.
+    pub fn channel_names(&self) -> Vec<String> {
+        self.joints
+            .iter()
+            .flat_map(|j| j.channels.iter().map(move |c| format!("{}.{}", j.name, c)))
+            .collect()
+    }
+}
+
+/// Which root position [`Selection`] adds to the rotations.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum RootPosition {
+    /// No positions (the default).
+    #[default]
+    None,
+    /// The position channels of the first joint (file order) whose position channels
+    /// actually move in this clip (range above 1e-4 file units); when none moves, the
+    /// first joint with position channels. In the Bandai files `joint_Root` is all
+    /// zeros, so this picks `Hips`. The choice is per clip: for a data set, name the
+    /// joint ([`RootPosition::Joint`]) so every clip gets the same curves.
+    Auto,
+    /// The position channels of the named joint.
+    Joint(String),
+}
+
+/// Which channels [`load`] turns into curves.
+///
+/// The default is every rotation channel of every joint, in file order. Curves always
+/// come out in file order (a joint's channels stay together, its positions before or
+/// after its rotations exactly as in the file), whatever the order of the options.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Selection {
+    /// Add a root position (see [`RootPosition`]).
+    pub root_position: RootPosition,
+    /// Keep the rotations of these joints only (`None`: all joints). Unknown names
+    /// are an error. Does not restrict the root position.
+    pub joints: Option<Vec<String>>,
+}
+
+impl Selection {
+    /// Every rotation channel (the default).
+    pub fn rotations() -> Self {
+        Selection::default()
+    }
+
+    /// Adds the root position chosen by [`RootPosition::Auto`].
+    pub fn with_root_position(mut self) -> Self {
+        self.root_position = RootPosition::Auto;
+        self
+    }
+
+    /// Adds the position channels of the joint `name`.
+    pub fn with_position_of(mut self, name: &str) -> Self {
+        self.root_position = RootPosition::Joint(name.to_string());
+        self
+    }
+
+    /// Keeps the rotations of the joints `names` only.
+    pub fn only_joints<S: AsRef<str>>(mut self, names: &[S]) -> Self {
+        self.joints = Some(names.iter().map(|s| s.as_ref().to_string()).collect());
+        self
+    }
+}
+
+/// What went wrong in a BVH file.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ErrorKind {
+    /// The file could not be read.
+    #[error("cannot read: {0}")]
+    Io(#[from] std::io::Error),
+    /// The file holds nothing.
+    #[error("the file is empty")]
+    Empty,
+    /// The HIERARCHY section is malformed.
+    #[error("bad header: {0}")]
+    BadHeader(String),
+    /// No `MOTION` line after the hierarchy.
+    #[error("no MOTION section: {0}")]
+    NoMotion(String),
+    /// The `Frames:` or `Frame Time:` line is missing or malformed.
+    #[error("bad motion header: {0}")]
+    BadMotionHeader(String),
+    /// A frame line does not hold one value per channel.
+    #[error("a frame line has {found} values but the hierarchy has {expected} channels")]
+    ValueCount {
+        /// Channels in the hierarchy.
+        expected: usize,
+        /// Values on the line.
+        found: usize,
+    },
+    /// A value is not a number.
+    #[error("{0:?} is not a number")]
+    BadNumber(String),
+    /// A value is NaN or infinite.
+    #[error("{0:?} is not a finite number")]
+    NonFinite(String),
+    /// The number of frame lines disagrees with `Frames:`.
+    #[error("\"Frames: {declared}\" (line {declared_line}) but the file has {found} frame lines")]
+    FrameCount {
+        /// The count on the `Frames:` line.
+        declared: usize,
+        /// Line of the `Frames:` line.
+        declared_line: usize,
+        /// Frame lines present.
+        found: usize,
+    },
+    /// A joint named in a [`Selection`] is not in the file.
+    #[error("no joint {0:?} in the file")]
+    UnknownJoint(String),
+    /// A root position was asked for but no joint has position channels.
+    #[error("{0}")]
+    NoPosition(String),
+    /// bvh_anim rejected (or disagreed with) a file the pre-scan accepted.
+    #[error("bvh_anim: {0}")]
+    Library(String),
+}
+
+/// A BVH error: the file, the 1-based line where known, and what is wrong.
+#[derive(Debug, thiserror::Error)]
+pub struct BvhError {
+    /// The file (or the source name given to [`load_str`]).
+    pub file: String,
+    /// 1-based line, when the problem sits on one.
+    pub line: Option<usize>,
+    /// What is wrong.
+    #[source]
+    pub kind: ErrorKind,
+}
+
+impl fmt::Display for BvhError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.line {
+            Some(l) => write!(f, "{}:{}: {}", self.file, l, self.kind),
+            None => write!(f, "{}: {}", self.file, self.kind),
+        }
+    }
+}
+
+impl BvhError {
+    fn at(file: &str, line: usize, kind: ErrorKind) -> Self {
+        BvhError {
+            file: file.to_string(),
+            line: Some(line),
+            kind,
+        }
+    }
+
+    fn whole(file: &str, kind: ErrorKind) -> Self {
+        BvhError {
+            file: file.to_string(),
+            line: None,
+            kind,
+        }
+    }
+}
+
+/// Everything a BVH file holds: the hierarchy and every channel, raw (not unwrapped).
+#[derive(Clone, Debug, PartialEq)]
+pub struct BvhData {
+    /// The hierarchy.
+    pub skeleton: Skeleton,
+    /// Seconds per frame, as the file says.
+    pub frame_time: f64,
+    /// Number of frames.
+    pub frames: usize,
+    /// Time-major raw values, `frames × skeleton.channel_count()`, as in the file.
+    pub values: Vec<f32>,
+    /// The file path (or source name).
+    pub source: String,
+}
+
+impl BvhData {
+    /// The selected channels as a [`Motion`], rotations unwrapped along time.
+    pub fn motion(&self, sel: &Selection) -> Result<Motion, BvhError> {
+        let sk = &self.skeleton;
+        let width = sk.channel_count();
+        let err = |k| BvhError::whole(&self.source, k);
+
+        let keep_rot: Vec<bool> = match &sel.joints {
+            None => vec![true; sk.joints().len()],
+            Some(list) => {
+                let mut keep = vec![false; sk.joints().len()];
+                for name in list {
+                    let (i, _) = sk
+                        .find(name)
+                        .ok_or_else(|| err(ErrorKind::UnknownJoint(name.clone())))?;
+                    keep[i] = true;
+                }
+                keep
+            }
+        };
+        let pos_joint = match &sel.root_position {
+            RootPosition::None => None,
+            RootPosition::Joint(name) => {
+                let (i, j) = sk
+                    .find(name)
+                    .ok_or_else(|| err(ErrorKind::UnknownJoint(name.clone())))?;
+                if !j.has_position() {
+                    return Err(err(ErrorKind::NoPosition(format!(
+                        "joint {name:?} has no position channels"
+                    ))));
+                }
+                Some(i)
+            }
+            RootPosition::Auto => Some(self.moving_position_joint().ok_or_else(|| {
+                err(ErrorKind::NoPosition(
+                    "a root position was asked for but no joint has position channels".into(),
+                ))
+            })?),
+        };
+
+        let mut cols = Vec::new();
+        let mut names = Vec::new();
+        for (i, j) in sk.joints().iter().enumerate() {
+            for (k, c) in j.channels.iter().enumerate() {
+                let take = if c.is_rotation() {
+                    keep_rot[i]
+                } else {
+                    pos_joint == Some(i)
+                };
+                if take {
+                    cols.push((sk.first_channel(i) + k, c.is_rotation()));
+                    names.push(format!("{}.{}", j.name, c));
+                }
+            }
+        }
+        let curves = cols.len();
+        let mut values = Vec::with_capacity(self.frames * curves);
+        for t in 0..self.frames {
+            let frame = &self.values[t * width..(t + 1) * width];
+            values.extend(cols.iter().map(|&(c, _)| frame[c]));
+        }
+        for (c, &(_, rot)) in cols.iter().enumerate() {
+            if rot {
+                unwrap_strided(&mut values, curves, c);
+            }
+        }
+        Ok(Motion::new(
+            names,
+            self.frame_time as f32,
+            self.source.clone(),
+            values,
+        ))
+    }
+
+    /// The joint [`RootPosition::Auto`] picks.
+    pub fn moving_position_joint(&self) -> Option<usize> {
+        let sk = &self.skeleton;
+        let width = sk.channel_count();
+        let mut first = None;
+        for (i, j) in sk.joints().iter().enumerate() {
+            if !j.has_position() {
+                continue;
+            }
+            first.get_or_insert(i);
+            for (k, c) in j.channels.iter().enumerate() {
+                if !c.is_position() {
+                    continue;
+                }
+                let col = sk.first_channel(i) + k;
+                let (lo, hi) = (0..self.frames)
+                    .map(|t| self.values[t * width + col])
+                    .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| {
+                        (lo.min(v), hi.max(v))
+                    });
+                if hi - lo > 1e-4 {
+                    return Some(i);
+                }
+            }
+        }
+        first
+    }
+}
+
+/// Reads a BVH file completely (hierarchy and every raw channel).
+pub fn read(path: &Path) -> Result<BvhData, BvhError> {
+    let name = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| BvhError::whole(&name, ErrorKind::Io(e)))?;
+    let text = String::from_utf8_lossy(&bytes);
+    read_str(&text, &name)
+}
+
+/// Reads BVH text; `source` names it in errors and in [`BvhData::source`].
+pub fn read_str(text: &str, source: &str) -> Result<BvhData, BvhError> {
+    let scanned = scan::scan(text, source)?;
+    let lib = |msg: String| BvhError::whole(source, ErrorKind::Library(msg));
+
+    // The scan rejects every input we know bvh_anim to panic on; the guard keeps a
+    // panic we do not know about from taking the caller down.
+    let parsed = std::panic::catch_unwind(|| bvh_anim::from_bytes(text.as_bytes()))
+        .map_err(|_| lib("the parser panicked on this file".into()))?;
+    let bvh = parsed.map_err(|e| match e.line() {
+        // bvh_anim counts lines from 0.
+        Some(l) => BvhError::at(source, l + 1, ErrorKind::Library(e.to_string())),
+        None => lib(e.to_string()),
+    })?;
+
+    let sk = &scanned.skeleton;
+    let theirs: Vec<_> = bvh.joints().collect();
+    if theirs.len() != sk.joints().len() {
+        return Err(lib(format!(
+            "read {} joints where the hierarchy declares {}",
+            theirs.len(),
+            sk.joints().len()
+        )));
+    }
+    for (mine, their) in sk.joints().iter().zip(&theirs) {
+        let kinds: Vec<&str> = their
+            .data()
+            .channels()
+            .iter()
+            .map(|c| c.channel_type().as_str())
+            .collect();
+        let ours: Vec<&str> = mine.channels.iter().map(|c| c.name()).collect();
+        if kinds != ours {
+            return Err(lib(format!(
+                "joint {:?}: read channels {kinds:?}, the file declares {ours:?}",
+                mine.name
+            )));
+        }
+    }
+    let width = sk.channel_count();
+    let mut values = Vec::with_capacity(scanned.frames * width);
+    for f in bvh.frames() {
+        values.extend_from_slice(f.as_slice());
+    }
+    if values.len() != scanned.frames * width {
+        return Err(lib(format!(
+            "read {} values, expected {} frames × {} channels",
+            values.len(),
+            scanned.frames,
+            width
+        )));
+    }
+    Ok(BvhData {
+        skeleton: scanned.skeleton,
+        frame_time: scanned.frame_time,
+        frames: scanned.frames,
+        values,
+        source: source.to_string(),
+    })
+}
+
+/// Loads the selected channels of a BVH file as a [`Motion`] (see [`Selection`]);
+/// rotations are unwrapped along time.
+pub fn load(path: &Path, sel: &Selection) -> Result<Motion, BvhError> {
+    read(path)?.motion(sel)
+}
+
+/// [`load`] for BVH text in memory; `source` names it in errors and in the motion.
+pub fn load_str(text: &str, source: &str, sel: &Selection) -> Result<Motion, BvhError> {
+    read_str(text, source)?.motion(sel)
+}
+
+/// Unwraps one angle series in degrees in place: every step between neighbours is
+/// brought into [−180°, 180°) by adding a multiple of 360° to the rest of the series,
+/// so a crossing of ±180° is not a jump. The first sample is kept as it is.
+pub fn unwrap_degrees(series: &mut [f32]) {
+    unwrap_strided(series, 1, 0);
+}
+
+/// [`unwrap_degrees`] on curve `c` of a time-major block of `curves` curves.
+fn unwrap_strided(values: &mut [f32], curves: usize, c: usize) {
+    let frames = values.len() / curves;
+    if frames < 2 {
+        return;
+    }
+    // Work on the raw values and keep the accumulated turn count separately, so the
+    // correction is an exact multiple of 360 and no rounding drifts along the clip.
+    let mut prev_raw = values[c] as f64;
+    let mut turns = 0.0f64;
+    for t in 1..frames {
+        let i = t * curves + c;
+        let raw = values[i] as f64;
+        let step = raw - prev_raw;
+        turns -= ((step + 180.0) / 360.0).floor();
+        prev_raw = raw;
+        values[i] = (raw + 360.0 * turns) as f32;
+    }
+}
