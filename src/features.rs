@@ -1,1 +1,734 @@
-//! Placeholder: being written.
+//! Feature maps: raw Euler channels (as BVH files and OSC bridges give them) → the
+//! curves that get warped and modelled.
+//!
+//! Raw Euler angles are a poor thing to compare: one pose has many Euler triples
+//! (angles 360° apart, and the gimbal-equivalent triple `(a+180, 180−b, c+180)`), BVH
+//! exporters jump across ±180°, and unwrapping along time leaves one pose 360° apart
+//! in two clips. A [`Rotation`] representation other than [`Rotation::Euler`] maps every
+//! joint's rotation to features that depend on the pose only.
+//!
+//! Conventions: a joint's rotation channels, in the order they appear in the raw
+//! names, are its rotation order, intrinsic as BVH defines it: `R = R_first · R_second
+//! · R_third`. Angles are degrees. Every representation is scaled to be roughly
+//! "degrees-like" near the rest pose (a small rotation by θ degrees about an axis
+//! moves the features by about θ), so thresholds, bands of values and variance
+//! floors mean the same thing whichever representation a model uses.
+//!
+//! [`FeatureMap::apply_frames`] works frame by frame (with the one exception of
+//! [`Heading::FirstFrame`], which is relative to the first frame of the block it is
+//! given), so a live recogniser can map a sliding window without allocating.
+
+use crate::motion::Motion;
+use serde::{Deserialize, Serialize};
+
+/// How a joint's rotation becomes features.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Rotation {
+    /// The raw Euler channels, unchanged (unwrapped degrees as the loader gives them).
+    Euler,
+    /// Each Euler angle wrapped into (−180, 180]: equal angles give equal features,
+    /// but curves jump where an angle crosses ±180 and the gimbal-equivalent triple
+    /// still differs.
+    Wrapped,
+    /// Unit quaternion `(w, x, y, z)` per joint, sign fixed to the hemisphere `w ≥ 0`
+    /// (the one nearer the identity), scaled by `360/π` so that a small rotation of θ
+    /// degrees moves the vector part by about θ. Four curves per joint.
+    Quaternion,
+    /// Rotation vector (axis · angle, the log of the canonical quaternion) in degrees.
+    /// Three curves per joint; continuous for rotations below 180°.
+    Expmap,
+}
+
+impl Rotation {
+    /// Every representation.
+    pub const ALL: [Rotation; 4] = [
+        Rotation::Euler,
+        Rotation::Wrapped,
+        Rotation::Quaternion,
+        Rotation::Expmap,
+    ];
+
+    /// The name used on the command line and in model files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Rotation::Euler => "euler",
+            Rotation::Wrapped => "wrapped",
+            Rotation::Quaternion => "quaternion",
+            Rotation::Expmap => "expmap",
+        }
+    }
+}
+
+impl std::fmt::Display for Rotation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What to do with the facing direction (yaw about the vertical `Y` axis, BVH's up
+/// axis) carried by the heading joint (the root of the body).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Heading {
+    /// Keep the absolute facing direction: a walk north and a walk east differ.
+    Absolute,
+    /// Rotate the heading joint so the first frame of every block faces one way;
+    /// turning (the *change* of heading) is kept. Relative to the block, so a live
+    /// recogniser must map its window as a whole.
+    FirstFrame,
+    /// Remove the heading of every frame: facing and turning are both gone, only
+    /// the tilt of the root is kept. Per frame.
+    Remove,
+}
+
+/// A serde-stored description of a feature map (it lives in model files).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FeatureConfig {
+    /// Rotation representation.
+    pub rotation: Rotation,
+    /// Treatment of the facing direction of the heading joint.
+    pub heading: Heading,
+    /// The joint whose rotation carries the body's facing; `None`: the first joint
+    /// with rotation channels that is not excluded.
+    pub heading_joint: Option<String>,
+    /// Keep position channels (`*position`) as features, in raw units (with
+    /// [`Heading::FirstFrame`] the heading joint's position is made relative to
+    /// the first frame, rotated with the heading). Dropped when false.
+    pub positions: bool,
+    /// Joints left out (for example joints whose channels never move, see
+    /// [`constant_joints`]).
+    pub exclude_joints: Vec<String>,
+}
+
+impl Default for FeatureConfig {
+    fn default() -> Self {
+        FeatureConfig {
+            rotation: Rotation::Quaternion,
+            heading: Heading::Absolute,
+            heading_joint: None,
+            positions: false,
+            exclude_joints: Vec::new(),
+        }
+    }
+}
+
+/// Why a feature map could not be built.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum FeatureError {
+    /// A raw channel name is not `Joint.Channel` with a known channel.
+    #[error(
+        "channel `{0}` is not `Joint.Xrotation|Yrotation|Zrotation|Xposition|Yposition|Zposition`"
+    )]
+    UnknownChannel(String),
+    /// A joint has the same channel twice.
+    #[error("channel `{0}` appears twice")]
+    Duplicate(String),
+    /// A joint has more than three rotation channels.
+    #[error("joint `{0}` has more than three rotation channels")]
+    TooManyRotations(String),
+    /// The named heading joint has no rotation channels.
+    #[error("heading joint `{0}` has no rotation channels in the input (or is excluded)")]
+    NoHeadingJoint(String),
+    /// Nothing is left to compare.
+    #[error("the feature map selects no channel: check `exclude_joints` and `positions`")]
+    Empty,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+struct JointMap {
+    /// Raw index and axis (0 = X, 1 = Y, 2 = Z) of each rotation channel, in order.
+    rot: Vec<(usize, u8)>,
+    /// Raw indices of the X, Y, Z positions present (usize::MAX when absent).
+    pos: [usize; 3],
+    /// First output index of this joint's rotation features.
+    out_rot: usize,
+    /// First output index of this joint's position features (in `pos` order, present ones).
+    out_pos: usize,
+}
+
+/// A feature map built for one set of raw channel names. Cheap to clone.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FeatureMap {
+    config: FeatureConfig,
+    raw: usize,
+    joints: Vec<JointMap>,
+    heading: Option<usize>,
+    names: Vec<String>,
+}
+
+/// Joint names, in order of first appearance, whose every channel stays within
+/// `tol` (in raw units) of its first value in every motion: they carry no
+/// information, and only cost time (bandai's `joint_Root` is all zeros).
+pub fn constant_joints(motions: &[Motion], tol: f32) -> Vec<String> {
+    let Some(first) = motions.first() else {
+        return Vec::new();
+    };
+    let names = &first.names;
+    let mut moving = vec![false; names.len()];
+    for m in motions {
+        assert_eq!(&m.names, names, "motions must share channels");
+        let c = m.curves();
+        if m.frames() == 0 {
+            continue;
+        }
+        let f0 = m.frame(0);
+        for t in 1..m.frames() {
+            let f = &m.values[t * c..(t + 1) * c];
+            for k in 0..c {
+                if (f[k] - f0[k]).abs() > tol {
+                    moving[k] = true;
+                }
+            }
+        }
+    }
+    let mut out: Vec<String> = Vec::new();
+    let mut seen: Vec<&str> = Vec::new();
+    for n in names {
+        let j = Motion::joint_of(n);
+        if seen.contains(&j) {
+            continue;
+        }
+        seen.push(j);
+        let all_still = names
+            .iter()
+            .zip(&moving)
+            .filter(|(n2, _)| Motion::joint_of(n2) == j)
+            .all(|(_, &mv)| !mv);
+        if all_still {
+            out.push(j.to_string());
+        }
+    }
+    out
+}
+
+fn parse_channel(name: &str) -> Option<(&str, bool, u8)> {
+    let (joint, ch) = name.rsplit_once('.')?;
+    let lower = ch.to_ascii_lowercase();
+    let (is_rot, rest) = if let Some(a) = lower.strip_suffix("rotation") {
+        (true, a.to_string())
+    } else if let Some(a) = lower.strip_suffix("position") {
+        (false, a.to_string())
+    } else {
+        return None;
+    };
+    let axis = match rest.as_str() {
+        "x" => 0,
+        "y" => 1,
+        "z" => 2,
+        _ => return None,
+    };
+    Some((joint, is_rot, axis))
+}
+
+impl FeatureMap {
+    /// Builds the map for raw channels `raw_names` (`Joint.Channel`, any order; a
+    /// joint's rotation channels in the order of its rotation).
+    pub fn new(config: &FeatureConfig, raw_names: &[String]) -> Result<FeatureMap, FeatureError> {
+        let mut order: Vec<String> = Vec::new();
+        let mut joints: Vec<JointMap> = Vec::new();
+        for (i, n) in raw_names.iter().enumerate() {
+            let (joint, is_rot, axis) =
+                parse_channel(n).ok_or_else(|| FeatureError::UnknownChannel(n.clone()))?;
+            let k = match order.iter().position(|j| j == joint) {
+                Some(k) => k,
+                None => {
+                    order.push(joint.to_string());
+                    joints.push(JointMap {
+                        rot: Vec::new(),
+                        pos: [usize::MAX; 3],
+                        out_rot: 0,
+                        out_pos: 0,
+                    });
+                    order.len() - 1
+                }
+            };
+            let jm = &mut joints[k];
+            if is_rot {
+                if jm.rot.iter().any(|&(_, a)| a == axis) {
+                    return Err(FeatureError::Duplicate(n.clone()));
+                }
+                if jm.rot.len() == 3 {
+                    return Err(FeatureError::TooManyRotations(joint.to_string()));
+                }
+                jm.rot.push((i, axis));
+            } else {
+                if jm.pos[axis as usize] != usize::MAX {
+                    return Err(FeatureError::Duplicate(n.clone()));
+                }
+                jm.pos[axis as usize] = i;
+            }
+        }
+        // Keep the included joints; assign output slots.
+        let mut kept_names = Vec::new();
+        let mut kept = Vec::new();
+        let mut names = Vec::new();
+        const AX: [&str; 3] = ["X", "Y", "Z"];
+        for (j, mut jm) in order.into_iter().zip(joints) {
+            if config.exclude_joints.contains(&j) {
+                continue;
+            }
+            if !config.positions {
+                jm.pos = [usize::MAX; 3];
+            }
+            if jm.rot.is_empty() && jm.pos.iter().all(|&p| p == usize::MAX) {
+                continue;
+            }
+            jm.out_pos = names.len();
+            for (a, &p) in jm.pos.iter().enumerate() {
+                if p != usize::MAX {
+                    names.push(format!("{j}.{}position", AX[a]));
+                }
+            }
+            jm.out_rot = names.len();
+            if !jm.rot.is_empty() {
+                match config.rotation {
+                    Rotation::Euler | Rotation::Wrapped => {
+                        for &(_, a) in &jm.rot {
+                            names.push(format!("{j}.{}rotation", AX[a as usize]));
+                        }
+                    }
+                    Rotation::Quaternion => {
+                        for c in ["qw", "qx", "qy", "qz"] {
+                            names.push(format!("{j}.{c}"));
+                        }
+                    }
+                    Rotation::Expmap => {
+                        for c in ["ex", "ey", "ez"] {
+                            names.push(format!("{j}.{c}"));
+                        }
+                    }
+                }
+            }
+            kept_names.push(j);
+            kept.push(jm);
+        }
+        if names.is_empty() {
+            return Err(FeatureError::Empty);
+        }
+        let heading = match config.heading {
+            Heading::Absolute => None,
+            _ => match &config.heading_joint {
+                Some(h) => Some(
+                    kept_names
+                        .iter()
+                        .position(|j| j == h)
+                        .filter(|&k| !kept[k].rot.is_empty())
+                        .ok_or_else(|| FeatureError::NoHeadingJoint(h.clone()))?,
+                ),
+                None => Some(
+                    kept.iter()
+                        .position(|jm| !jm.rot.is_empty())
+                        .ok_or_else(|| FeatureError::NoHeadingJoint("(first joint)".into()))?,
+                ),
+            },
+        };
+        Ok(FeatureMap {
+            config: config.clone(),
+            raw: raw_names.len(),
+            joints: kept,
+            heading,
+            names,
+        })
+    }
+
+    /// The configuration this map was built from.
+    pub fn config(&self) -> &FeatureConfig {
+        &self.config
+    }
+
+    /// Names of the feature curves (`Joint.qw`, `Joint.Xrotation`, …); a joint's
+    /// features are consecutive, so per-joint warping groups them.
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+
+    /// Number of raw channels expected per frame.
+    pub fn raw_channels(&self) -> usize {
+        self.raw
+    }
+
+    /// Maps a whole motion (whose names must be the raw names the map was built for).
+    pub fn apply(&self, m: &Motion) -> Motion {
+        assert_eq!(
+            m.curves(),
+            self.raw,
+            "motion has the wrong number of channels"
+        );
+        let mut out = Vec::new();
+        self.apply_frames(&m.values, m.frames(), &mut out);
+        Motion::new(self.names.clone(), m.frame_time, m.source.clone(), out)
+    }
+
+    /// Maps `frames` time-major raw frames into `out` (cleared first; no allocation
+    /// once its capacity is `frames × names().len()`).
+    ///
+    /// # Panics
+    /// When `raw.len() != frames × raw_channels()`.
+    pub fn apply_frames(&self, raw: &[f32], frames: usize, out: &mut Vec<f32>) {
+        assert_eq!(
+            raw.len(),
+            frames * self.raw,
+            "raw block is not {frames} frames of {} channels",
+            self.raw
+        );
+        let f = self.names.len();
+        out.clear();
+        out.resize(frames * f, 0.0);
+        // Inverse heading and origin of the first frame, for Heading::FirstFrame.
+        let mut first: Option<(Quat, [f64; 3])> = None;
+        for t in 0..frames {
+            let src = &raw[t * self.raw..(t + 1) * self.raw];
+            let dst = &mut out[t * f..(t + 1) * f];
+            for (k, jm) in self.joints.iter().enumerate() {
+                let is_heading = self.heading == Some(k);
+                let mut pos = [0.0f64; 3];
+                for (p, &i) in pos.iter_mut().zip(&jm.pos) {
+                    if i != usize::MAX {
+                        *p = src[i] as f64;
+                    }
+                }
+                let mut q = if jm.rot.is_empty() {
+                    Quat::IDENTITY
+                } else {
+                    jm.rot.iter().fold(Quat::IDENTITY, |q, &(i, a)| {
+                        q.mul(Quat::axis_angle(a, (src[i] as f64).to_radians()))
+                    })
+                };
+                if is_heading {
+                    match self.config.heading {
+                        Heading::Absolute => {}
+                        Heading::Remove => q = q.yaw().conj().mul(q),
+                        Heading::FirstFrame => {
+                            let (inv, origin) = *first.get_or_insert_with(|| (q.yaw().conj(), pos));
+                            q = inv.mul(q);
+                            let d = [pos[0] - origin[0], pos[1] - origin[1], pos[2] - origin[2]];
+                            pos = inv.rotate(d);
+                        }
+                    }
+                }
+                let mut o = jm.out_pos;
+                for (&p, &i) in pos.iter().zip(&jm.pos) {
+                    if i != usize::MAX {
+                        dst[o] = p as f32;
+                        o += 1;
+                    }
+                }
+                if jm.rot.is_empty() {
+                    continue;
+                }
+                let o = jm.out_rot;
+                match self.config.rotation {
+                    Rotation::Euler | Rotation::Wrapped
+                        if !is_heading || self.heading_is_noop() =>
+                    {
+                        for (r, &(i, _)) in jm.rot.iter().enumerate() {
+                            let v = src[i];
+                            dst[o + r] = if self.config.rotation == Rotation::Wrapped {
+                                wrap180(v)
+                            } else {
+                                v
+                            };
+                        }
+                    }
+                    Rotation::Euler | Rotation::Wrapped => {
+                        // The heading changed the rotation: back to Euler in the joint's order.
+                        let e = q.to_euler(&jm.rot);
+                        for r in 0..jm.rot.len() {
+                            dst[o + r] = e[r].to_degrees() as f32;
+                        }
+                    }
+                    Rotation::Quaternion => {
+                        let q = q.canonical();
+                        let s = 360.0 / std::f64::consts::PI;
+                        dst[o] = (q.w * s) as f32;
+                        dst[o + 1] = (q.x * s) as f32;
+                        dst[o + 2] = (q.y * s) as f32;
+                        dst[o + 3] = (q.z * s) as f32;
+                    }
+                    Rotation::Expmap => {
+                        let v = q.canonical().log();
+                        for a in 0..3 {
+                            dst[o + a] = v[a].to_degrees() as f32;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn heading_is_noop(&self) -> bool {
+        self.config.heading == Heading::Absolute
+    }
+}
+
+/// Wraps degrees into (−180, 180].
+pub fn wrap180(v: f32) -> f32 {
+    let r = v - 360.0 * (v / 360.0).round();
+    if r <= -180.0 {
+        r + 360.0
+    } else if r > 180.0 {
+        r - 360.0
+    } else {
+        r
+    }
+}
+
+/// A unit quaternion `w + xi + yj + zk` in f64 (the product of three f32 Euler
+/// rotations loses too much in f32 near the hemisphere boundary).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Quat {
+    w: f64,
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+impl Quat {
+    const IDENTITY: Quat = Quat {
+        w: 1.0,
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+    };
+
+    fn axis_angle(axis: u8, rad: f64) -> Quat {
+        let (s, c) = (rad * 0.5).sin_cos();
+        match axis {
+            0 => Quat {
+                w: c,
+                x: s,
+                y: 0.0,
+                z: 0.0,
+            },
+            1 => Quat {
+                w: c,
+                x: 0.0,
+                y: s,
+                z: 0.0,
+            },
+            _ => Quat {
+                w: c,
+                x: 0.0,
+                y: 0.0,
+                z: s,
+            },
+        }
+    }
+
+    /// Hamilton product `self · o`: rotation `o` applied first in `self`'s frame,
+    /// which is how BVH composes channels (`R = R_first · R_second · R_third`).
+    fn mul(self, o: Quat) -> Quat {
+        Quat {
+            w: self.w * o.w - self.x * o.x - self.y * o.y - self.z * o.z,
+            x: self.w * o.x + self.x * o.w + self.y * o.z - self.z * o.y,
+            y: self.w * o.y - self.x * o.z + self.y * o.w + self.z * o.x,
+            z: self.w * o.z + self.x * o.y - self.y * o.x + self.z * o.w,
+        }
+    }
+
+    fn conj(self) -> Quat {
+        Quat {
+            w: self.w,
+            x: -self.x,
+            y: -self.y,
+            z: -self.z,
+        }
+    }
+
+    /// The twist about world `Y` in `q = twist · swing`: the facing direction.
+    fn yaw(self) -> Quat {
+        let n = (self.w * self.w + self.y * self.y).sqrt();
+        if n < 1e-12 {
+            // Swing of 180°: the facing is undefined; keep the pose as it is.
+            return Quat::IDENTITY;
+        }
+        Quat {
+            w: self.w / n,
+            x: 0.0,
+            y: self.y / n,
+            z: 0.0,
+        }
+    }
+
+    fn rotate(self, v: [f64; 3]) -> [f64; 3] {
+        let p = Quat {
+            w: 0.0,
+            x: v[0],
+            y: v[1],
+            z: v[2],
+        };
+        let r = self.mul(p).mul(self.conj());
+        [r.x, r.y, r.z]
+    }
+
+    /// The representative of `±q` with `w ≥ 0`; on `w = 0` the first non-zero of
+    /// `x, y, z` is made positive, so equal rotations always give equal quaternions.
+    fn canonical(self) -> Quat {
+        let n = (self.w * self.w + self.x * self.x + self.y * self.y + self.z * self.z).sqrt();
+        let q = Quat {
+            w: self.w / n,
+            x: self.x / n,
+            y: self.y / n,
+            z: self.z / n,
+        };
+        let key = [q.w, q.x, q.y, q.z]
+            .into_iter()
+            .find(|v| v.abs() > 1e-12)
+            .unwrap_or(1.0);
+        if key < 0.0 {
+            Quat {
+                w: -q.w,
+                x: -q.x,
+                y: -q.y,
+                z: -q.z,
+            }
+        } else {
+            q
+        }
+    }
+
+    /// Rotation vector (axis · angle in radians) of a canonical quaternion.
+    fn log(self) -> [f64; 3] {
+        let s = (self.x * self.x + self.y * self.y + self.z * self.z).sqrt();
+        if s < 1e-12 {
+            return [0.0; 3];
+        }
+        let angle = 2.0 * s.atan2(self.w);
+        let k = angle / s;
+        [self.x * k, self.y * k, self.z * k]
+    }
+
+    /// Euler angles (radians) in the intrinsic order of `rot` (axes of the joint's
+    /// channels), via the rotation matrix. Orders with fewer than three channels are
+    /// filled greedily, which is exact when the rotation is expressible.
+    fn to_euler(self, rot: &[(usize, u8)]) -> [f64; 3] {
+        let m = self.matrix();
+        let mut out = [0.0; 3];
+        if rot.len() == 3 {
+            let (i, j, k) = (rot[0].1 as usize, rot[1].1 as usize, rot[2].1 as usize);
+            // R = R_i(a) R_j(b) R_k(c) for a permutation (i, j, k) of the axes.
+            let sign = if (j + 3 - i) % 3 == 1 { 1.0 } else { -1.0 };
+            let b = (sign * m[i][k]).clamp(-1.0, 1.0).asin();
+            let a = (-sign * m[j][k]).atan2(m[k][k]);
+            let c = (-sign * m[i][j]).atan2(m[i][i]);
+            out = [a, b, c];
+        } else {
+            // Fewer channels: only the twist about each present axis survives.
+            for (r, &(_, ax)) in rot.iter().enumerate() {
+                let v = [self.x, self.y, self.z][ax as usize];
+                out[r] = 2.0 * v.atan2(self.w);
+            }
+        }
+        out
+    }
+
+    fn matrix(self) -> [[f64; 3]; 3] {
+        let Quat { w, x, y, z } = self;
+        [
+            [
+                1.0 - 2.0 * (y * y + z * z),
+                2.0 * (x * y - w * z),
+                2.0 * (x * z + w * y),
+            ],
+            [
+                2.0 * (x * y + w * z),
+                1.0 - 2.0 * (x * x + z * z),
+                2.0 * (y * z - w * x),
+            ],
+            [
+                2.0 * (x * z - w * y),
+                2.0 * (y * z + w * x),
+                1.0 - 2.0 * (x * x + y * y),
+            ],
+        ]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(list: &[&str]) -> Vec<String> {
+        list.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn wrap_hand_values() {
+        assert_eq!(wrap180(190.0), -170.0);
+        assert_eq!(wrap180(-180.0), 180.0);
+        assert_eq!(wrap180(180.0), 180.0);
+        assert_eq!(wrap180(540.0), 180.0);
+        assert_eq!(wrap180(-10.0), -10.0);
+    }
+
+    #[test]
+    fn quaternion_of_single_axis_rotation() {
+        let raw = names(&["J.Zrotation", "J.Xrotation", "J.Yrotation"]);
+        let cfg = FeatureConfig::default();
+        let fm = FeatureMap::new(&cfg, &raw).unwrap();
+        assert_eq!(fm.names(), &names(&["J.qw", "J.qx", "J.qy", "J.qz"])[..]);
+        let mut out = Vec::new();
+        fm.apply_frames(&[90.0, 0.0, 0.0], 1, &mut out);
+        let s = 360.0 / std::f32::consts::PI;
+        let h = std::f32::consts::FRAC_1_SQRT_2 * s;
+        for (o, e) in out.iter().zip([h, 0.0, 0.0, h]) {
+            assert!((o - e).abs() < 1e-3, "{out:?}");
+        }
+    }
+
+    #[test]
+    fn euler_roundtrip_through_matrix_for_every_order() {
+        let orders: [[u8; 3]; 6] = [
+            [0, 1, 2],
+            [0, 2, 1],
+            [1, 0, 2],
+            [1, 2, 0],
+            [2, 0, 1],
+            [2, 1, 0],
+        ];
+        for o in orders {
+            let angles = [0.3f64, -0.7, 1.1];
+            let rot: Vec<(usize, u8)> = o.iter().enumerate().map(|(i, &a)| (i, a)).collect();
+            let q = rot
+                .iter()
+                .zip(angles)
+                .fold(Quat::IDENTITY, |q, (&(_, a), r)| {
+                    q.mul(Quat::axis_angle(a, r))
+                });
+            let e = q.to_euler(&rot);
+            for (x, y) in e.iter().zip(angles) {
+                assert!((x - y).abs() < 1e-9, "order {o:?}: {e:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn constant_joint_detection() {
+        let n = names(&["R.Xrotation", "H.Xrotation", "H.Yrotation"]);
+        let m = Motion::new(n, 0.1, "t".into(), vec![0.0, 1.0, 2.0, 0.0, 1.0, 5.0]);
+        assert_eq!(constant_joints(&[m], 1e-4), vec!["R".to_string()]);
+    }
+
+    #[test]
+    fn bad_names_are_errors() {
+        let cfg = FeatureConfig::default();
+        assert!(matches!(
+            FeatureMap::new(&cfg, &names(&["J.Wrotation"])),
+            Err(FeatureError::UnknownChannel(_))
+        ));
+        assert!(matches!(
+            FeatureMap::new(&cfg, &names(&["J.Xrotation", "J.Xrotation"])),
+            Err(FeatureError::Duplicate(_))
+        ));
+        let ex = FeatureConfig {
+            exclude_joints: vec!["J".into()],
+            ..FeatureConfig::default()
+        };
+        assert_eq!(
+            FeatureMap::new(&ex, &names(&["J.Xrotation"])),
+            Err(FeatureError::Empty)
+        );
+    }
+}
