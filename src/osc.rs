@@ -1,1 +1,680 @@
-//! Placeholder: being written.
+//! The OSC 1.0 address space of the daemon: a pure codec over [`rosc`].
+//!
+//! Input (what a capture bridge sends):
+//! - `/mocap/skeleton` — string performer, then one string per channel `Joint.Channel`, in the
+//!   order the frames carry them;
+//! - `/mocap/frame` — string performer, int32 frame index, then one float32 per channel;
+//! - `/wek/inputs` — floats only, as Wekinator bridges send (performer [`WEK_PERFORMER`]);
+//! - bundles (nested) of these.
+//!
+//! Output: `/mocap/label` — string performer, string label, int32 start frame, int32 end frame,
+//! float32 score.
+//!
+//! Decoding never panics: anything else, or anything malformed, becomes a [`PacketError`] that
+//! names the packet (address, size and what is wrong). Inside a bundle, good messages are kept
+//! when a sibling is bad.
+
+use rosc::{OscBundle, OscMessage, OscPacket, OscTime, OscType};
+use std::fmt;
+
+/// Address of a skeleton declaration.
+pub const SKELETON: &str = "/mocap/skeleton";
+/// Address of one frame of channel values.
+pub const FRAME: &str = "/mocap/frame";
+/// Address Wekinator bridges send their input vectors to.
+pub const WEK_INPUTS: &str = "/wek/inputs";
+/// Address of a label event sent by the daemon.
+pub const LABEL: &str = "/mocap/label";
+/// Performer name given to `/wek/inputs` frames (they carry none).
+pub const WEK_PERFORMER: &str = "wek";
+
+/// Deepest bundle nesting (and array nesting inside a message) accepted. rosc decodes both
+/// recursively, so an adversarial packet of nested bundles could otherwise exhaust the stack of
+/// the receiving thread; no bridge nests more than once or twice.
+pub const MAX_NESTING: usize = 8;
+
+/// One decoded input message.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Input {
+    /// `/mocap/skeleton`: the channel names the performer's frames carry, in order.
+    Skeleton {
+        /// Who is moving.
+        performer: String,
+        /// `Joint.Channel` names.
+        channels: Vec<String>,
+    },
+    /// `/mocap/frame` or `/wek/inputs`: one frame of channel values.
+    Frame {
+        /// Who is moving ([`WEK_PERFORMER`] for `/wek/inputs`).
+        performer: String,
+        /// The sender's frame index; `None` for `/wek/inputs`, which carries none.
+        index: Option<i64>,
+        /// One value per declared channel.
+        values: Vec<f32>,
+    },
+}
+
+impl Input {
+    /// The performer the message is about.
+    pub fn performer(&self) -> &str {
+        match self {
+            Input::Skeleton { performer, .. } | Input::Frame { performer, .. } => performer,
+        }
+    }
+}
+
+/// Why a packet (or one message of a bundle) was refused.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ErrorKind {
+    /// Not decodable as OSC 1.0 at all.
+    Malformed(String),
+    /// Bundles or arrays nested deeper than [`MAX_NESTING`].
+    TooDeep,
+    /// A well-formed message to an address this daemon does not serve.
+    UnknownAddress,
+    /// A known address with arguments of the wrong type or count.
+    BadArguments(String),
+}
+
+/// A refused packet or message, naming what was refused and why.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PacketError {
+    /// The message address when it could be read.
+    pub address: Option<String>,
+    /// Size in bytes of the UDP datagram it came in.
+    pub size: usize,
+    /// What is wrong.
+    pub kind: ErrorKind,
+}
+
+impl PacketError {
+    /// A short stable name of the reason, for counters (`malformed`, `too_deep`,
+    /// `unknown_address`, `bad_arguments`).
+    pub fn reason(&self) -> &'static str {
+        match self.kind {
+            ErrorKind::Malformed(_) => "malformed",
+            ErrorKind::TooDeep => "too_deep",
+            ErrorKind::UnknownAddress => "unknown_address",
+            ErrorKind::BadArguments(_) => "bad_arguments",
+        }
+    }
+}
+
+impl fmt::Display for PacketError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "OSC packet of {} bytes", self.size)?;
+        if let Some(a) = &self.address {
+            write!(f, " to {a}")?;
+        }
+        match &self.kind {
+            ErrorKind::Malformed(e) => write!(f, ": not valid OSC 1.0 ({e})"),
+            ErrorKind::TooDeep => write!(
+                f,
+                ": bundles or arrays nested deeper than {MAX_NESTING} levels"
+            ),
+            ErrorKind::UnknownAddress => write!(
+                f,
+                ": unknown address (expected {SKELETON}, {FRAME} or {WEK_INPUTS})"
+            ),
+            ErrorKind::BadArguments(e) => write!(f, ": {e}"),
+        }
+    }
+}
+
+impl std::error::Error for PacketError {}
+
+/// Decodes one UDP datagram into its input messages, in order.
+///
+/// A datagram that is not OSC yields one error; a bundle yields one entry per message inside it
+/// (nested bundles flattened), each either the decoded input or the reason it was refused.
+pub fn decode(datagram: &[u8]) -> Vec<Result<Input, PacketError>> {
+    let size = datagram.len();
+    let fail = |address: Option<String>, kind| {
+        vec![Err(PacketError {
+            address,
+            size,
+            kind,
+        })]
+    };
+    match nesting_ok(datagram, 0) {
+        Ok(()) => {}
+        Err(Nesting::TooDeep) => return fail(None, ErrorKind::TooDeep),
+        Err(Nesting::Malformed(e)) => return fail(None, ErrorKind::Malformed(e.into())),
+    }
+    let packet = match rosc::decoder::decode_udp(datagram) {
+        Ok((_rest, p)) => p,
+        Err(e) => return fail(peek_address(datagram), ErrorKind::Malformed(e.to_string())),
+    };
+    let mut out = Vec::new();
+    flatten(packet, size, &mut out);
+    out
+}
+
+fn flatten(packet: OscPacket, size: usize, out: &mut Vec<Result<Input, PacketError>>) {
+    match packet {
+        OscPacket::Message(m) => out.push(message(m, size)),
+        OscPacket::Bundle(b) => {
+            for p in b.content {
+                flatten(p, size, out);
+            }
+        }
+    }
+}
+
+fn message(m: OscMessage, size: usize) -> Result<Input, PacketError> {
+    let bad = |why: String| PacketError {
+        address: Some(m.addr.clone()),
+        size,
+        kind: ErrorKind::BadArguments(why),
+    };
+    match m.addr.as_str() {
+        SKELETON => {
+            let mut args = m.args.iter();
+            let performer = performer_arg(args.next()).map_err(&bad)?;
+            let mut channels = Vec::with_capacity(m.args.len().saturating_sub(1));
+            for (i, a) in args.enumerate() {
+                match a {
+                    OscType::String(s) if !s.is_empty() => channels.push(s.clone()),
+                    other => {
+                        return Err(bad(format!(
+                            "channel name {} is {}, expected a non-empty string",
+                            i + 1,
+                            type_name(other)
+                        )))
+                    }
+                }
+            }
+            if channels.is_empty() {
+                return Err(bad("a skeleton needs at least one channel name".into()));
+            }
+            Ok(Input::Skeleton {
+                performer,
+                channels,
+            })
+        }
+        FRAME => {
+            let performer = performer_arg(m.args.first()).map_err(&bad)?;
+            let index = match m.args.get(1) {
+                Some(OscType::Int(i)) => *i as i64,
+                Some(OscType::Long(i)) => *i,
+                Some(other) => {
+                    return Err(bad(format!(
+                        "frame index is {}, expected int32",
+                        type_name(other)
+                    )))
+                }
+                None => return Err(bad("missing frame index (int32)".into())),
+            };
+            let values = numbers(&m.args[2..]).map_err(&bad)?;
+            if values.is_empty() {
+                return Err(bad("a frame needs at least one value".into()));
+            }
+            Ok(Input::Frame {
+                performer,
+                index: Some(index),
+                values,
+            })
+        }
+        WEK_INPUTS => {
+            let values = numbers(&m.args).map_err(&bad)?;
+            if values.is_empty() {
+                return Err(bad("/wek/inputs needs at least one float".into()));
+            }
+            Ok(Input::Frame {
+                performer: WEK_PERFORMER.to_string(),
+                index: None,
+                values,
+            })
+        }
+        _ => Err(PacketError {
+            address: Some(m.addr.clone()),
+            size,
+            kind: ErrorKind::UnknownAddress,
+        }),
+    }
+}
+
+fn performer_arg(a: Option<&OscType>) -> Result<String, String> {
+    match a {
+        Some(OscType::String(s)) if !s.is_empty() => Ok(s.clone()),
+        Some(other) => Err(format!(
+            "performer is {}, expected a non-empty string",
+            type_name(other)
+        )),
+        None => Err("missing performer (string)".into()),
+    }
+}
+
+/// Channel values: float32 as the address space says; float64 and int32 are taken too, because
+/// patchers (Max, Pd) and Python senders produce them without being asked.
+fn numbers(args: &[OscType]) -> Result<Vec<f32>, String> {
+    let mut v = Vec::with_capacity(args.len());
+    for (i, a) in args.iter().enumerate() {
+        let x = match a {
+            OscType::Float(f) => *f,
+            OscType::Double(d) => *d as f32,
+            OscType::Int(n) => *n as f32,
+            other => {
+                return Err(format!(
+                    "value {} is {}, expected float32",
+                    i + 1,
+                    type_name(other)
+                ))
+            }
+        };
+        if !x.is_finite() {
+            return Err(format!("value {} is {x}, expected a finite number", i + 1));
+        }
+        v.push(x);
+    }
+    Ok(v)
+}
+
+fn type_name(a: &OscType) -> &'static str {
+    match a {
+        OscType::Int(_) => "int32",
+        OscType::Float(_) => "float32",
+        OscType::String(s) if s.is_empty() => "an empty string",
+        OscType::String(_) => "a string",
+        OscType::Blob(_) => "a blob",
+        OscType::Time(_) => "a time tag",
+        OscType::Long(_) => "int64",
+        OscType::Double(_) => "float64",
+        OscType::Char(_) => "a char",
+        OscType::Color(_) => "a color",
+        OscType::Midi(_) => "a MIDI message",
+        OscType::Bool(_) => "a bool",
+        OscType::Array(_) => "an array",
+        OscType::Nil => "nil",
+        OscType::Inf => "infinitum",
+    }
+}
+
+/// The address string at the start of a datagram, if it is readable, for error messages.
+fn peek_address(d: &[u8]) -> Option<String> {
+    let end = d.iter().position(|&b| b == 0)?;
+    let s = std::str::from_utf8(&d[..end]).ok()?;
+    (s.starts_with('/') && end <= 256).then(|| s.to_string())
+}
+
+enum Nesting {
+    TooDeep,
+    Malformed(&'static str),
+}
+
+/// Walks bundle framing and message type tags (without decoding arguments) to refuse nesting
+/// deeper than [`MAX_NESTING`] before rosc recurses into it. Framing errors it meets are left to
+/// rosc to report in full, except those that stop the walk.
+fn nesting_ok(d: &[u8], depth: usize) -> Result<(), Nesting> {
+    if depth > MAX_NESTING {
+        return Err(Nesting::TooDeep);
+    }
+    if d.starts_with(b"#bundle\0") {
+        let mut rest = d
+            .get(16..)
+            .ok_or(Nesting::Malformed("bundle shorter than its header"))?;
+        while rest.len() >= 4 {
+            let n = u32::from_be_bytes([rest[0], rest[1], rest[2], rest[3]]) as usize;
+            let elem = rest
+                .get(4..4usize.saturating_add(n))
+                .ok_or(Nesting::Malformed("bundle element longer than the bundle"))?;
+            nesting_ok(elem, depth + 1)?;
+            rest = &rest[4 + n..];
+        }
+        return Ok(());
+    }
+    // A message: skip the padded address, then count '[' depth in the type tag string.
+    let Some(end) = d.iter().position(|&b| b == 0) else {
+        return Ok(());
+    };
+    let tags_at = (end + 4) & !3;
+    let tags = d.get(tags_at..).unwrap_or(&[]);
+    let tags = &tags[..tags.iter().position(|&b| b == 0).unwrap_or(tags.len())];
+    let mut level = 0usize;
+    for &t in tags {
+        match t {
+            b'[' => {
+                level += 1;
+                if depth + level > MAX_NESTING {
+                    return Err(Nesting::TooDeep);
+                }
+            }
+            b']' => level = level.saturating_sub(1),
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+fn encode_message(addr: &str, args: Vec<OscType>) -> Vec<u8> {
+    // rosc only fails to encode unrepresentable time tags, which these messages never carry.
+    rosc::encoder::encode(&OscPacket::Message(OscMessage {
+        addr: addr.to_string(),
+        args,
+    }))
+    .expect("OSC messages of strings, ints and floats always encode")
+}
+
+/// Encodes `/mocap/skeleton`.
+pub fn encode_skeleton(performer: &str, channels: &[String]) -> Vec<u8> {
+    let mut args = Vec::with_capacity(channels.len() + 1);
+    args.push(OscType::String(performer.to_string()));
+    args.extend(channels.iter().map(|c| OscType::String(c.clone())));
+    encode_message(SKELETON, args)
+}
+
+/// Encodes `/mocap/frame`. Frame indices beyond the int32 range wrap, as a bridge's counter would.
+pub fn encode_frame(performer: &str, index: i64, values: &[f32]) -> Vec<u8> {
+    let mut args = Vec::with_capacity(values.len() + 2);
+    args.push(OscType::String(performer.to_string()));
+    args.push(OscType::Int(index as i32));
+    args.extend(values.iter().map(|&v| OscType::Float(v)));
+    encode_message(FRAME, args)
+}
+
+/// Encodes `/wek/inputs`.
+pub fn encode_wek_inputs(values: &[f32]) -> Vec<u8> {
+    encode_message(
+        WEK_INPUTS,
+        values.iter().map(|&v| OscType::Float(v)).collect(),
+    )
+}
+
+/// Encodes `/mocap/label`. Frame numbers beyond the int32 range saturate.
+pub fn encode_label(
+    performer: &str,
+    label: &str,
+    start_frame: i64,
+    end_frame: i64,
+    score: f32,
+) -> Vec<u8> {
+    let clamp = |f: i64| f.clamp(i32::MIN as i64, i32::MAX as i64) as i32;
+    encode_message(
+        LABEL,
+        vec![
+            OscType::String(performer.to_string()),
+            OscType::String(label.to_string()),
+            OscType::Int(clamp(start_frame)),
+            OscType::Int(clamp(end_frame)),
+            OscType::Float(score),
+        ],
+    )
+}
+
+/// A decoded `/mocap/label`, for receivers written in Rust (tests, tools).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Label {
+    /// Who moved.
+    pub performer: String,
+    /// The class label.
+    pub label: String,
+    /// First frame of the gesture (sender's frame index).
+    pub start_frame: i32,
+    /// Last frame of the gesture.
+    pub end_frame: i32,
+    /// The classifier's log score.
+    pub score: f32,
+}
+
+/// Decodes `/mocap/label` messages from a datagram (also inside bundles); other messages are
+/// skipped.
+pub fn decode_labels(datagram: &[u8]) -> Result<Vec<Label>, PacketError> {
+    let size = datagram.len();
+    if let Err(e) = nesting_ok(datagram, 0) {
+        return Err(PacketError {
+            address: None,
+            size,
+            kind: match e {
+                Nesting::TooDeep => ErrorKind::TooDeep,
+                Nesting::Malformed(m) => ErrorKind::Malformed(m.into()),
+            },
+        });
+    }
+    let packet = rosc::decoder::decode_udp(datagram)
+        .map_err(|e| PacketError {
+            address: peek_address(datagram),
+            size,
+            kind: ErrorKind::Malformed(e.to_string()),
+        })?
+        .1;
+    let mut stack = vec![packet];
+    let mut out = Vec::new();
+    while let Some(p) = stack.pop() {
+        match p {
+            OscPacket::Bundle(b) => stack.extend(b.content.into_iter().rev()),
+            OscPacket::Message(m) if m.addr == LABEL => match m.args.as_slice() {
+                [OscType::String(p), OscType::String(l), OscType::Int(s), OscType::Int(e), OscType::Float(sc)] => {
+                    out.push(Label {
+                        performer: p.clone(),
+                        label: l.clone(),
+                        start_frame: *s,
+                        end_frame: *e,
+                        score: *sc,
+                    })
+                }
+                _ => {
+                    return Err(PacketError {
+                        address: Some(m.addr.clone()),
+                        size,
+                        kind: ErrorKind::BadArguments(
+                            "expected string, string, int32, int32, float32".into(),
+                        ),
+                    })
+                }
+            },
+            OscPacket::Message(_) => {}
+        }
+    }
+    Ok(out)
+}
+
+/// Wraps already-encoded messages in one bundle (immediate time tag), as bridges do to send a
+/// skeleton and a frame together.
+pub fn encode_bundle(messages: &[Vec<u8>]) -> Vec<u8> {
+    let content = messages
+        .iter()
+        .filter_map(|m| rosc::decoder::decode_udp(m).ok().map(|(_, p)| p))
+        .collect();
+    rosc::encoder::encode(&OscPacket::Bundle(OscBundle {
+        timetag: OscTime {
+            seconds: 0,
+            fractional: 1,
+        },
+        content,
+    }))
+    .expect("bundles of decodable messages always encode")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn names(n: usize) -> Vec<String> {
+        (0..n).map(|i| format!("J{i}.Zrotation")).collect()
+    }
+
+    #[test]
+    fn skeleton_and_frame_round_trip() {
+        let sk = decode(&encode_skeleton("ana", &names(3)));
+        assert_eq!(
+            sk,
+            vec![Ok(Input::Skeleton {
+                performer: "ana".into(),
+                channels: names(3)
+            })]
+        );
+        let fr = decode(&encode_frame("ana", 41, &[1.0, -2.5, 3.0]));
+        assert_eq!(
+            fr,
+            vec![Ok(Input::Frame {
+                performer: "ana".into(),
+                index: Some(41),
+                values: vec![1.0, -2.5, 3.0]
+            })]
+        );
+        let wk = decode(&encode_wek_inputs(&[0.5, 0.25]));
+        assert_eq!(
+            wk,
+            vec![Ok(Input::Frame {
+                performer: WEK_PERFORMER.into(),
+                index: None,
+                values: vec![0.5, 0.25]
+            })]
+        );
+    }
+
+    #[test]
+    fn nested_bundles_flatten_in_order_and_keep_good_siblings() {
+        let inner = encode_bundle(&[
+            encode_frame("b", 1, &[1.0]),
+            encode_message("/nope", vec![OscType::Int(3)]),
+        ]);
+        let outer = encode_bundle(&[encode_skeleton("b", &names(1)), inner]);
+        let got = decode(&outer);
+        assert_eq!(got.len(), 3);
+        assert!(matches!(got[0], Ok(Input::Skeleton { .. })));
+        assert!(matches!(got[1], Ok(Input::Frame { index: Some(1), .. })));
+        let e = got[2].clone().unwrap_err();
+        assert_eq!(e.address.as_deref(), Some("/nope"));
+        assert_eq!(e.reason(), "unknown_address");
+        assert_eq!(e.size, outer.len());
+    }
+
+    #[test]
+    fn bad_arguments_name_address_and_problem() {
+        let m = encode_message(
+            FRAME,
+            vec![OscType::String("a".into()), OscType::Float(1.0)],
+        );
+        let e = decode(&m).remove(0).unwrap_err();
+        assert_eq!(e.reason(), "bad_arguments");
+        let text = e.to_string();
+        assert!(text.contains("/mocap/frame"), "{text}");
+        assert!(text.contains("frame index"), "{text}");
+        assert!(text.contains(&format!("{} bytes", m.len())), "{text}");
+
+        let m = encode_message(SKELETON, vec![OscType::String("a".into())]);
+        assert_eq!(
+            decode(&m)[0].as_ref().unwrap_err().reason(),
+            "bad_arguments"
+        );
+        let m = encode_message(
+            FRAME,
+            vec![
+                OscType::String("a".into()),
+                OscType::Int(0),
+                OscType::Float(f32::NAN),
+            ],
+        );
+        assert!(decode(&m)[0]
+            .as_ref()
+            .unwrap_err()
+            .to_string()
+            .contains("finite"));
+    }
+
+    #[test]
+    fn lenient_numbers_are_taken() {
+        let m = encode_message(
+            FRAME,
+            vec![
+                OscType::String("a".into()),
+                OscType::Long(7),
+                OscType::Double(1.5),
+                OscType::Int(2),
+            ],
+        );
+        assert_eq!(
+            decode(&m),
+            vec![Ok(Input::Frame {
+                performer: "a".into(),
+                index: Some(7),
+                values: vec![1.5, 2.0]
+            })]
+        );
+    }
+
+    #[test]
+    fn garbage_is_malformed_not_a_panic() {
+        for d in [&b""[..], b"hello", b"/mocap/frame\0\0\0\0,sif\0\0\0\0"] {
+            let got = decode(d);
+            assert_eq!(got.len(), 1);
+            assert_eq!(got[0].as_ref().unwrap_err().reason(), "malformed", "{d:?}");
+        }
+    }
+
+    #[test]
+    fn deep_nesting_is_refused_before_rosc_recurses() {
+        let mut p = encode_frame("a", 0, &[1.0]);
+        for _ in 0..MAX_NESTING {
+            p = encode_bundle(&[p]);
+        }
+        assert!(decode(&p)[0].is_ok(), "MAX_NESTING levels are accepted");
+        // Build deeper nesting by hand: encode_bundle would go through rosc itself.
+        let mut deep = p;
+        for _ in 0..10_000 {
+            let mut b = b"#bundle\0\0\0\0\0\0\0\0\x01".to_vec();
+            b.extend((deep.len() as u32).to_be_bytes());
+            b.extend(&deep);
+            deep = b;
+        }
+        assert_eq!(decode(&deep)[0].as_ref().unwrap_err().reason(), "too_deep");
+
+        let mut tags = String::from(",");
+        tags.extend(std::iter::repeat('[').take(5000));
+        tags.extend(std::iter::repeat(']').take(5000));
+        let mut m = b"/x\0\0".to_vec();
+        m.extend(tags.as_bytes());
+        m.extend(std::iter::repeat(0).take(4 - tags.len() % 4));
+        assert_eq!(decode(&m)[0].as_ref().unwrap_err().reason(), "too_deep");
+    }
+
+    #[test]
+    fn label_round_trips() {
+        let d = encode_label("ana", "wave", 10, 52, -3.5);
+        assert_eq!(
+            decode_labels(&d).unwrap(),
+            vec![Label {
+                performer: "ana".into(),
+                label: "wave".into(),
+                start_frame: 10,
+                end_frame: 52,
+                score: -3.5
+            }]
+        );
+        // The daemon does not take its own output as input.
+        assert_eq!(
+            decode(&d)[0].as_ref().unwrap_err().reason(),
+            "unknown_address"
+        );
+    }
+
+    proptest! {
+        #[test]
+        fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..512)) {
+            let _ = decode(&bytes);
+            let _ = decode_labels(&bytes);
+        }
+
+        #[test]
+        fn mutated_frames_never_panic(
+            values in proptest::collection::vec(-1e3f32..1e3, 1..40),
+            flips in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 0..8),
+            cut in any::<prop::sample::Index>(),
+        ) {
+            let mut d = encode_bundle(&[encode_skeleton("p", &names(values.len())),
+                                        encode_frame("p", 3, &values)]);
+            for (i, b) in flips {
+                let i = i.index(d.len());
+                d[i] ^= b;
+            }
+            d.truncate(cut.index(d.len() + 1));
+            for r in decode(&d) {
+                if let Err(e) = r {
+                    prop_assert!(!e.to_string().is_empty());
+                }
+            }
+        }
+    }
+}
