@@ -427,6 +427,17 @@ impl BvhData {
         ))
     }
 
+    /// Every channel as a [`Motion`], raw (not unwrapped), named `Joint.Channel` in
+    /// file order: what [`write`] needs to reproduce the file.
+    pub fn full_motion(&self) -> Motion {
+        Motion::new(
+            self.skeleton.channel_names(),
+            self.frame_time as f32,
+            self.source.clone(),
+            self.values.clone(),
+        )
+    }
+
     /// The joint [`RootPosition::Auto`] picks.
     pub fn moving_position_joint(&self) -> Option<usize> {
         let sk = &self.skeleton;

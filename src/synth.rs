@@ -1,1 +1,0 @@
-//! Synthetic labelled motions for fixtures and the demo (placeholder; being written).
