@@ -1,1 +1,627 @@
-//! Placeholder: being written.
+//! Gesture spotting on a live stream, one frame at a time: the embeddable recogniser.
+//!
+//! A [`Recognizer`] serves one performer. It keeps the recent frames in a [`FrameRing`]; every
+//! `hop` frames it classifies candidate windows ending at the newest frame, with lengths
+//! spanning the prototypes' lengths (`0.7×`–`1.3×` each by default), and keeps the best accepted
+//! candidate as *pending*. Windows ending later that overlap it and score better replace it
+//! (non-maximum suppression over overlapping candidates); once the pending score has not
+//! improved for `settle` frames — the gesture is over — it is emitted, and candidates that
+//! overlap an emitted span are not even classified (the refractory period), so each occurrence
+//! is emitted once. Windows the classifier rejects (rest, unknown motion) emit nothing.
+//!
+//! Spotting latency is therefore about `settle + hop` frames after a gesture's last frame,
+//! bounded by `max_delay`.
+//!
+//! After construction nothing allocates (the labels are shared [`Arc<str>`]s; the classifier
+//! keeps its own scratch), and the work per frame is bounded: at most one hop of
+//! `lengths().len()` classifications.
+
+use crate::stream::FrameRing;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// What the recogniser needs from a window classifier: the real one is
+/// [`crate::classify::Classifier`]; tests and games may plug in their own.
+pub trait WindowClassifier {
+    /// Raw channels per frame the classifier takes.
+    fn channels(&self) -> usize;
+    /// Number of clusters (prototypes).
+    fn clusters(&self) -> usize;
+    /// The class label of a cluster.
+    fn label(&self, cluster: usize) -> &str;
+    /// Length in frames of a cluster's prototype.
+    fn prototype_frames(&self, cluster: usize) -> usize;
+    /// Classifies a time-major window of `frames` frames: the winning cluster and its log
+    /// score, or `None` when it is rejected. Must not allocate once warmed up on the longest
+    /// window the recogniser hands it ([`Recognizer::lengths`]).
+    fn classify_window(&mut self, raw: &[f32], frames: usize) -> Option<(usize, f32)>;
+}
+
+/// Tuning of a [`Recognizer`]. Frame counts left `None` are derived from the frame time, so one
+/// configuration suits streams of 30 to 120 fps.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct RecognizerConfig {
+    /// Frames between classification rounds (default: 0.1 s worth, at least 1).
+    pub hop: Option<usize>,
+    /// Candidate window lengths, as multiples of each prototype length.
+    pub scales: Vec<f32>,
+    /// Frames without improvement after which the pending candidate is emitted (default 0.2 s).
+    pub settle: Option<usize>,
+    /// Longest wait, in frames, between first finding a candidate and emitting it (default 0.6 s).
+    pub max_delay: Option<usize>,
+    /// Two spans overlapping by more than this fraction of the shorter one are the same
+    /// occurrence.
+    pub overlap: f32,
+    /// Gaps in the frame index up to this many frames (UDP loss) are bridged by linear
+    /// interpolation; longer gaps restart the stream (default 0.25 s).
+    pub max_gap: Option<usize>,
+}
+
+impl Default for RecognizerConfig {
+    fn default() -> Self {
+        RecognizerConfig {
+            hop: None,
+            scales: vec![0.7, 0.85, 1.0, 1.15, 1.3],
+            settle: None,
+            max_delay: None,
+            overlap: 0.3,
+            max_gap: None,
+        }
+    }
+}
+
+/// One spotted gesture.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Event {
+    /// The class label.
+    pub label: Arc<str>,
+    /// The winning cluster (prototype) of the model.
+    pub cluster: usize,
+    /// Frame index of the gesture's first frame.
+    pub start_frame: i64,
+    /// Frame index of its last frame.
+    pub end_frame: i64,
+    /// The classifier's log score of the best window.
+    pub score: f32,
+    /// Frame index of the newest frame when the event was emitted.
+    pub emitted_frame: i64,
+    /// Microseconds spent classifying the round that found the winning window.
+    pub compute_us: u32,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Candidate {
+    cluster: usize,
+    score: f32,
+    start: i64,
+    end: i64,
+    found_at: i64,
+    first_found_at: i64,
+    compute_us: u32,
+}
+
+/// The resolved frame counts of a [`RecognizerConfig`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Timing {
+    /// Frames between rounds.
+    pub hop: usize,
+    /// Frames without improvement before emitting.
+    pub settle: usize,
+    /// Most frames between finding and emitting.
+    pub max_delay: usize,
+    /// Longest bridged gap.
+    pub max_gap: usize,
+}
+
+impl RecognizerConfig {
+    /// The frame counts for a stream of `frame_time` seconds per frame.
+    pub fn timing(&self, frame_time: f32) -> Timing {
+        let fps = if frame_time > 0.0 && frame_time.is_finite() {
+            1.0 / frame_time
+        } else {
+            30.0
+        };
+        let frames = |s: f32| ((s * fps).round() as usize).max(1);
+        Timing {
+            hop: self.hop.unwrap_or_else(|| frames(0.1)).max(1),
+            settle: self.settle.unwrap_or_else(|| frames(0.2)),
+            max_delay: self.max_delay.unwrap_or_else(|| frames(0.6)),
+            max_gap: self.max_gap.unwrap_or_else(|| frames(0.25)),
+        }
+    }
+}
+
+/// Per-performer gesture spotter. See the [module docs](self).
+pub struct Recognizer<C: WindowClassifier> {
+    classifier: C,
+    labels: Vec<Arc<str>>,
+    lengths: Vec<usize>,
+    timing: Timing,
+    overlap: f32,
+    ring: FrameRing,
+    /// Last frame pushed (for gap bridging), and the gap scratch frame.
+    prev: Vec<f32>,
+    interp: Vec<f32>,
+    newest: Option<i64>,
+    since_hop: usize,
+    pending: Option<Candidate>,
+    /// Span of the last emitted event, for the refractory check.
+    emitted: Option<(i64, i64)>,
+    last_round_us: u32,
+}
+
+impl<C: WindowClassifier> Recognizer<C> {
+    /// A recogniser over `classifier` for a stream of `frame_time` seconds per frame.
+    ///
+    /// # Panics
+    /// When the classifier has no clusters or no channels.
+    pub fn with_classifier(classifier: C, frame_time: f32, config: &RecognizerConfig) -> Self {
+        let k = classifier.clusters();
+        let ch = classifier.channels();
+        assert!(
+            k > 0 && ch > 0,
+            "a recogniser needs a model with clusters and channels"
+        );
+        let labels = (0..k).map(|c| Arc::from(classifier.label(c))).collect();
+        let mut lengths: Vec<usize> = (0..k)
+            .flat_map(|c| {
+                let p = classifier.prototype_frames(c) as f32;
+                config
+                    .scales
+                    .iter()
+                    .map(move |s| ((p * s).round() as usize).max(2))
+            })
+            .collect();
+        lengths.sort_unstable();
+        lengths.dedup();
+        let timing = config.timing(frame_time);
+        let longest = *lengths.last().expect("at least one cluster");
+        let mut r = Recognizer {
+            classifier,
+            labels,
+            lengths,
+            timing,
+            overlap: config.overlap.clamp(0.0, 1.0),
+            ring: FrameRing::new(ch, longest),
+            prev: vec![0.0; ch],
+            interp: vec![0.0; ch],
+            newest: None,
+            since_hop: 0,
+            pending: None,
+            emitted: None,
+            last_round_us: 0,
+        };
+        r.warm_up();
+        r
+    }
+
+    /// Classifies one window of every length once, so classifier scratch buffers reach their
+    /// final size here rather than on the real-time path.
+    fn warm_up(&mut self) {
+        let ch = self.ring.channels();
+        for _ in 0..self.ring.capacity() {
+            self.ring.push(&vec![0.0; ch], 0);
+        }
+        for i in 0..self.lengths.len() {
+            let n = self.lengths[i];
+            let _ = self.classifier.classify_window(self.ring.last(n), n);
+        }
+        self.ring.clear();
+    }
+
+    /// The candidate window lengths, ascending.
+    pub fn lengths(&self) -> &[usize] {
+        &self.lengths
+    }
+
+    /// The resolved frame counts.
+    pub fn timing(&self) -> Timing {
+        self.timing
+    }
+
+    /// The classifier.
+    pub fn classifier(&self) -> &C {
+        &self.classifier
+    }
+
+    /// Microseconds the last classification round took (0 before the first).
+    pub fn last_round_us(&self) -> u32 {
+        self.last_round_us
+    }
+
+    /// Forgets the stream (a new take, a new skeleton); the pending candidate is dropped.
+    pub fn reset(&mut self) {
+        self.ring.clear();
+        self.newest = None;
+        self.since_hop = 0;
+        self.pending = None;
+        self.emitted = None;
+    }
+
+    /// Pushes the next frame (numbered one after the previous). See [`Recognizer::push_indexed`].
+    pub fn push(&mut self, frame: &[f32]) -> Option<Event> {
+        let index = self.newest.map_or(0, |n| n + 1);
+        self.push_indexed(frame, index)
+    }
+
+    /// Pushes a frame carrying the sender's frame index (model channel order). Returns the event
+    /// emitted at this frame, if any.
+    ///
+    /// Indices at or before the newest are ignored (the daemon drops those before). Small gaps
+    /// are bridged by interpolating the missing frames; a gap beyond `max_gap` restarts the
+    /// stream after emitting what was pending.
+    ///
+    /// # Panics
+    /// When `frame.len()` differs from the classifier's channel count.
+    pub fn push_indexed(&mut self, frame: &[f32], index: i64) -> Option<Event> {
+        assert_eq!(frame.len(), self.ring.channels(), "frame width");
+        let mut out = None;
+        if let Some(n) = self.newest {
+            if index <= n {
+                return None;
+            }
+            let gap = (index - n - 1) as usize;
+            if gap > self.timing.max_gap {
+                out = self.flush();
+                self.reset();
+            } else {
+                for g in 1..=gap {
+                    let t = g as f32 / (gap + 1) as f32;
+                    for ((o, &a), &b) in self.interp.iter_mut().zip(&self.prev).zip(frame) {
+                        *o = a + (b - a) * t;
+                    }
+                    self.ring.push(&self.interp, n + g as i64);
+                    self.newest = Some(n + g as i64);
+                    // A bridged frame may complete a hop: rounds stay on schedule.
+                    if let Some(e) = self.after_push() {
+                        out.get_or_insert(e);
+                    }
+                }
+            }
+        }
+        self.ring.push(frame, index);
+        self.prev.copy_from_slice(frame);
+        self.newest = Some(index);
+        if let Some(e) = self.after_push() {
+            out.get_or_insert(e);
+        }
+        out
+    }
+
+    /// Emits the pending candidate now (end of stream, shutdown), if there is one.
+    pub fn flush(&mut self) -> Option<Event> {
+        let now = self.newest?;
+        let p = self.pending.take()?;
+        Some(self.emit(p, now))
+    }
+
+    fn emit(&mut self, p: Candidate, now: i64) -> Event {
+        self.emitted = Some((p.start, p.end));
+        Event {
+            label: self.labels[p.cluster].clone(),
+            cluster: p.cluster,
+            start_frame: p.start,
+            end_frame: p.end,
+            score: p.score,
+            emitted_frame: now,
+            compute_us: p.compute_us,
+        }
+    }
+
+    fn after_push(&mut self) -> Option<Event> {
+        let now = self.newest.expect("a frame was pushed");
+        self.since_hop += 1;
+        let mut out = None;
+        if self.since_hop >= self.timing.hop {
+            self.since_hop = 0;
+            if let Some(c) = self.round(now) {
+                match self.pending {
+                    None => self.pending = Some(c),
+                    Some(p) if overlap(p.start, p.end, c.start, c.end) > self.overlap => {
+                        if c.score > p.score {
+                            self.pending = Some(Candidate {
+                                first_found_at: p.first_found_at,
+                                ..c
+                            });
+                        }
+                    }
+                    Some(p) => {
+                        out = Some(self.emit(p, now));
+                        self.pending = Some(c);
+                    }
+                }
+            }
+        }
+        if out.is_none() {
+            if let Some(p) = self.pending {
+                let quiet = now - p.found_at >= self.timing.settle as i64;
+                let overdue = now - p.first_found_at >= self.timing.max_delay as i64;
+                if quiet || overdue {
+                    self.pending = None;
+                    out = Some(self.emit(p, now));
+                }
+            }
+        }
+        out
+    }
+
+    /// One classification round: the best accepted window ending at `now`.
+    fn round(&mut self, now: i64) -> Option<Candidate> {
+        let t0 = Instant::now();
+        let mut best: Option<Candidate> = None;
+        for i in 0..self.lengths.len() {
+            let n = self.lengths[i];
+            if n > self.ring.len() {
+                break;
+            }
+            let start = self.ring.index_back(n - 1).expect("n <= len");
+            if let Some((s, e)) = self.emitted {
+                if overlap(s, e, start, now) > self.overlap {
+                    // Longer windows start earlier and overlap at least as much.
+                    break;
+                }
+            }
+            if let Some((cluster, score)) = self.classifier.classify_window(self.ring.last(n), n) {
+                if best.map_or(true, |b| score > b.score) {
+                    best = Some(Candidate {
+                        cluster,
+                        score,
+                        start,
+                        end: now,
+                        found_at: now,
+                        first_found_at: now,
+                        compute_us: 0,
+                    });
+                }
+            }
+        }
+        let us = t0.elapsed().as_micros().min(u32::MAX as u128) as u32;
+        self.last_round_us = us;
+        best.map(|b| Candidate {
+            compute_us: us,
+            ..b
+        })
+    }
+}
+
+/// Overlap of two inclusive frame spans as a fraction of the shorter one.
+fn overlap(a0: i64, a1: i64, b0: i64, b1: i64) -> f32 {
+    let inter = (a1.min(b1) - a0.max(b0) + 1).max(0) as f32;
+    let shorter = (a1 - a0 + 1).min(b1 - b0 + 1).max(1) as f32;
+    inter / shorter
+}
+
+/// Scoring spotted events against the truth of a labelled stream.
+pub mod score {
+    /// A true gesture occurrence: label and inclusive frame span.
+    #[derive(Clone, Debug, PartialEq)]
+    pub struct Truth {
+        /// The class label.
+        pub label: String,
+        /// First frame.
+        pub start: i64,
+        /// Last frame.
+        pub end: i64,
+    }
+
+    /// A spotted event, reduced to what scoring needs.
+    #[derive(Clone, Debug, PartialEq)]
+    pub struct Spotted {
+        /// The class label.
+        pub label: String,
+        /// First frame.
+        pub start: i64,
+        /// Last frame.
+        pub end: i64,
+        /// Frame at which it was emitted.
+        pub emitted: i64,
+    }
+
+    /// Event precision, recall and delay.
+    #[derive(Clone, Debug, PartialEq, serde::Serialize)]
+    pub struct SpotScore {
+        /// Events that matched a truth occurrence.
+        pub true_positives: usize,
+        /// Events emitted.
+        pub events: usize,
+        /// Truth occurrences.
+        pub truths: usize,
+        /// true positives / events (1 when no events).
+        pub precision: f64,
+        /// true positives / truths (1 when no truths).
+        pub recall: f64,
+        /// Mean of (emitted frame − truth end frame) over the true positives, in frames.
+        pub mean_delay_frames: f64,
+        /// Largest such delay, in frames.
+        pub max_delay_frames: i64,
+        /// Mean |start error| + |end error| / 2 of the true positives, in frames.
+        pub mean_span_error_frames: f64,
+    }
+
+    /// Matches events to truths greedily in time order: an event is a true positive when it has
+    /// the label of a not yet matched truth occurrence whose span it overlaps by at least
+    /// `min_overlap` of the truth's length (intersection over the truth span).
+    pub fn score(events: &[Spotted], truth: &[Truth], min_overlap: f64) -> SpotScore {
+        let mut used = vec![false; truth.len()];
+        let (mut tp, mut delay, mut max_delay, mut span_err) = (0usize, 0f64, 0i64, 0f64);
+        for e in events {
+            let best = truth
+                .iter()
+                .enumerate()
+                .filter(|(i, t)| !used[*i] && t.label == e.label)
+                .map(|(i, t)| {
+                    let inter = (t.end.min(e.end) - t.start.max(e.start) + 1).max(0) as f64;
+                    (i, inter / (t.end - t.start + 1).max(1) as f64)
+                })
+                .filter(|&(_, o)| o >= min_overlap)
+                .max_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((i, _)) = best {
+                used[i] = true;
+                tp += 1;
+                let d = e.emitted - truth[i].end;
+                delay += d as f64;
+                max_delay = max_delay.max(d);
+                span_err +=
+                    ((e.start - truth[i].start).abs() + (e.end - truth[i].end).abs()) as f64 / 2.0;
+            }
+        }
+        let ratio = |a: usize, b: usize| if b == 0 { 1.0 } else { a as f64 / b as f64 };
+        SpotScore {
+            true_positives: tp,
+            events: events.len(),
+            truths: truth.len(),
+            precision: ratio(tp, events.len()),
+            recall: ratio(tp, truth.len()),
+            mean_delay_frames: if tp == 0 { 0.0 } else { delay / tp as f64 },
+            max_delay_frames: max_delay,
+            mean_span_error_frames: if tp == 0 { 0.0 } else { span_err / tp as f64 },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::score::*;
+    use super::*;
+
+    /// Accepts a window when its mean of channel 0 is near a cluster's level and the window
+    /// length is near the prototype length; the score peaks at the exact length.
+    struct Levels {
+        levels: Vec<f32>,
+        len: usize,
+    }
+
+    impl WindowClassifier for Levels {
+        fn channels(&self) -> usize {
+            1
+        }
+        fn clusters(&self) -> usize {
+            self.levels.len()
+        }
+        fn label(&self, c: usize) -> &str {
+            ["low", "high", "mid"][c]
+        }
+        fn prototype_frames(&self, _c: usize) -> usize {
+            self.len
+        }
+        fn classify_window(&mut self, raw: &[f32], frames: usize) -> Option<(usize, f32)> {
+            let mean = raw.iter().sum::<f32>() / frames as f32;
+            let (c, d) = self
+                .levels
+                .iter()
+                .map(|l| (l - mean).abs())
+                .enumerate()
+                .min_by(|a, b| a.1.total_cmp(&b.1))?;
+            (d < 0.15).then_some((c, -d - 0.01 * (frames as f32 - self.len as f32).abs()))
+        }
+    }
+
+    fn stream(plan: &[(f32, usize)]) -> (Vec<f32>, Vec<Truth>) {
+        let mut v = Vec::new();
+        let mut truth = Vec::new();
+        for &(level, n) in plan {
+            let start = v.len() as i64;
+            v.extend(std::iter::repeat(level).take(n));
+            if level != 0.0 {
+                let label = if level == 1.0 { "low" } else { "high" };
+                truth.push(Truth {
+                    label: label.into(),
+                    start,
+                    end: v.len() as i64 - 1,
+                });
+            }
+        }
+        (v, truth)
+    }
+
+    fn run(rec: &mut Recognizer<Levels>, v: &[f32]) -> Vec<Event> {
+        let mut ev: Vec<Event> = v.iter().filter_map(|x| rec.push(&[*x])).collect();
+        ev.extend(rec.flush());
+        ev
+    }
+
+    fn spotted(ev: &[Event]) -> Vec<Spotted> {
+        ev.iter()
+            .map(|e| Spotted {
+                label: e.label.to_string(),
+                start: e.start_frame,
+                end: e.end_frame,
+                emitted: e.emitted_frame,
+            })
+            .collect()
+    }
+
+    fn levels() -> Levels {
+        Levels {
+            levels: vec![1.0, 2.0],
+            len: 20,
+        }
+    }
+
+    #[test]
+    fn each_occurrence_once_with_span_and_bounded_delay() {
+        let (v, truth) = stream(&[(0.0, 40), (1.0, 20), (0.0, 30), (2.0, 20), (0.0, 30)]);
+        let mut rec = Recognizer::with_classifier(levels(), 1.0 / 30.0, &Default::default());
+        let t = rec.timing();
+        assert_eq!((t.hop, t.settle), (3, 6));
+        let ev = run(&mut rec, &v);
+        let s = score(&spotted(&ev), &truth, 0.5);
+        assert_eq!((s.precision, s.recall), (1.0, 1.0), "{ev:?}");
+        assert!(s.max_delay_frames <= (t.settle + 2 * t.hop) as i64, "{s:?}");
+        assert!(s.mean_span_error_frames <= t.hop as f64, "{s:?}");
+    }
+
+    #[test]
+    fn rest_emits_nothing_and_back_to_back_gestures_split() {
+        let mut rec = Recognizer::with_classifier(levels(), 1.0 / 30.0, &Default::default());
+        assert!(run(&mut rec, &[0.0; 300]).is_empty());
+        rec.reset();
+        let (v, truth) = stream(&[(0.0, 10), (1.0, 20), (2.0, 20), (0.0, 20)]);
+        let ev = run(&mut rec, &v);
+        let s = score(&spotted(&ev), &truth, 0.5);
+        assert_eq!((s.precision, s.recall), (1.0, 1.0), "{ev:?}");
+    }
+
+    #[test]
+    fn small_gaps_are_bridged_and_large_gaps_restart() {
+        let (v, truth) = stream(&[(0.0, 40), (1.0, 20), (0.0, 40)]);
+        let mut rec = Recognizer::with_classifier(levels(), 1.0 / 30.0, &Default::default());
+        // drop every 5th frame (UDP loss): still one event with the right span
+        let mut ev: Vec<Event> = v
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| i % 5 != 3)
+            .filter_map(|(i, x)| rec.push_indexed(&[*x], i as i64))
+            .collect();
+        ev.extend(rec.flush());
+        let s = score(&spotted(&ev), &truth, 0.5);
+        assert_eq!((s.precision, s.recall), (1.0, 1.0), "{ev:?}");
+
+        // a gesture cut by a long gap is not glued across it
+        rec.reset();
+        let mut ev = Vec::new();
+        for i in 0..10 {
+            ev.extend(rec.push_indexed(&[1.0], i));
+        }
+        for i in 1000..1010 {
+            ev.extend(rec.push_indexed(&[1.0], i));
+        }
+        ev.extend(rec.flush());
+        assert!(ev.is_empty(), "{ev:?}");
+    }
+
+    #[test]
+    fn lengths_span_the_prototype() {
+        let rec = Recognizer::with_classifier(levels(), 1.0 / 120.0, &Default::default());
+        assert_eq!(rec.lengths(), &[14, 17, 20, 23, 26]);
+        assert_eq!(rec.timing().hop, 12);
+    }
+
+    #[test]
+    fn overlap_is_relative_to_the_shorter_span() {
+        assert_eq!(overlap(0, 9, 5, 24), 0.5);
+        assert_eq!(overlap(0, 9, 10, 20), 0.0);
+        assert_eq!(overlap(0, 99, 10, 19), 1.0);
+    }
+}
