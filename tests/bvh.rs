@@ -510,3 +510,66 @@ fn every_shared_file_loads_with_the_documented_shape() {
     assert_eq!(m.curves(), 31 * 3);
     assert_eq!(m.frames(), d.frames);
 }
+
+#[test]
+fn no_truncation_or_token_edit_panics() {
+    // Every prefix of a valid file, and the file with any one token replaced by
+    // something wrong, is either read or rejected with a line: never a panic.
+    let mut cuts = 0;
+    for (i, _) in SMALL.char_indices() {
+        let r = bvh::read_str(&SMALL[..i], "cut");
+        if let Err(e) = r {
+            assert!(e.line.is_some(), "{e}");
+            cuts += 1;
+        }
+    }
+    assert!(cuts > SMALL.len() / 2);
+    let toks: Vec<&str> = SMALL.split_whitespace().collect();
+    for k in 0..toks.len() {
+        for repl in [
+            "", "{", "}", "JOINT", "End", "CHANNELS", "OFFSET", "ROOT", "MOTION", "-", "1e40",
+        ] {
+            let mut t = toks.clone();
+            t[k] = repl;
+            // Keep the line structure: rebuild from the original lines token by token.
+            let mut n = 0;
+            let text: String = SMALL
+                .lines()
+                .map(|l| {
+                    let w: Vec<&str> = l
+                        .split_whitespace()
+                        .map(|_| {
+                            n += 1;
+                            t[n - 1]
+                        })
+                        .collect();
+                    w.join(" ") + "\n"
+                })
+                .collect();
+            if let Err(e) = bvh::read_str(&text, "edit") {
+                assert!(e.line.is_some(), "token {k} -> {repl:?}: {e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn selection_args_build_the_documented_selection() {
+    use bvh::SelectionArgs;
+    assert_eq!(SelectionArgs::default().selection(), Selection::default());
+    let a = SelectionArgs {
+        root_position: Some("auto".into()),
+        joints: vec!["Arm".into()],
+    };
+    assert_eq!(
+        a.selection(),
+        Selection::default()
+            .with_root_position()
+            .only_joints(&["Arm"])
+    );
+    let a = SelectionArgs {
+        root_position: Some("Hips".into()),
+        joints: vec![],
+    };
+    assert_eq!(a.selection(), Selection::default().with_position_of("Hips"));
+}

@@ -245,6 +245,33 @@ impl Selection {
     }
 }
 
+/// Command-line options that build a [`Selection`], for every subcommand that loads
+/// BVH files (`#[command(flatten)]` it into the subcommand's arguments).
+#[derive(clap::Args, Clone, Debug, Default, PartialEq, Eq)]
+pub struct SelectionArgs {
+    /// Add a root position: `auto` (the first joint whose position channels move;
+    /// `Hips` in the Bandai data, whose `joint_Root` is still) or a joint name.
+    #[arg(long, value_name = "auto|JOINT")]
+    pub root_position: Option<String>,
+    /// Keep the rotations of these joints only (comma-separated; default: all joints).
+    #[arg(long, value_delimiter = ',', value_name = "JOINT,...")]
+    pub joints: Vec<String>,
+}
+
+impl SelectionArgs {
+    /// The selection these options describe.
+    pub fn selection(&self) -> Selection {
+        Selection {
+            root_position: match self.root_position.as_deref() {
+                None => RootPosition::None,
+                Some("auto") => RootPosition::Auto,
+                Some(name) => RootPosition::Joint(name.to_string()),
+            },
+            joints: (!self.joints.is_empty()).then(|| self.joints.clone()),
+        }
+    }
+}
+
 /// What went wrong in a BVH file.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
