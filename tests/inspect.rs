@@ -214,3 +214,43 @@ fn synth_rejects_unknown_classes_and_empty_requests() {
         .failure();
     motionwarp().args(["synth"]).assert().failure();
 }
+
+#[test]
+fn inspect_takes_folders_and_prints_trees() {
+    let dir = tempfile::tempdir().unwrap();
+    let sub = dir.path().join("a/b");
+    motionwarp()
+        .args([
+            "synth",
+            "--per-class",
+            "1",
+            "--classes",
+            "kick,bow",
+            "--out",
+        ])
+        .arg(&sub)
+        .assert()
+        .success();
+    std::fs::write(dir.path().join("a/notes.txt"), "not a clip").unwrap();
+    let found = motionwarp::bvh::find_files(&[dir.path()]).unwrap();
+    let names: Vec<String> = found
+        .iter()
+        .map(|p| p.strip_prefix(dir.path()).unwrap().display().to_string())
+        .collect();
+    assert_eq!(names, ["a/b/bow_001.bvh", "a/b/kick_001.bvh"]);
+    assert!(motionwarp::bvh::find_files(&[dir.path().join("missing")]).is_err());
+    let out = motionwarp()
+        .arg("inspect")
+        .arg("--tree")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(text.matches("bvh").count(), 2, "{text}");
+    assert!(text.contains("    LowerArm_R  offset"), "{text}");
+    assert!(
+        text.contains("Zrotation Xrotation Yrotation  end site"),
+        "{text}"
+    );
+}

@@ -494,6 +494,38 @@ impl BvhData {
     }
 }
 
+/// The BVH files named by `paths`: a file is taken as it is (whatever its extension),
+/// a folder is searched recursively for `*.bvh` (any case), sorted by path within
+/// each folder. A missing path or an unreadable folder is an error naming it.
+pub fn find_files<P: AsRef<Path>>(paths: &[P]) -> Result<Vec<std::path::PathBuf>, BvhError> {
+    fn walk(p: &Path, top: bool, out: &mut Vec<std::path::PathBuf>) -> Result<(), BvhError> {
+        let io = |e| BvhError::whole(&p.display().to_string(), ErrorKind::Io(e));
+        let meta = std::fs::metadata(p).map_err(io)?;
+        if meta.is_dir() {
+            let mut entries = std::fs::read_dir(p)
+                .and_then(|rd| {
+                    rd.map(|e| e.map(|e| e.path()))
+                        .collect::<Result<Vec<_>, _>>()
+                })
+                .map_err(io)?;
+            entries.sort();
+            for e in entries {
+                if e.is_dir() || e.extension().is_some_and(|x| x.eq_ignore_ascii_case("bvh")) {
+                    walk(&e, false, out)?;
+                }
+            }
+        } else if top || meta.is_file() {
+            out.push(p.to_path_buf());
+        }
+        Ok(())
+    }
+    let mut out = Vec::new();
+    for p in paths {
+        walk(p.as_ref(), true, &mut out)?;
+    }
+    Ok(out)
+}
+
 /// Reads a BVH file completely (hierarchy and every raw channel).
 pub fn read(path: &Path) -> Result<BvhData, BvhError> {
     let name = path.display().to_string();

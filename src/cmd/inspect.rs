@@ -6,9 +6,12 @@ use std::io::Write;
 /// Arguments of `motionwarp inspect`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// BVH files to inspect.
+    /// BVH files to inspect; a folder means every `*.bvh` under it (recursively).
     #[arg(required = true)]
     pub files: Vec<std::path::PathBuf>,
+    /// Also print each file's joint tree: parent, offset, channels (Euler order).
+    #[arg(long, conflicts_with = "json")]
+    pub tree: bool,
     /// One JSON object per line and file:
     /// {"file","frames","frame_time","joints","channels":[Joint.Channel, …]}.
     #[arg(long)]
@@ -28,6 +31,19 @@ struct Summary {
 /// Prints one line (or JSON object) per readable file; a bad file's error goes to
 /// stderr and the others are still inspected. Fails at the end if any file was bad.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    match inspect(args) {
+        // `inspect … | head` closes the pipe early: that is not an error.
+        Err(e)
+            if e.downcast_ref::<std::io::Error>()
+                .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe) =>
+        {
+            Ok(())
+        }
+        r => r,
+    }
+}
+
+fn inspect(args: Args) -> anyhow::Result<()> {
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
     let mut bad = 0usize;
@@ -38,7 +54,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "frames", "frame_time", "fps", "joints", "channels"
         )?;
     }
-    for path in &args.files {
+    let mut files = Vec::new();
+    for arg in &args.files {
+        if arg.is_dir() {
+            match bvh::find_files(std::slice::from_ref(arg)) {
+                Ok(found) => files.extend(found),
+                Err(e) => {
+                    bad += 1;
+                    eprintln!("motionwarp: {e}");
+                }
+            }
+        } else {
+            files.push(arg.clone());
+        }
+    }
+    for path in &files {
         let d = match bvh::read(path) {
             Ok(d) => d,
             Err(e) => {
@@ -69,10 +99,35 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 channels.len(),
                 path.display()
             )?;
+            if args.tree {
+                print_tree(&mut out, &d.skeleton)?;
+            }
         }
     }
     if bad > 0 {
-        anyhow::bail!("{bad} of {} files could not be read", args.files.len());
+        anyhow::bail!("{bad} of {} files could not be read", files.len());
+    }
+    Ok(())
+}
+
+/// The joint tree, indented by depth: name, offset, channels, end site.
+fn print_tree(out: &mut impl Write, sk: &bvh::Skeleton) -> std::io::Result<()> {
+    let mut depth = vec![0usize; sk.joints().len()];
+    for (i, j) in sk.joints().iter().enumerate() {
+        depth[i] = j.parent.map_or(0, |p| depth[p] + 1);
+        let names: Vec<&str> = j.channels.iter().map(|c| c.name()).collect();
+        let [x, y, z] = j.offset;
+        write!(
+            out,
+            "        {}{}  offset ({x}, {y}, {z})  {}",
+            "  ".repeat(depth[i]),
+            j.name,
+            names.join(" ")
+        )?;
+        if let Some([x, y, z]) = j.end_site {
+            write!(out, "  end site ({x}, {y}, {z})")?;
+        }
+        writeln!(out)?;
     }
     Ok(())
 }
