@@ -351,6 +351,8 @@ fn bad_motion_headers_are_errors() {
         ("Frame Time: 0.04", "Frame Time: -1"),
         ("Frame Time: 0.04", "Frame Time: nan"),
         ("Frame Time: 0.04", "Frametime 0.04"),
+        ("Frame Time: 0.04", "Frame Time:0.04"),
+        ("Frame Time: 0.04", "Frame Time: 0.04 s"),
     ] {
         let text = SMALL.replace(from, to);
         let e = bad(&text);
@@ -385,6 +387,7 @@ fn bad_headers_are_errors_not_panics() {
         ("OFFSET 1 2 3", "OFFSET 1 nan 3", "OFFSET 1 nan 3"),
         ("OFFSET 1 2 3", "OFFSET 1 b 3", "OFFSET 1 b 3"),
         ("JOINT Leg", "BONE Leg", "BONE Leg"),
+        ("JOINT Leg", "JOINT Left Leg", "JOINT Left Leg"),
         ("\t\t\tEnd Site", "\t\t\tEnd Zone", "End Zone"),
     ];
     for (from, to, at) in cases {

@@ -91,9 +91,14 @@ pub(super) fn scan(text: &str, file: &str) -> Result<Scanned, BvhError> {
                 if started && is_root || !started && !is_root {
                     return Err(header(n, "the hierarchy must start with ROOT".into()));
                 }
-                let name = toks.collect::<Vec<_>>().join(" ");
-                if name.is_empty() {
+                let Some(name) = toks.next().map(str::to_string) else {
                     return Err(header(n, format!("{first} without a name")));
+                };
+                if toks.next().is_some() {
+                    return Err(header(
+                        n,
+                        format!("{first} {name}: text after the name (names cannot hold spaces)"),
+                    ));
                 }
                 if joints.iter().any(|j| j.name == name) {
                     return Err(header(n, format!("joint {name:?} appears twice")));
@@ -309,13 +314,12 @@ pub(super) fn scan(text: &str, file: &str) -> Result<Scanned, BvhError> {
 
     let frame_time = match lines.next_nonempty() {
         Some((n, l)) => {
-            let rest = l
-                .strip_prefix("Frame")
-                .map(str::trim_start)
-                .and_then(|r| r.strip_prefix("Time"))
-                .map(str::trim_start)
-                .and_then(|r| r.strip_prefix(':'))
-                .map(str::trim);
+            // bvh_anim wants exactly the tokens `Frame`, `Time:` and the number.
+            let t: Vec<&str> = l.split_ascii_whitespace().collect();
+            let rest = match t[..] {
+                ["Frame", "Time:", v] => Some(v),
+                _ => None,
+            };
             match rest.map(str::parse::<f64>) {
                 Some(Ok(t)) if t.is_finite() && t > 0.0 => t,
                 _ => {
