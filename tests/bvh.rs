@@ -241,32 +241,18 @@ fn line_of(text: &str, needle: &str) -> usize {
 
 #[test]
 fn wrong_value_count_names_the_line() {
-    let text = SMALL.replace("0 0 0 0 0 0  6 91 1  179", "0 0 0 0 0  6 91 1  179");
-    let e = bad(&text);
-    assert!(
-        matches!(
-            e.kind,
-            ErrorKind::ValueCount {
-                expected: 18,
-                found: 17
-            }
-        ),
-        "{e}"
-    );
-    assert_eq!(e.line, Some(line_of(&text, "6 91 1  179")));
-    let text = SMALL.replace("1 2 -170 4 5 6", "1 2 -170 4 5 6 7");
-    let e = bad(&text);
-    assert!(
-        matches!(
-            e.kind,
-            ErrorKind::ValueCount {
-                expected: 18,
-                found: 19
-            }
-        ),
-        "{e}"
-    );
-    assert_eq!(e.line, Some(line_of(&text, "-170 4 5 6 7")));
+    for (from, to, want) in [
+        ("0 0 0 0 0 0  6 91 1  179", "0 0 0 0 0  6 91 1  179", 17),
+        ("1 2 -170 4 5 6", "1 2 -170 4 5 6 7", 19),
+    ] {
+        let text = SMALL.replace(from, to);
+        let e = bad(&text);
+        assert!(
+            matches!(e.kind, ErrorKind::ValueCount { expected: 18, found } if found == want),
+            "{e}"
+        );
+        assert_eq!(e.line, Some(line_of(&text, to)));
+    }
 }
 
 #[test]

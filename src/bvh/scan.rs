@@ -287,59 +287,30 @@ pub(super) fn scan(text: &str, file: &str) -> Result<Scanned, BvhError> {
         }
     }
 
-    let (frames_line, frames) = match lines.next_nonempty() {
-        Some((n, l)) => {
-            let rest = l.strip_prefix("Frames").map(|r| r.trim_start());
-            let rest = rest.and_then(|r| r.strip_prefix(':')).map(str::trim);
-            match rest.map(str::parse::<usize>) {
-                Some(Ok(f)) => (n, f),
-                _ => {
-                    return Err(err(
-                        n,
-                        ErrorKind::BadMotionHeader(format!(
-                            "expected \"Frames: N\", found {:?}",
-                            shorten(l)
-                        )),
-                    ))
-                }
-            }
-        }
-        None => {
-            return Err(err(
-                lines.last,
-                ErrorKind::BadMotionHeader("the file ends before \"Frames:\"".into()),
-            ))
+    // One line of the motion header: `parse` gives the value or `None`, and `want`
+    // says what the line should look like.
+    let mut header_line = |want: &str, parse: &dyn Fn(&str) -> Option<f64>| {
+        let bad = |n, msg| err(n, ErrorKind::BadMotionHeader(msg));
+        match lines.next_nonempty() {
+            Some((n, l)) => parse(l)
+                .map(|v| (n, v))
+                .ok_or_else(|| bad(n, format!("expected \"{want}\", found {:?}", shorten(l)))),
+            None => Err(bad(lines.last, format!("the file ends before \"{want}\""))),
         }
     };
-
-    let frame_time = match lines.next_nonempty() {
-        Some((n, l)) => {
-            // bvh_anim wants exactly the tokens `Frame`, `Time:` and the number.
-            let t: Vec<&str> = l.split_ascii_whitespace().collect();
-            let rest = match t[..] {
-                ["Frame", "Time:", v] => Some(v),
-                _ => None,
-            };
-            match rest.map(str::parse::<f64>) {
-                Some(Ok(t)) if t.is_finite() && t > 0.0 => t,
-                _ => {
-                    return Err(err(
-                        n,
-                        ErrorKind::BadMotionHeader(format!(
-                            "expected \"Frame Time: SECONDS\" (positive), found {:?}",
-                            shorten(l)
-                        )),
-                    ))
-                }
-            }
+    let (frames_line, frames) = header_line("Frames: N", &|l| {
+        let rest = l.strip_prefix("Frames")?.trim_start().strip_prefix(':')?;
+        rest.trim().parse::<usize>().ok().map(|f| f as f64)
+    })?;
+    let frames = frames as usize;
+    let (_, frame_time) = header_line("Frame Time: SECONDS (positive)", &|l| {
+        // bvh_anim wants exactly the tokens `Frame`, `Time:` and the number.
+        let t: Vec<&str> = l.split_ascii_whitespace().collect();
+        match t[..] {
+            ["Frame", "Time:", v] => v.parse::<f64>().ok().filter(|t| t.is_finite() && *t > 0.0),
+            _ => None,
         }
-        None => {
-            return Err(err(
-                lines.last,
-                ErrorKind::BadMotionHeader("the file ends before \"Frame Time:\"".into()),
-            ))
-        }
-    };
+    })?;
 
     let mut seen = 0usize;
     while let Some((n, l)) = lines.next_nonempty() {
