@@ -26,6 +26,7 @@ pub mod model;
 pub mod train;
 
 // Live input.
+pub mod daemon;
 pub mod osc;
 pub mod recognizer;
 pub mod stream;

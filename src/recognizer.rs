@@ -149,6 +149,7 @@ pub struct Recognizer<C: WindowClassifier> {
     /// Span of the last emitted event, for the refractory check.
     emitted: Option<(i64, i64)>,
     last_round_us: u32,
+    rounds: u64,
 }
 
 impl<C: WindowClassifier> Recognizer<C> {
@@ -191,6 +192,7 @@ impl<C: WindowClassifier> Recognizer<C> {
             pending: None,
             emitted: None,
             last_round_us: 0,
+            rounds: 0,
         };
         r.warm_up();
         r
@@ -230,6 +232,11 @@ impl<C: WindowClassifier> Recognizer<C> {
         self.last_round_us
     }
 
+    /// Classification rounds run so far.
+    pub fn rounds(&self) -> u64 {
+        self.rounds
+    }
+
     /// Forgets the stream (a new take, a new skeleton); the pending candidate is dropped.
     pub fn reset(&mut self) {
         self.ring.clear();
@@ -263,7 +270,8 @@ impl<C: WindowClassifier> Recognizer<C> {
             }
             let gap = (index - n - 1) as usize;
             if gap > self.timing.max_gap {
-                out = self.flush();
+                // The stream broke: what was pending is complete; no window spans the gap.
+                out = self.pending.take().map(|p| self.emit(p, n));
                 self.reset();
             } else {
                 for g in 1..=gap {
@@ -289,11 +297,42 @@ impl<C: WindowClassifier> Recognizer<C> {
         out
     }
 
-    /// Emits the pending candidate now (end of stream, shutdown), if there is one.
+    /// Ends the stream (shutdown, end of a take): runs a last round on the windows ending at
+    /// the newest frame if it was not a round's, and emits what is pending. Call it until it
+    /// returns `None` — the last round can emit one event and leave another pending.
     pub fn flush(&mut self) -> Option<Event> {
         let now = self.newest?;
+        if self.since_hop > 0 {
+            self.since_hop = 0;
+            if let Some(c) = self.round(now) {
+                if let Some(e) = self.consider(c, now) {
+                    return Some(e);
+                }
+            }
+        }
         let p = self.pending.take()?;
         Some(self.emit(p, now))
+    }
+
+    /// Merges a round's best window into the pending one (non-maximum suppression); emits the
+    /// pending one when the new window is a different occurrence.
+    fn consider(&mut self, c: Candidate, now: i64) -> Option<Event> {
+        match self.pending {
+            None => self.pending = Some(c),
+            Some(p) if overlap(p.start, p.end, c.start, c.end) > self.overlap => {
+                if c.score > p.score {
+                    self.pending = Some(Candidate {
+                        first_found_at: p.first_found_at,
+                        ..c
+                    });
+                }
+            }
+            Some(p) => {
+                self.pending = Some(c);
+                return Some(self.emit(p, now));
+            }
+        }
+        None
     }
 
     fn emit(&mut self, p: Candidate, now: i64) -> Event {
@@ -316,21 +355,7 @@ impl<C: WindowClassifier> Recognizer<C> {
         if self.since_hop >= self.timing.hop {
             self.since_hop = 0;
             if let Some(c) = self.round(now) {
-                match self.pending {
-                    None => self.pending = Some(c),
-                    Some(p) if overlap(p.start, p.end, c.start, c.end) > self.overlap => {
-                        if c.score > p.score {
-                            self.pending = Some(Candidate {
-                                first_found_at: p.first_found_at,
-                                ..c
-                            });
-                        }
-                    }
-                    Some(p) => {
-                        out = Some(self.emit(p, now));
-                        self.pending = Some(c);
-                    }
-                }
+                out = self.consider(c, now);
             }
         }
         if out.is_none() {
@@ -378,6 +403,7 @@ impl<C: WindowClassifier> Recognizer<C> {
         }
         let us = t0.elapsed().as_micros().min(u32::MAX as u128) as u32;
         self.last_round_us = us;
+        self.rounds += 1;
         best.map(|b| Candidate {
             compute_us: us,
             ..b
@@ -537,7 +563,9 @@ mod tests {
 
     fn run(rec: &mut Recognizer<Levels>, v: &[f32]) -> Vec<Event> {
         let mut ev: Vec<Event> = v.iter().filter_map(|x| rec.push(&[*x])).collect();
-        ev.extend(rec.flush());
+        while let Some(e) = rec.flush() {
+            ev.push(e);
+        }
         ev
     }
 
@@ -594,7 +622,9 @@ mod tests {
             .filter(|(i, _)| i % 5 != 3)
             .filter_map(|(i, x)| rec.push_indexed(&[*x], i as i64))
             .collect();
-        ev.extend(rec.flush());
+        while let Some(e) = rec.flush() {
+            ev.push(e);
+        }
         let s = score(&spotted(&ev), &truth, 0.5);
         assert_eq!((s.precision, s.recall), (1.0, 1.0), "{ev:?}");
 
@@ -607,7 +637,9 @@ mod tests {
         for i in 1000..1010 {
             ev.extend(rec.push_indexed(&[1.0], i));
         }
-        ev.extend(rec.flush());
+        while let Some(e) = rec.flush() {
+            ev.push(e);
+        }
         assert!(ev.is_empty(), "{ev:?}");
     }
 

@@ -103,7 +103,9 @@ fn push_allocates_nothing_after_construction() {
             }
         }
     }
-    events.extend(rec.flush());
+    while let Some(e) = rec.flush() {
+        events.push(e);
+    }
     ARMED.store(false, Ordering::SeqCst);
     assert_eq!(
         ALLOCS.load(Ordering::SeqCst),

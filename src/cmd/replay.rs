@@ -1,9 +1,88 @@
-//! `motionwarp replay` (placeholder; being written).
+//! `motionwarp replay`: stream BVH files over OSC exactly as a capture bridge would.
+
+use anyhow::Context;
+use motionwarp::daemon::replay::{performer_names, replay, ReplayConfig, Track};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
 
 /// Arguments of `motionwarp replay`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// BVH files; several files are several performers moving at once.
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+    /// Where to send (the daemon's --listen address).
+    #[arg(long, default_value = "127.0.0.1:9000")]
+    pub to: SocketAddr,
+    /// Playback speed: a factor (2 = twice real time) or `max` (as fast as the socket takes).
+    #[arg(long, default_value = "1", value_parser = parse_speed)]
+    pub speed: Speed,
+    /// Performer name (default: the file stem); with several files, NAME1, NAME2…
+    #[arg(long)]
+    pub performer: Option<String>,
+    /// Start again after the end, until interrupted (frame indices keep counting up).
+    #[arg(long = "loop")]
+    pub looped: bool,
+    /// Seconds of silence between repetitions (with --loop).
+    #[arg(long, default_value_t = 0.0)]
+    pub gap: f64,
+    /// Seconds (stream time) between repeated skeleton declarations.
+    #[arg(long, default_value_t = 1.0)]
+    pub skeleton_every: f64,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("replay is not implemented yet")
+/// A playback speed.
+#[derive(Clone, Copy, Debug)]
+pub struct Speed(pub Option<f64>);
+
+fn parse_speed(s: &str) -> Result<Speed, String> {
+    if s == "max" {
+        return Ok(Speed(None));
+    }
+    match s.parse::<f64>() {
+        Ok(x) if x > 0.0 && x.is_finite() => Ok(Speed(Some(x))),
+        _ => Err(format!("{s:?} is not a positive number or `max`")),
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let stems: Vec<String> = args
+        .files
+        .iter()
+        .map(|p| {
+            p.file_stem()
+                .map_or_else(|| "performer".into(), |s| s.to_string_lossy().into_owned())
+        })
+        .collect();
+    let names = performer_names(&stems, args.performer.as_deref());
+    let mut tracks = Vec::new();
+    for (path, name) in args.files.iter().zip(names) {
+        let d = motionwarp::bvh::read(path)?;
+        if d.frames == 0 {
+            anyhow::bail!("{}: holds no frames", path.display());
+        }
+        eprintln!(
+            "replay: {} as performer {name:?}: {} frames of {} channels at {:.1} fps",
+            path.display(),
+            d.frames,
+            d.skeleton.channel_count(),
+            1.0 / d.frame_time
+        );
+        tracks.push(Track::from_bvh(name, &d));
+    }
+    let cfg = ReplayConfig {
+        to: args.to,
+        speed: args.speed.0,
+        looped: args.looped,
+        gap: args.gap.max(0.0),
+        skeleton_every: args.skeleton_every,
+    };
+    let stop = AtomicBool::new(false);
+    let sum = replay(&tracks, &cfg, &stop).with_context(|| format!("sending to {}", args.to))?;
+    eprintln!(
+        "replay: sent {} frames and {} skeletons to {}",
+        sum.frames, sum.skeletons, args.to
+    );
+    Ok(())
 }
