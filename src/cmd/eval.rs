@@ -61,6 +61,15 @@ pub struct Args {
     /// Distance used by `--knn`: the raw warp cost or the cost per frame.
     #[arg(long, value_enum, default_value = "none")]
     pub norm: CostNorm,
+    /// Per-curve weights for `--knn`: `none`, `std` (1 / the curve's standard deviation
+    /// over all clips, i.e. z-normalisation, floored by `--std-floor`) or `joint-std`
+    /// (one such weight per joint, from the RMS deviation of its curves).
+    #[arg(long, value_enum, default_value = "none")]
+    pub weights: Weights,
+    /// Floor of the deviation in `--weights`, as a fraction of the median curve
+    /// deviation (0: plain z-normalisation, which blows up near-constant curves).
+    #[arg(long, default_value_t = 0.0)]
+    pub std_floor: f32,
     /// Keep every N-th frame (after the feature map) to make the study affordable.
     #[arg(long, default_value_t = 1)]
     pub downsample: usize,
@@ -70,6 +79,65 @@ pub struct Args {
     /// Print one JSON summary line instead of the text report.
     #[arg(long)]
     pub json: bool,
+}
+
+/// Per-curve weighting of the warp cost.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Weights {
+    /// All curves weigh 1.
+    None,
+    /// 1 / (floored) standard deviation of each curve.
+    Std,
+    /// 1 / (floored) RMS standard deviation of each joint's curves.
+    JointStd,
+}
+
+/// Curve weights from the spread of every curve over all frames of `seqs`.
+///
+/// Dividing a curve by `s` scales every measure's element cost of that curve by `1/s`
+/// (`1/s²` for the product form), so weights are the cheap way to z-normalise.
+fn curve_weights(
+    seqs: &[Sequence],
+    names: &[String],
+    kind: Weights,
+    floor: f32,
+) -> Option<Vec<f32>> {
+    if kind == Weights::None {
+        return None;
+    }
+    let c = names.len();
+    let (mut n, mut sum, mut sq) = (0f64, vec![0f64; c], vec![0f64; c]);
+    for s in seqs {
+        for f in s.values.chunks_exact(c) {
+            n += 1.0;
+            for k in 0..c {
+                sum[k] += f[k] as f64;
+                sq[k] += (f[k] as f64).powi(2);
+            }
+        }
+    }
+    let mut sd: Vec<f64> = (0..c)
+        .map(|k| (sq[k] / n - (sum[k] / n).powi(2)).max(0.0).sqrt())
+        .collect();
+    if kind == Weights::JointStd {
+        let mut k = 0;
+        while k < c {
+            let j = Motion::joint_of(&names[k]);
+            let end = (k..c)
+                .find(|&e| Motion::joint_of(&names[e]) != j)
+                .unwrap_or(c);
+            let rms = (sd[k..end].iter().map(|v| v * v).sum::<f64>() / (end - k) as f64).sqrt();
+            sd[k..end].iter_mut().for_each(|v| *v = rms);
+            k = end;
+        }
+    }
+    let mut sorted = sd.clone();
+    sorted.sort_by(|a, b| a.total_cmp(b));
+    let median = sorted[c / 2];
+    let fl = (median * floor as f64).max(1e-6);
+    let w: Vec<f64> = sd.iter().map(|&v| 1.0 / v.max(fl)).collect();
+    let mean = w.iter().sum::<f64>() / c as f64;
+    Some(w.iter().map(|v| (v / mean) as f32).collect())
 }
 
 /// Labelled clips loaded from BVH files and a labels CSV.
@@ -262,7 +330,9 @@ pub fn run(args: Args) -> Result<()> {
         .map(|m| Sequence::from_motion(&downsample(&fmap.apply(m), args.downsample)))
         .collect();
     let names = fmap.names().to_vec();
-    let make = || Warper::for_names(wcfg, &names);
+    let weights = curve_weights(&seqs, &names, args.weights, args.std_floor);
+    let layout = motionwarp::warp::Layout::new(&names, wcfg.mode, weights.as_deref());
+    let make = || Warper::new(wcfg, layout.clone());
     let loaded = start.elapsed().as_secs_f64();
 
     let report: HoldOutReport = match &data.groups {
@@ -305,8 +375,11 @@ pub fn run(args: Args) -> Result<()> {
             "rotation": fcfg.rotation.name(),
             "heading": format!("{:?}", fcfg.heading),
             "root_position": args.root_position,
+            "keep_constant": args.keep_constant,
             "norm": format!("{:?}", args.norm),
             "downsample": args.downsample,
+            "weights": format!("{:?}", args.weights),
+            "std_floor": args.std_floor,
             "curves": names.len(),
             "clips": seqs.len(),
             "accuracy": report.pooled.accuracy(),
