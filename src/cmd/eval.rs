@@ -147,37 +147,6 @@ struct Dataset {
     groups: Option<Vec<String>>,
 }
 
-fn bvh_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
-    fn walk(p: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
-        if p.is_dir() {
-            let mut entries: Vec<PathBuf> = std::fs::read_dir(p)
-                .with_context(|| format!("reading folder {}", p.display()))?
-                .map(|e| e.map(|e| e.path()))
-                .collect::<std::io::Result<_>>()
-                .with_context(|| format!("reading folder {}", p.display()))?;
-            entries.sort();
-            for e in entries {
-                if e.is_dir() || e.extension().is_some_and(|x| x.eq_ignore_ascii_case("bvh")) {
-                    walk(&e, out)?;
-                }
-            }
-        } else if p.exists() {
-            out.push(p.to_path_buf());
-        } else {
-            bail!("{}: no such file or folder", p.display());
-        }
-        Ok(())
-    }
-    let mut out = Vec::new();
-    for p in paths {
-        walk(p, &mut out)?;
-    }
-    if out.is_empty() {
-        bail!("no .bvh files found in the given paths");
-    }
-    Ok(out)
-}
-
 /// Reads `file`, `label_column` and optionally `group_column` of a labels CSV, keyed
 /// by the file's path (resolved against the CSV's folder) and by its bare name.
 fn read_labels(
@@ -230,7 +199,10 @@ fn load_dataset(args: &Args, sel: &bvh::Selection) -> Result<Dataset> {
         &args.label_column,
         args.hold_out_column.as_deref(),
     )?;
-    let files = bvh_files(&args.paths)?;
+    let files = bvh::find_files(&args.paths)?;
+    if files.is_empty() {
+        bail!("no .bvh files found in the given paths");
+    }
     use rayon::prelude::*;
     let loaded: Vec<(Motion, String, Option<String>)> = files
         .par_iter()
