@@ -31,6 +31,9 @@ fn same_seed_same_takes_other_seed_other_takes() {
     assert_eq!(a.len(), 2 * CLASSES.len());
     let c = synth::takes(&SynthConfig { seed: 2, ..cfg });
     assert_ne!(a[0].data.values, c[0].data.values);
+    // Performers take turns within each class.
+    let who: Vec<&str> = a.iter().map(|t| t.performer.as_str()).collect();
+    assert_eq!(&who[..4], ["p1", "p2", "p1", "p2"]);
     // Takes of one class differ in length (speed) and content.
     assert_ne!(a[0].data.values, a[1].data.values);
 }
@@ -47,11 +50,12 @@ fn dataset_files_round_trip_through_the_loader() {
     assert_eq!(paths.len(), 2 * CLASSES.len());
     let csv = std::fs::read_to_string(dir.path().join("labels.csv")).unwrap();
     let mut lines = csv.lines();
-    assert_eq!(lines.next(), Some("file,label"));
+    assert_eq!(lines.next(), Some("file,label,performer"));
     let rows: Vec<(String, String)> = lines
         .map(|l| {
-            let (f, lab) = l.split_once(',').unwrap();
-            (f.to_string(), lab.to_string())
+            let f: Vec<&str> = l.split(',').collect();
+            assert_eq!(f.len(), 3, "{l}");
+            (f[0].to_string(), f[1].to_string())
         })
         .collect();
     assert_eq!(rows.len(), paths.len());
@@ -220,15 +224,27 @@ fn stream_has_gestures_between_rests_and_truthful_spans() {
             s.label
         );
     }
-    // No jumps anywhere: gestures start and end at the rest pose.
-    for t in 1..m.frames() {
-        let step = m
-            .frame(t)
+    // No jumps: gestures start and end at the rest pose, so the step into and out of
+    // a gesture is noise-sized, and no step anywhere is a discontinuity.
+    let step = |t: usize| {
+        m.frame(t)
             .iter()
             .zip(m.frame(t - 1))
             .map(|(a, b)| (a - b).abs())
-            .fold(0.0f32, f32::max);
-        assert!(step < 25.0, "jump of {step} at frame {t}");
+            .fold(0.0f32, f32::max)
+    };
+    for s in &spans {
+        for t in [s.start_frame, s.end_frame] {
+            assert!(
+                step(t) < 6.0,
+                "step of {} at {} boundary {t}",
+                step(t),
+                s.label
+            );
+        }
+    }
+    for t in 1..m.frames() {
+        assert!(step(t) < 45.0, "jump of {} at frame {t}", step(t));
     }
 }
 

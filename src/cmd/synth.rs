@@ -7,7 +7,8 @@ use std::path::PathBuf;
 /// Arguments of `motionwarp synth`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Directory for the clips (`{label}_{NNN}.bvh`) and `labels.csv` (`file,label`).
+    /// Directory for the clips (`{label}_{NNN}.bvh`) and `labels.csv`
+    /// (`file,label,performer`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Takes per class.
@@ -31,6 +32,15 @@ pub struct Args {
     /// Gestures in the stream.
     #[arg(long, default_value_t = 20)]
     pub gestures: usize,
+    /// Synthetic performers (the `performer` column of labels.csv, a group to hold out).
+    #[arg(long, default_value_t = 3)]
+    pub performers: usize,
+    /// Standard deviation of the per-sample noise, degrees.
+    #[arg(long, default_value_t = 0.4)]
+    pub noise: f32,
+    /// Strength of the random time warping, 0 (none) to 1 (the most).
+    #[arg(long, default_value_t = 1.0)]
+    pub warp: f32,
 }
 
 /// Writes the data set and/or the stream.
@@ -40,6 +50,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if !(args.fps.is_finite() && args.fps > 0.0) {
         anyhow::bail!("--fps must be a positive number, not {}", args.fps);
+    }
+    if !(args.noise.is_finite() && args.noise >= 0.0) {
+        anyhow::bail!("--noise must be a number ≥ 0, not {}", args.noise);
+    }
+    if !(0.0..=1.0).contains(&args.warp) {
+        anyhow::bail!("--warp must be between 0 and 1, not {}", args.warp);
     }
     for c in &args.classes {
         if !CLASSES.contains(&c.as_str()) {
@@ -52,7 +68,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             seed: args.seed,
             fps: args.fps,
             classes: args.classes.clone(),
-            ..SynthConfig::default()
+            noise_deg: args.noise,
+            warp: args.warp,
+            performers: args.performers,
         };
         let paths = synth::write_dataset(dir, &cfg)
             .with_context(|| format!("writing the data set to {}", dir.display()))?;
@@ -69,6 +87,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             seed: args.seed,
             fps: args.fps,
             classes: args.classes.clone(),
+            noise_deg: args.noise,
+            warp: args.warp,
             ..StreamConfig::default()
         };
         let spans = synth::write_stream(file, &cfg)

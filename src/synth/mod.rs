@@ -3,12 +3,17 @@
 //! A small humanoid ([`skeleton`]) performs parametric gestures of the classes in
 //! [`CLASSES`]. Every take differs from its class template by
 //!
-//! - **speed**: the gesture lasts `nominal × 1/speed` frames, speed in [0.75, 1.33];
+//! - **performer**: one of [`SynthConfig::performers`] synthetic performers, each with
+//!   their own speed (×0.85–1.18), amplitude (×0.92–1.08) and posture (±1.2° per
+//!   rotation channel), like the styles of the real data;
+//! - **speed**: the gesture lasts `nominal / speed` frames, the take's own speed
+//!   ×0.88–1.13 times the performer's;
 //! - **time warping**: the phase runs through a smooth monotone map
 //!   `w(u) = u + a₁ sin(πu)/π + a₂ sin(2πu)/(2π)` with `|a₁| + |a₂| < 1`, so
 //!   `w(0) = 0`, `w(1) = 1`, `w' > 0`;
-//! - **amplitude**: the displacement from rest scaled by [0.8, 1.2];
-//! - **offset**: a constant offset per rotation channel (±3°) and a root placement;
+//! - **amplitude**: the displacement from rest scaled by ×0.92–1.08 times the performer's;
+//! - **offset**: a constant offset per rotation channel (±0.6° on top of the
+//!   performer's posture) and a root placement (±20 cm);
 //! - **lead-in/out**: 0–8 rest frames before and after;
 //! - **noise**: i.i.d. Gaussian noise per sample and a slow idle sway.
 //!
@@ -50,6 +55,10 @@ pub struct SynthConfig {
     /// Strength of the random time warping, 0 (none) to 1 (the default maximum,
     /// `|a₁| ≤ 0.45`, `|a₂| ≤ 0.25`).
     pub warp: f32,
+    /// Number of synthetic performers (`p1`, `p2`, …); take `k` of every class is
+    /// performed by performer `k mod performers`. Each has their own speed, amplitude
+    /// and posture, like the styles of the real data.
+    pub performers: usize,
 }
 
 impl Default for SynthConfig {
@@ -61,6 +70,7 @@ impl Default for SynthConfig {
             classes: Vec::new(),
             noise_deg: 0.4,
             warp: 1.0,
+            performers: 3,
         }
     }
 }
@@ -91,6 +101,8 @@ impl SynthConfig {
 pub struct Take {
     /// The class.
     pub label: String,
+    /// Who performed it (`p1`, `p2`, …): a group to hold out, like a style.
+    pub performer: String,
     /// The take as a BVH file would hold it (all channels, raw).
     pub data: BvhData,
 }
@@ -104,12 +116,12 @@ struct TakeParams {
 }
 
 impl TakeParams {
-    fn draw(rng: &mut StdRng, fps: f32, warp: f32) -> Self {
-        let speed: f32 = rng.gen_range(0.75..1.33);
+    fn draw(rng: &mut StdRng, fps: f32, warp: f32, who: &Performer) -> Self {
+        let speed: f32 = who.speed * rng.gen_range(0.88..1.13);
         let frames = ((NOMINAL_SECONDS * fps / speed).round() as usize).max(8);
         TakeParams {
             frames,
-            amp: rng.gen_range(0.85..1.15),
+            amp: who.amp * rng.gen_range(0.92..1.08),
             a1: warp * rng.gen_range(-0.45..0.45),
             a2: warp * rng.gen_range(-0.25..0.25),
         }
@@ -121,6 +133,38 @@ impl TakeParams {
         let u = i as f32 / (self.frames - 1) as f32;
         let w = u + self.a1 * (PI * u).sin() / PI + self.a2 * (2.0 * PI * u).sin() / (2.0 * PI);
         w.clamp(0.0, 1.0)
+    }
+}
+
+/// A synthetic performer: habits shared by all their takes (a "style").
+struct Performer {
+    name: String,
+    /// Speed factor, multiplies each take's own.
+    speed: f32,
+    /// Amplitude factor, multiplies each take's own.
+    amp: f32,
+    /// A constant offset per rotation channel (posture).
+    posture: Vec<f32>,
+}
+
+impl Performer {
+    fn draw(rng: &mut StdRng, index: usize) -> Self {
+        let mut posture = vec![0.0f32; WIDTH];
+        for o in &mut posture[3..] {
+            *o = rng.gen_range(-1.2..1.2);
+        }
+        Performer {
+            name: format!("p{}", index + 1),
+            speed: rng.gen_range(0.85..1.18),
+            amp: rng.gen_range(0.92..1.08),
+            posture,
+        }
+    }
+
+    /// `n` performers (at least one), drawn before anything else so adding takes
+    /// does not change who they are.
+    fn crowd(rng: &mut StdRng, n: usize) -> Vec<Self> {
+        (0..n.max(1)).map(|i| Performer::draw(rng, i)).collect()
     }
 }
 
@@ -165,17 +209,19 @@ fn data_from(values: Vec<f32>, fps: f32, source: String) -> BvhData {
 /// Every take of `cfg`, class by class (`per_class` takes each), all channels.
 pub fn takes(cfg: &SynthConfig) -> Vec<Take> {
     let mut rng = StdRng::seed_from_u64(cfg.seed);
+    let crowd = Performer::crowd(&mut rng, cfg.performers);
     let mut out = Vec::new();
     let mut pose = vec![0.0f32; WIDTH];
     for class in cfg.class_indices() {
         for k in 0..cfg.per_class {
-            let p = TakeParams::draw(&mut rng, cfg.fps, cfg.warp);
+            let who = &crowd[k % crowd.len()];
+            let p = TakeParams::draw(&mut rng, cfg.fps, cfg.warp, who);
             let (lead_in, lead_out) = (rng.gen_range(0..=8usize), rng.gen_range(0..=8usize));
-            let mut offset = vec![0.0f32; WIDTH];
+            let mut offset = who.posture.clone();
             offset[pos('X')] = rng.gen_range(-20.0..20.0);
             offset[pos('Z')] = rng.gen_range(-20.0..20.0);
             for o in &mut offset[3..] {
-                *o = rng.gen_range(-1.5..1.5);
+                *o += rng.gen_range(-0.6..0.6);
             }
             let idle = Idle::new(&mut rng, cfg.noise_deg);
             let total = lead_in + p.frames + lead_out;
@@ -195,6 +241,7 @@ pub fn takes(cfg: &SynthConfig) -> Vec<Take> {
             let source = format!("synth:{label}_{:03}", k + 1);
             out.push(Take {
                 label,
+                performer: who.name.clone(),
                 data: data_from(values, cfg.fps, source),
             });
         }
@@ -218,17 +265,17 @@ pub fn generate(cfg: &SynthConfig) -> Vec<(Motion, String)> {
 }
 
 /// Writes every take of `cfg` into `dir` (created if missing) as
-/// `{label}_{NNN}.bvh`, and `labels.csv` with the header `file,label` (file names
-/// relative to `dir`). Returns the clip paths.
+/// `{label}_{NNN}.bvh`, and `labels.csv` with the header `file,label,performer`
+/// (file names relative to `dir`). Returns the clip paths.
 pub fn write_dataset(dir: &Path, cfg: &SynthConfig) -> io::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir)?;
-    let mut csv = String::from("file,label\n");
+    let mut csv = String::from("file,label,performer\n");
     let mut paths = Vec::new();
     for take in takes(cfg) {
         let name = format!("{}.bvh", take.data.source.trim_start_matches("synth:"));
         let path = dir.join(&name);
         write_data(&path, &take.data)?;
-        csv.push_str(&format!("{name},{}\n", take.label));
+        csv.push_str(&format!("{name},{},{}\n", take.label, take.performer));
         paths.push(path);
     }
     std::fs::write(dir.join("labels.csv"), csv)?;
@@ -295,6 +342,7 @@ pub fn stream_data(cfg: &StreamConfig) -> (BvhData, Vec<TruthSpan>) {
         ..SynthConfig::default()
     }
     .class_indices();
+    let who = Performer::draw(&mut rng, 0);
     let idle = Idle::new(&mut rng, cfg.noise_deg);
     // A fixed placement of the performer, not zero, so positions are not trivially still.
     let place = [rng.gen_range(-50.0..50.0), rng.gen_range(-50.0..50.0)];
@@ -304,6 +352,9 @@ pub fn stream_data(cfg: &StreamConfig) -> (BvhData, Vec<TruthSpan>) {
     let mut t = 0usize;
     let push = |pose: &mut Vec<f32>, rng: &mut StdRng, t: &mut usize, values: &mut Vec<f32>| {
         idle.apply(rng, *t as f32 / cfg.fps, pose);
+        for (v, o) in pose.iter_mut().zip(&who.posture) {
+            *v += o;
+        }
         pose[pos('X')] += place[0];
         pose[pos('Z')] += place[1];
         values.extend_from_slice(pose);
@@ -328,7 +379,7 @@ pub fn stream_data(cfg: &StreamConfig) -> (BvhData, Vec<TruthSpan>) {
             }
         }
         let class = round.pop().expect("a class");
-        let p = TakeParams::draw(&mut rng, cfg.fps, cfg.warp);
+        let p = TakeParams::draw(&mut rng, cfg.fps, cfg.warp, &who);
         let start = t;
         for i in 0..p.frames {
             rest_pose(&mut pose);
