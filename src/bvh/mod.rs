@@ -4,7 +4,7 @@
 //! `Joint.Channel` (`Hand_L.Zrotation`, `Hips.Xposition`), in file order, with
 //! rotation channels unwrapped along time. [`read`] keeps everything the file holds
 //! ([`BvhData`]: the [`Skeleton`] and every raw channel) for inspection and for
-//! writing back with [`write`].
+//! writing back with [`write()`].
 //!
 //! Parsing is done by bvh_anim 0.4 behind a strict pre-scan of our own (see `scan`),
 //! because bvh_anim panics on some malformed hierarchies, takes NaN and inf silently
@@ -455,7 +455,7 @@ impl BvhData {
     }
 
     /// Every channel as a [`Motion`], raw (not unwrapped), named `Joint.Channel` in
-    /// file order: what [`write`] needs to reproduce the file.
+    /// file order: what [`write()`] needs to reproduce the file.
     pub fn full_motion(&self) -> Motion {
         Motion::new(
             self.skeleton.channel_names(),

@@ -97,14 +97,14 @@ fn write_joint<W: Write>(w: &mut W, sk: &Skeleton, j: usize, depth: usize) -> io
     writeln!(w, "{ind}}}")
 }
 
-/// [`write`] into a string.
+/// [`write()`] into a string.
 pub fn to_string(skeleton: &Skeleton, motion: &Motion) -> String {
     let mut buf = Vec::new();
     write(&mut buf, skeleton, motion).expect("writing to memory cannot fail");
     String::from_utf8(buf).expect("BVH text is UTF-8")
 }
 
-/// [`write`] into a file.
+/// [`write()`] into a file.
 pub fn write_file(path: &Path, skeleton: &Skeleton, motion: &Motion) -> io::Result<()> {
     let mut f = std::fs::File::create(path)?;
     write(&mut f, skeleton, motion)
