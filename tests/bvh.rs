@@ -562,3 +562,60 @@ fn selection_args_build_the_documented_selection() {
     };
     assert_eq!(a.selection(), Selection::default().with_position_of("Hips"));
 }
+
+mod random_input {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Lines built from BVH's own vocabulary, so the parser gets deep into its
+    /// states rather than stopping at the first byte.
+    fn line() -> impl Strategy<Value = String> {
+        let tok = prop::sample::select(vec![
+            "HIERARCHY",
+            "ROOT",
+            "JOINT",
+            "End",
+            "Site",
+            "{",
+            "}",
+            "OFFSET",
+            "CHANNELS",
+            "3",
+            "6",
+            "0",
+            "1.5",
+            "-2",
+            "nan",
+            "Xrotation",
+            "Yposition",
+            "MOTION",
+            "Frames:",
+            "Frame",
+            "Time:",
+            "0.033",
+            "A",
+            "B",
+        ]);
+        prop::collection::vec(tok, 0..6).prop_map(|t| t.join(" "))
+    }
+
+    proptest! {
+        #[test]
+        fn random_token_files_never_panic(lines in prop::collection::vec(line(), 0..40)) {
+            let text = lines.join("\n");
+            if let Err(e) = bvh::read_str(&text, "rand") {
+                prop_assert!(e.line.is_some(), "{}", e);
+            }
+        }
+
+        #[test]
+        fn random_edits_of_a_good_file_never_panic(cut in 0usize..800, at in 0usize..800, junk in "[ -~\n]{0,8}") {
+            let mut text: String = SMALL.chars().take(cut.max(at)).collect();
+            let at = at.min(text.len());
+            text.insert_str(at, &junk);
+            if let Err(e) = bvh::read_str(&text, "edit") {
+                prop_assert!(e.line.is_some(), "{}", e);
+            }
+        }
+    }
+}
