@@ -3,31 +3,100 @@
 //! Curves are grouped (see [`Layout`]): every group owns one warping path, and the
 //! cost of a cell for a group is the weighted sum of the element costs of its curves.
 //! Independent warping is one group per curve, `per-joint` one group per joint and
-//! `dependent` a single group, so the three modes share this one kernel. The group
-//! lanes of a cell are contiguous, which lets the compiler vectorise the `min` and
-//! the additions across groups (many same-size dynamic programs side by side).
+//! `dependent` a single group, so the three modes share these kernels.
+//!
+//! # Two schedules, one template each
+//!
+//! - **Lanes** (many groups: independent, per-joint): the inputs are repacked so that
+//!   the groups are SIMD lanes, `frame[part · L + group]` with `L` the group count
+//!   rounded up to the vector width and `part` the position of a curve inside its
+//!   group (padding lanes carry weight 0 and value 0, so they cost nothing). Every
+//!   cell then is a handful of full-width vector operations, and the whole DP (cost,
+//!   `min` of the three neighbours, add) runs side by side over the group lanes.
+//!   Blocks of up to four vectors stay in registers along a row, so the
+//!   left-neighbour dependency is register-to-register and four independent chains
+//!   hide its latency.
+//! - **Columns** (few large groups: dependent): B is transposed to curve-major
+//!   order, and the element costs of a whole band row are summed over the group's
+//!   curves with the columns as SIMD lanes (A's value is broadcast); no horizontal
+//!   sums are needed. Only then the scalar DP recurrence runs along the row.
+//!
+//! The schedule is chosen per layout by counting vector operations per cell.
+//!
+//! # Storage
+//!
+//! A stored row `i` has `slots` slots of `lanes` floats; slot `s` holds column
+//! `lo_i − 1 + s`. Slot 0 and every slot right of the row's last column are kept at
+//! +∞, so the next row reads its `up` and `diag` neighbours without any bounds test.
+//! A virtual row −1 (`init`) is 0 at column −1 and +∞ elsewhere, which makes cell
+//! (0,0) an ordinary cell. Cost-only runs keep two rows, traced runs keep all rows.
+//!
+//! # Instruction sets
+//!
+//! The loops are written over fixed-size `[f32; W]` arrays, which LLVM turns into
+//! vector instructions. The same generic body is compiled three times on x86-64 —
+//! inside `#[target_feature]` wrappers for AVX-512 (W = 16) and AVX2+FMA (W = 8),
+//! and for the baseline SSE2 target (W = 8) — and the best one the CPU supports is
+//! picked once at run time. `MOTIONWARP_ISA=base|avx2|avx512` forces a lower level
+//! (for benchmarks and tests).
 
 use super::band::Band;
 use super::{Layout, Sequence};
 use crate::measure::Measure;
+use std::sync::atomic::{AtomicU8, Ordering};
+
+const INF: f32 = f32::INFINITY;
+
+/// How a run walks the matrix (see the module docs).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+enum Schedule {
+    /// Groups are SIMD lanes.
+    #[default]
+    Lanes,
+    /// Columns are SIMD lanes of the element costs, scalar DP.
+    Columns,
+}
 
 /// Buffers reused across calls, so a warmed-up [`super::Warper`] never allocates.
 #[derive(Default, Debug)]
 pub(crate) struct Scratch {
     pub band: Band,
-    /// Weighted element cost per curve for the current cell.
-    elem: Vec<f32>,
-    /// Accumulated cost, `rows × band.width × groups`; two rows when not tracing.
-    pub dp: Vec<f32>,
-    /// `groups` infinities, the stand-in for neighbours outside the band.
-    inf: Vec<f32>,
     /// Whether `dp` holds every row (needed for backtracking).
     pub traced: bool,
+    schedule: Schedule,
+    /// Slots per stored row (slot `s` is column `lo_i − 1 + s`).
+    slots: usize,
+    /// Floats per slot: the group count, rounded up to the vector width for `Lanes`.
+    lanes: usize,
+    /// Floats per packed frame.
+    frame: usize,
+    /// Curves per group slot in the `Lanes` packing (the largest group).
+    parts: usize,
+    /// Accumulated costs, `rows × slots × lanes`.
+    dp: Vec<f32>,
+    /// The virtual row −1.
+    init: Vec<f32>,
+    /// Packed values and derivatives of A and B, and packed weights.
+    av: Vec<f32>,
+    ad: Vec<f32>,
+    bv: Vec<f32>,
+    bd: Vec<f32>,
+    w: Vec<f32>,
+    /// Packed position of every curve.
+    idx: Vec<u32>,
+    /// `Columns`: curve range of every group.
+    spans: Vec<(u32, u32)>,
+    /// `Columns`: floats per curve of transposed B (`m` plus a vector of padding).
+    colstride: usize,
+    /// `Columns`: element costs of one row, `groups × cost_stride`.
+    cost: Vec<f32>,
+    /// `Columns`: floats per group in `cost`.
+    cost_stride: usize,
 }
 
 #[inline(always)]
 fn min2(a: f32, b: f32) -> f32 {
-    // Plain compare instead of f32::min: maps to one `minps` lane op.
+    // Plain compare instead of f32::min (which must handle NaN): one `minps` lane op.
     if a < b {
         a
     } else {
@@ -35,34 +104,189 @@ fn min2(a: f32, b: f32) -> f32 {
     }
 }
 
-/// Fills the element costs of cell (`ia`, `jb`) into `cell` (one value per group).
-#[inline(always)]
-fn cell_cost<M: Measure>(
-    a: &Sequence,
-    b: &Sequence,
-    ia: usize,
-    jb: usize,
-    layout: &Layout,
-    elem: &mut [f32],
-    cell: &mut [f32],
-) {
-    let c = a.curves;
-    let va = &a.values[ia * c..(ia + 1) * c];
-    let da = &a.derivs[ia * c..(ia + 1) * c];
-    let vb = &b.values[jb * c..(jb + 1) * c];
-    let db = &b.derivs[jb * c..(jb + 1) * c];
-    if layout.identity_groups() {
-        for k in 0..c {
-            cell[k] = layout.weights[k] * M::elem(va[k], da[k], vb[k], db[k]);
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Isa {
+    Base,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+/// The best instruction set this CPU runs (capped by `MOTIONWARP_ISA`), detected once.
+fn isa() -> Isa {
+    static CACHE: AtomicU8 = AtomicU8::new(0);
+    let code = match CACHE.load(Ordering::Relaxed) {
+        0 => {
+            let c = detect();
+            CACHE.store(c, Ordering::Relaxed);
+            c
         }
+        c => c,
+    };
+    match code {
+        #[cfg(target_arch = "x86_64")]
+        3 => Isa::Avx512,
+        #[cfg(target_arch = "x86_64")]
+        2 => Isa::Avx2,
+        _ => Isa::Base,
+    }
+}
+
+fn detect() -> u8 {
+    let cap = match std::env::var("MOTIONWARP_ISA").as_deref() {
+        Ok("base") => 1,
+        Ok("avx2") => 2,
+        _ => 3,
+    };
+    #[cfg(target_arch = "x86_64")]
+    let best = if std::arch::is_x86_feature_detected!("avx512f") {
+        3
+    } else if std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+    {
+        2
     } else {
-        for k in 0..c {
-            elem[k] = layout.weights[k] * M::elem(va[k], da[k], vb[k], db[k]);
+        1
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let best = 1;
+    best.min(cap)
+}
+
+/// The instruction set the warping kernels run with on this CPU: `"avx512"`,
+/// `"avx2"` or `"base"` (portable), after the `MOTIONWARP_ISA` cap. For benchmark reports.
+pub fn isa_name() -> &'static str {
+    match isa() {
+        Isa::Base => "base",
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => "avx2",
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => "avx512",
+    }
+}
+
+fn round_up(x: usize, w: usize) -> usize {
+    x.div_ceil(w) * w
+}
+
+/// Copies time-major `src` (`c` wide) into `dst` with frame stride `f`, curve `k` at `idx[k]`.
+fn pack(src: &[f32], c: usize, idx: &[u32], f: usize, dst: &mut Vec<f32>) {
+    let frames = src.len() / c;
+    dst.clear();
+    dst.resize(frames * f, 0.0);
+    if idx.iter().enumerate().all(|(k, &p)| p as usize == k) {
+        // Independent and dependent layouts only pad each frame.
+        for (s, d) in src.chunks_exact(c).zip(dst.chunks_exact_mut(f)) {
+            d[..c].copy_from_slice(s);
         }
-        for (g, r) in layout.ranges.iter().enumerate() {
-            cell[g] = elem[r.0 as usize..r.1 as usize].iter().sum();
+        return;
+    }
+    for (s, d) in src.chunks_exact(c).zip(dst.chunks_exact_mut(f)) {
+        for (&x, &p) in s.iter().zip(idx) {
+            d[p as usize] = x;
         }
     }
+}
+
+/// Writes time-major `src` (`c` wide) curve-major into `dst`, `stride` floats per curve
+/// (the padding is zero).
+fn transpose(src: &[f32], c: usize, stride: usize, dst: &mut Vec<f32>) {
+    let frames = src.len() / c;
+    dst.clear();
+    dst.resize(c * stride, 0.0);
+    // Blocks of frames: the reads stay in L1 and every curve gets a contiguous run.
+    const BLOCK: usize = 16;
+    for t0 in (0..frames).step_by(BLOCK) {
+        let t1 = (t0 + BLOCK).min(frames);
+        for (k, d) in dst.chunks_exact_mut(stride).enumerate() {
+            for t in t0..t1 {
+                d[t] = src[t * c + k];
+            }
+        }
+    }
+}
+
+/// Lays out the band, the packed inputs and the DP rows for vector width `width`.
+fn prepare(
+    a: &Sequence,
+    b: &Sequence,
+    layout: &Layout,
+    s: &mut Scratch,
+    trace: bool,
+    width: usize,
+) {
+    let (n, c, g) = (a.frames(), a.curves, layout.groups());
+    debug_assert_eq!(s.band.rows(), n);
+    let sizes = || layout.ranges.iter().map(|r| (r.1 - r.0) as usize);
+    let parts = if layout.identity_groups() {
+        1
+    } else {
+        sizes().max().unwrap_or(1).max(1)
+    };
+    // Vector operations per cell of each schedule; `Columns` wastes part of its
+    // last vector per row and pays a scalar DP step per group.
+    let lanes_ops = parts * g.div_ceil(width);
+    let columns_ops = (c * 4 / 3).div_ceil(width) + g;
+    s.schedule = if lanes_ops <= columns_ops {
+        Schedule::Lanes
+    } else {
+        Schedule::Columns
+    };
+    s.spans.clear();
+    match s.schedule {
+        Schedule::Lanes => {
+            s.idx.clear();
+            s.idx.resize(c, 0);
+            s.lanes = round_up(g, width);
+            s.parts = parts;
+            s.frame = parts * s.lanes;
+            for (grp, r) in layout.ranges.iter().enumerate() {
+                for k in r.0..r.1 {
+                    s.idx[k as usize] = ((k - r.0) as usize * s.lanes + grp) as u32;
+                }
+            }
+            let f = s.frame;
+            pack(&a.values, c, &s.idx, f, &mut s.av);
+            pack(&a.derivs, c, &s.idx, f, &mut s.ad);
+            pack(&b.values, c, &s.idx, f, &mut s.bv);
+            pack(&b.derivs, c, &s.idx, f, &mut s.bd);
+            pack(&layout.weights, c, &s.idx, f, &mut s.w);
+        }
+        Schedule::Columns => {
+            s.lanes = g;
+            s.parts = 1;
+            s.frame = c;
+            s.spans.extend_from_slice(&layout.ranges);
+            let m = b.frames();
+            s.colstride = m + width;
+            transpose(&b.values, c, s.colstride, &mut s.bv);
+            transpose(&b.derivs, c, s.colstride, &mut s.bd);
+            s.av.clear();
+            s.av.extend_from_slice(&a.values);
+            s.ad.clear();
+            s.ad.extend_from_slice(&a.derivs);
+            s.w.clear();
+            s.w.extend_from_slice(&layout.weights);
+            s.cost_stride = round_up(s.band.width, width) + width;
+            s.cost.resize(g * s.cost_stride, 0.0);
+        }
+    }
+
+    let band = &s.band;
+    let mut slots = band.hi[0] as usize + 2;
+    for i in 1..n {
+        slots = slots.max((band.hi[i] - band.lo[i - 1]) as usize + 2);
+    }
+    s.slots = slots;
+    let row = slots * s.lanes;
+    let rows = if trace { n } else { 2 };
+    s.traced = trace;
+    // Every slot of a used row is written before it is read, so stale contents may stay.
+    s.dp.resize(rows * row, INF);
+    s.init.clear();
+    s.init.resize(row, INF);
+    s.init[..s.lanes].fill(0.0);
 }
 
 /// Runs the banded DP of B (columns) onto A (rows).
@@ -70,7 +294,7 @@ fn cell_cost<M: Measure>(
 /// Returns the summed cost over groups, or `None` as soon as the cheapest partial
 /// path of every group together already exceeds `abandon_above` (each group's final
 /// cost is at least its row minimum, because element costs are non-negative).
-/// With `trace`, every row is kept in `scratch.dp` for [`backtrack`].
+/// With `trace`, every row is kept for [`backtrack`].
 pub(crate) fn run<M: Measure>(
     a: &Sequence,
     b: &Sequence,
@@ -81,107 +305,400 @@ pub(crate) fn run<M: Measure>(
     abandon_above: f32,
 ) -> Option<f32> {
     let (n, m) = (a.frames(), b.frames());
-    let g = layout.groups();
     scratch.band.compute(n, m, radius);
-    if n == 0 || m == 0 {
-        return Some(if n == m { 0.0 } else { f32::INFINITY });
-    }
-    let w = scratch.band.width;
-    let rows = if trace { n } else { 2 };
     scratch.traced = trace;
-    scratch.dp.clear();
-    scratch.dp.resize(rows * w * g, f32::INFINITY);
-    scratch.elem.resize(a.curves, 0.0);
-    scratch.inf.clear();
-    scratch.inf.resize(g, f32::INFINITY);
-    let stride = w * g;
-    let check = abandon_above.is_finite();
+    if n == 0 || m == 0 {
+        return Some(if n == m { 0.0 } else { INF });
+    }
+    let g = layout.groups();
+    match isa() {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => {
+            prepare(a, b, layout, scratch, trace, 16);
+            // SAFETY: `isa()` saw AVX-512F on this CPU.
+            unsafe { dp_avx512::<M>(scratch, g, trace, abandon_above) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => {
+            prepare(a, b, layout, scratch, trace, 8);
+            // SAFETY: `isa()` saw AVX2 and FMA on this CPU.
+            unsafe { dp_avx2::<M>(scratch, g, trace, abandon_above) }
+        }
+        Isa::Base => {
+            prepare(a, b, layout, scratch, trace, 8);
+            dp::<M, 8, 4>(scratch, g, trace, abandon_above)
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn dp_avx512<M: Measure>(s: &mut Scratch, g: usize, trace: bool, limit: f32) -> Option<f32> {
+    dp::<M, 16, 4>(s, g, trace, limit)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn dp_avx2<M: Measure>(s: &mut Scratch, g: usize, trace: bool, limit: f32) -> Option<f32> {
+    dp::<M, 8, 3>(s, g, trace, limit)
+}
+
+/// One row's read-only inputs.
+struct Row<'a> {
+    prev: &'a [f32],
+    /// First column of the previous row (0 for the virtual row −1).
+    plo: usize,
+    lo: usize,
+    hi: usize,
+    /// Packed A frame of this row.
+    av: &'a [f32],
+    ad: &'a [f32],
+}
+
+/// The DP body shared by every instruction set: `W` floats per vector, blocks of up to `B` vectors.
+#[inline(always)]
+fn dp<M: Measure, const W: usize, const B: usize>(
+    s: &mut Scratch,
+    g: usize,
+    trace: bool,
+    limit: f32,
+) -> Option<f32> {
     let Scratch {
         band,
-        elem,
+        schedule,
+        slots,
+        lanes,
+        frame,
+        parts,
         dp,
-        inf,
+        init,
+        av,
+        ad,
+        bv,
+        bd,
+        w,
+        spans,
+        colstride,
+        cost,
+        cost_stride,
         ..
-    } = scratch;
-    let inf: &[f32] = inf;
-
+    } = s;
+    let (slots, lanes, frame, parts) = (*slots, *lanes, *frame, *parts);
+    let (colstride, cost_stride) = (*colstride, *cost_stride);
+    let n = band.rows();
+    let row_len = slots * lanes;
+    let check = limit.is_finite();
     for i in 0..n {
-        let (lo, hi) = (band.lo[i] as usize, band.hi[i] as usize);
-        let cur_off = (i % rows) * stride;
-        let prev = if i > 0 {
-            Some((
-                ((i - 1) % rows) * stride,
-                band.lo[i - 1] as usize,
-                band.hi[i - 1] as usize,
-            ))
+        let cur_idx = if trace { i } else { i & 1 };
+        let (prev, cur): (&[f32], &mut [f32]) = if i == 0 {
+            (
+                &init[..],
+                &mut dp[cur_idx * row_len..(cur_idx + 1) * row_len],
+            )
         } else {
-            None
-        };
-        // Split so the previous row can be read while the current row is written.
-        let (prev_row, cur_row): (&[f32], &mut [f32]) = match prev {
-            Some((po, _, _)) if po < cur_off => {
-                let (x, y) = dp.split_at_mut(cur_off);
-                (&x[po..po + stride], &mut y[..stride])
-            }
-            Some((po, _, _)) => {
-                let (x, y) = dp.split_at_mut(po);
-                (&y[..stride], &mut x[cur_off..cur_off + stride])
-            }
-            None => {
-                let (_, y) = dp.split_at_mut(cur_off);
-                (&[][..], &mut y[..stride])
-            }
-        };
-        for j in lo..=hi {
-            let slot = (j - lo) * g;
-            let (left_part, here_part) = cur_row.split_at_mut(slot);
-            let here = &mut here_part[..g];
-            cell_cost::<M>(a, b, i, j, layout, elem, here);
-            let left: &[f32] = if j > lo {
-                &left_part[slot - g..slot]
+            let prev_idx = if trace { i - 1 } else { (i - 1) & 1 };
+            if prev_idx < cur_idx {
+                let (x, y) = dp.split_at_mut(cur_idx * row_len);
+                (&x[prev_idx * row_len..][..row_len], &mut y[..row_len])
             } else {
-                inf
-            };
-            let (up, diag): (&[f32], &[f32]) = match prev {
-                Some((_, plo, phi)) => {
-                    let up = if j >= plo && j <= phi {
-                        &prev_row[(j - plo) * g..(j - plo + 1) * g]
-                    } else {
-                        inf
-                    };
-                    let diag = if j > plo && j - 1 <= phi {
-                        &prev_row[(j - 1 - plo) * g..(j - plo) * g]
-                    } else {
-                        inf
-                    };
-                    (up, diag)
-                }
-                None => (inf, inf),
-            };
-            if i == 0 && j == 0 {
-                continue;
+                let (x, y) = dp.split_at_mut(prev_idx * row_len);
+                (&y[..row_len], &mut x[cur_idx * row_len..][..row_len])
             }
-            for k in 0..g {
-                here[k] += min2(min2(left[k], up[k]), diag[k]);
+        };
+        let (lo, hi) = (band.lo[i] as usize, band.hi[i] as usize);
+        let row = Row {
+            prev,
+            plo: if i == 0 { 0 } else { band.lo[i - 1] as usize },
+            lo,
+            hi,
+            av: &av[i * frame..(i + 1) * frame],
+            ad: &ad[i * frame..(i + 1) * frame],
+        };
+        match schedule {
+            Schedule::Lanes => {
+                if parts == 1 {
+                    lanes_row::<M, W, B, 1>(&row, lanes, parts, frame, bv, bd, w, cur);
+                } else {
+                    lanes_row::<M, W, B, 0>(&row, lanes, parts, frame, bv, bd, w, cur);
+                }
+            }
+            Schedule::Columns => {
+                let cols = Cols {
+                    bv,
+                    bd,
+                    w,
+                    colstride,
+                    cost_stride,
+                };
+                columns_row::<M, W>(&row, g, &cols, spans, cost, cur)
             }
         }
-        if check {
-            let width = hi - lo + 1;
-            let mut bound = 0.0f32;
-            for k in 0..g {
-                let mut best = f32::INFINITY;
-                for s in 0..width {
-                    best = min2(best, cur_row[s * g + k]);
-                }
-                bound += best;
+        // Keep the +∞ frame around the row's columns (see the module docs).
+        cur[..lanes].fill(INF);
+        cur[(hi - lo + 2) * lanes..].fill(INF);
+        if check && row_bound(cur, g, lanes, hi - lo + 1) > limit {
+            return None;
+        }
+    }
+    let last = final_slot(band, slots, lanes, trace, band.hi[n - 1] as usize);
+    Some(dp[last..last + g].iter().sum())
+}
+
+/// Σ over groups of the row's cheapest cell: a lower bound of the final cost.
+#[inline(always)]
+fn row_bound(cur: &[f32], g: usize, lanes: usize, width: usize) -> f32 {
+    let mut bound = 0.0f32;
+    for k in 0..g {
+        let mut best = INF;
+        for s in 1..=width {
+            best = min2(best, cur[s * lanes + k]);
+        }
+        bound += best;
+    }
+    bound
+}
+
+/// Offset of cell (n−1, `j`) in `dp`.
+fn final_slot(band: &Band, slots: usize, lanes: usize, trace: bool, j: usize) -> usize {
+    let n = band.rows();
+    let r = if trace { n - 1 } else { (n - 1) & 1 };
+    (r * slots + j - band.lo[n - 1] as usize + 1) * lanes
+}
+
+/// One row of the `Lanes` schedule: blocks of `B` vectors, then the remainder.
+#[allow(clippy::too_many_arguments)] // the flat slices of one hot loop
+#[inline(always)]
+fn lanes_row<M: Measure, const W: usize, const B: usize, const P: usize>(
+    row: &Row<'_>,
+    lanes: usize,
+    parts: usize,
+    frame: usize,
+    bv: &[f32],
+    bd: &[f32],
+    w: &[f32],
+    cur: &mut [f32],
+) {
+    let q = lanes / W;
+    let mut q0 = 0;
+    while q0 + B <= q {
+        lanes_block::<M, W, B, P>(row, q0, lanes, parts, frame, bv, bd, w, cur);
+        q0 += B;
+    }
+    match q - q0 {
+        0 => {}
+        1 => lanes_block::<M, W, 1, P>(row, q0, lanes, parts, frame, bv, bd, w, cur),
+        2 => lanes_block::<M, W, 2, P>(row, q0, lanes, parts, frame, bv, bd, w, cur),
+        3 => lanes_block::<M, W, 3, P>(row, q0, lanes, parts, frame, bv, bd, w, cur),
+        _ => unreachable!("blocks hold at most four vectors"),
+    }
+}
+
+/// Loads `W` floats at `at` without a bounds test.
+///
+/// # Safety
+/// `at + W <= s.len()`.
+#[inline(always)]
+unsafe fn ldu<const W: usize>(s: &[f32], at: usize) -> [f32; W] {
+    debug_assert!(at + W <= s.len());
+    std::ptr::read_unaligned(s.as_ptr().add(at) as *const [f32; W])
+}
+
+/// Stores `W` floats at `at` without a bounds test.
+///
+/// # Safety
+/// `at + W <= s.len()`.
+#[inline(always)]
+unsafe fn stu<const W: usize>(s: &mut [f32], at: usize, v: [f32; W]) {
+    debug_assert!(at + W <= s.len());
+    std::ptr::write_unaligned(s.as_mut_ptr().add(at) as *mut [f32; W], v)
+}
+
+/// One row of the `Lanes` schedule for the `B` vectors of lanes starting at vector `q0`.
+///
+/// `P` is the number of curves per group when known at compile time (1: independent
+/// warping, where A's vectors stay in registers along the row), 0 for `parts`.
+#[allow(clippy::too_many_arguments)] // the flat slices of one hot loop
+#[inline(always)]
+fn lanes_block<M: Measure, const W: usize, const B: usize, const P: usize>(
+    row: &Row<'_>,
+    q0: usize,
+    lanes: usize,
+    parts: usize,
+    frame: usize,
+    bv: &[f32],
+    bd: &[f32],
+    w: &[f32],
+    cur: &mut [f32],
+) {
+    let (prev, plo, lo, hi) = (row.prev, row.plo, row.lo, row.hi);
+    let parts = if P == 0 { parts } else { P };
+    // Every unchecked access below stays inside these bounds.
+    assert!((q0 + B) * W <= lanes && parts * lanes <= frame);
+    assert!(row.av.len() >= frame && row.ad.len() >= frame && w.len() >= frame);
+    assert!(bv.len() >= (hi + 1) * frame && bd.len() >= (hi + 1) * frame);
+    assert!(lo >= plo && prev.len() >= (hi - plo + 2) * lanes);
+    assert!(cur.len() >= (hi - lo + 2) * lanes);
+    let off = |b: usize| (q0 + b) * W;
+    let mut left = [[INF; W]; B];
+    let mut diag = [[0.0f32; W]; B];
+    let (mut va, mut da, mut wk) = ([[0.0f32; W]; B], [[0.0f32; W]; B], [[0.0f32; W]; B]);
+    // SAFETY (all unchecked accesses): offsets are below the asserted lengths.
+    unsafe {
+        for b in 0..B {
+            diag[b] = ldu::<W>(prev, (lo - plo) * lanes + off(b));
+            if P == 1 {
+                va[b] = ldu::<W>(row.av, off(b));
+                da[b] = ldu::<W>(row.ad, off(b));
+                wk[b] = ldu::<W>(w, off(b));
             }
-            if bound > abandon_above {
-                return None;
+        }
+        let mut su = (lo - plo + 1) * lanes;
+        let mut bj = lo * frame;
+        let mut dst = lanes;
+        for _ in lo..=hi {
+            for b in 0..B {
+                let up = ldu::<W>(prev, su + off(b));
+                let mut c = [0.0f32; W];
+                if P == 1 {
+                    let (vb, db) = (ldu::<W>(bv, bj + off(b)), ldu::<W>(bd, bj + off(b)));
+                    for l in 0..W {
+                        c[l] = wk[b][l] * M::elem(va[b][l], da[b][l], vb[l], db[l]);
+                    }
+                } else {
+                    for p in 0..parts {
+                        let o = p * lanes + off(b);
+                        let (a0, a1, wp) =
+                            (ldu::<W>(row.av, o), ldu::<W>(row.ad, o), ldu::<W>(w, o));
+                        let (vb, db) = (ldu::<W>(bv, bj + o), ldu::<W>(bd, bj + o));
+                        for l in 0..W {
+                            c[l] += wp[l] * M::elem(a0[l], a1[l], vb[l], db[l]);
+                        }
+                    }
+                }
+                let mut here = [0.0f32; W];
+                for l in 0..W {
+                    here[l] = c[l] + min2(left[b][l], min2(up[l], diag[b][l]));
+                }
+                stu::<W>(cur, dst + off(b), here);
+                left[b] = here;
+                diag[b] = up;
+            }
+            su += lanes;
+            bj += frame;
+            dst += lanes;
+        }
+    }
+}
+
+/// The `Columns` schedule's inputs besides A's row.
+struct Cols<'a> {
+    /// Transposed B values and derivatives, `colstride` floats per curve.
+    bv: &'a [f32],
+    bd: &'a [f32],
+    /// Weight per curve.
+    w: &'a [f32],
+    colstride: usize,
+    cost_stride: usize,
+}
+
+/// One row of the `Columns` schedule: vectorised element costs, then the scalar DP per group.
+#[inline(always)]
+fn columns_row<M: Measure, const W: usize>(
+    row: &Row<'_>,
+    g: usize,
+    cols: &Cols<'_>,
+    spans: &[(u32, u32)],
+    cost: &mut [f32],
+    cur: &mut [f32],
+) {
+    let (prev, plo, lo, hi) = (row.prev, row.plo, row.lo, row.hi);
+    let blocks = (hi - lo + 1).div_ceil(W);
+    for (k, &(s, e)) in spans.iter().enumerate() {
+        let (s, e) = (s as usize, e as usize);
+        let cg = &mut cost[k * cols.cost_stride..(k + 1) * cols.cost_stride];
+        // Up to four column vectors stay in registers over the group's curves.
+        match blocks {
+            1 => column_costs::<M, W, 1>(row, s, e, blocks, cols, cg),
+            2 => column_costs::<M, W, 2>(row, s, e, blocks, cols, cg),
+            3 => column_costs::<M, W, 3>(row, s, e, blocks, cols, cg),
+            4 => column_costs::<M, W, 4>(row, s, e, blocks, cols, cg),
+            _ => column_costs::<M, W, 0>(row, s, e, blocks, cols, cg),
+        }
+    }
+    assert!(lo >= plo && prev.len() >= (hi - plo + 2) * g);
+    assert!(cur.len() >= (hi - lo + 2) * g && cost.len() >= g * cols.cost_stride);
+    assert!(cols.cost_stride > hi - lo);
+    for k in 0..g {
+        let mut left = INF;
+        let ck = k * cols.cost_stride;
+        for j in lo..=hi {
+            let su = j - plo + 1;
+            // SAFETY: `su ≤ hi − plo + 1`, `j − lo + 1 ≤ hi − lo + 1` and
+            // `j − lo < cost_stride`, all asserted above.
+            unsafe {
+                let up = *prev.get_unchecked(su * g + k);
+                let dg = *prev.get_unchecked((su - 1) * g + k);
+                let v = *cost.get_unchecked(ck + j - lo) + min2(left, min2(up, dg));
+                *cur.get_unchecked_mut((j - lo + 1) * g + k) = v;
+                left = v;
             }
         }
     }
-    let last = ((n - 1) % rows) * stride + (m - 1 - band.lo[n - 1] as usize) * g;
-    Some(dp[last..last + g].iter().sum())
+}
+
+/// Element costs of the curves `s..e` for the `blocks` column vectors of the row,
+/// into `out[j − lo]`. `NB` is `blocks` when known at compile time, 0 otherwise.
+#[inline(always)]
+fn column_costs<M: Measure, const W: usize, const NB: usize>(
+    row: &Row<'_>,
+    s: usize,
+    e: usize,
+    blocks: usize,
+    cols: &Cols<'_>,
+    out: &mut [f32],
+) {
+    let lo = row.lo;
+    let stride = cols.colstride;
+    assert!(NB == 0 || NB == blocks);
+    assert!(e <= row.av.len() && e <= row.ad.len() && e <= cols.w.len());
+    assert!(cols.bv.len() >= e * stride && cols.bd.len() >= e * stride);
+    // The last vector ends before the curve's padding does.
+    assert!(lo + blocks * W <= stride && out.len() >= blocks * W);
+    // SAFETY (all unchecked accesses): offsets are below the asserted lengths.
+    unsafe {
+        if NB > 0 {
+            let mut acc = [[0.0f32; W]; 4];
+            for ch in s..e {
+                let (va, da) = (*row.av.get_unchecked(ch), *row.ad.get_unchecked(ch));
+                let wk = *cols.w.get_unchecked(ch);
+                let base = ch * stride + lo;
+                for (blk, acc) in acc.iter_mut().take(NB).enumerate() {
+                    let vb = ldu::<W>(cols.bv, base + blk * W);
+                    let db = ldu::<W>(cols.bd, base + blk * W);
+                    for l in 0..W {
+                        acc[l] += wk * M::elem(va, da, vb[l], db[l]);
+                    }
+                }
+            }
+            for (blk, v) in acc.iter().take(NB).enumerate() {
+                stu::<W>(out, blk * W, *v);
+            }
+        } else {
+            for blk in 0..blocks {
+                let mut acc = [0.0f32; W];
+                for ch in s..e {
+                    let (va, da) = (*row.av.get_unchecked(ch), *row.ad.get_unchecked(ch));
+                    let wk = *cols.w.get_unchecked(ch);
+                    let at = ch * stride + lo + blk * W;
+                    let (vb, db) = (ldu::<W>(cols.bv, at), ldu::<W>(cols.bd, at));
+                    for l in 0..W {
+                        acc[l] += wk * M::elem(va, da, vb[l], db[l]);
+                    }
+                }
+                stu::<W>(out, blk * W, acc);
+            }
+        }
+    }
 }
 
 /// Per-group final costs of the last [`run`] (which must have traced).
@@ -190,15 +707,19 @@ pub(crate) fn group_costs(scratch: &Scratch, n: usize, m: usize, g: usize, out: 
     if n == 0 || m == 0 {
         return;
     }
-    let stride = scratch.band.width * g;
-    let rows = if scratch.traced { n } else { 2 };
-    let last = ((n - 1) % rows) * stride + (m - 1 - scratch.band.lo[n - 1] as usize) * g;
+    let last = final_slot(
+        &scratch.band,
+        scratch.slots,
+        scratch.lanes,
+        scratch.traced,
+        m - 1,
+    );
     out.extend_from_slice(&scratch.dp[last..last + g]);
 }
 
 /// Follows the cheapest predecessors of group `k` from (n−1, m−1) back to (0, 0) and
 /// writes the path, start first, into `path` as (A index, B index) pairs.
-pub(crate) fn backtrack(scratch: &Scratch, g: usize, k: usize, path: &mut Vec<(u32, u32)>) {
+pub(crate) fn backtrack(scratch: &Scratch, _g: usize, k: usize, path: &mut Vec<(u32, u32)>) {
     path.clear();
     let band = &scratch.band;
     let n = band.rows();
@@ -206,13 +727,13 @@ pub(crate) fn backtrack(scratch: &Scratch, g: usize, k: usize, path: &mut Vec<(u
         return;
     }
     debug_assert!(scratch.traced, "backtrack needs a traced run");
-    let stride = band.width * g;
+    let (slots, lanes) = (scratch.slots, scratch.lanes);
     let at = |i: usize, j: usize| -> f32 {
         let (lo, hi) = (band.lo[i] as usize, band.hi[i] as usize);
         if j < lo || j > hi {
-            f32::INFINITY
+            INF
         } else {
-            scratch.dp[i * stride + (j - lo) * g + k]
+            scratch.dp[(i * slots + j - lo + 1) * lanes + k]
         }
     };
     let (mut i, mut j) = (n - 1, band.hi[n - 1] as usize);
@@ -221,10 +742,10 @@ pub(crate) fn backtrack(scratch: &Scratch, g: usize, k: usize, path: &mut Vec<(u
         let diag = if i > 0 && j > 0 {
             at(i - 1, j - 1)
         } else {
-            f32::INFINITY
+            INF
         };
-        let up = if i > 0 { at(i - 1, j) } else { f32::INFINITY };
-        let left = if j > 0 { at(i, j - 1) } else { f32::INFINITY };
+        let up = if i > 0 { at(i - 1, j) } else { INF };
+        let left = if j > 0 { at(i, j - 1) } else { INF };
         // Prefer the diagonal on ties: the shortest path among equals.
         if diag <= up && diag <= left {
             i -= 1;
@@ -237,4 +758,92 @@ pub(crate) fn backtrack(scratch: &Scratch, g: usize, k: usize, path: &mut Vec<(u
         path.push((i as u32, j as u32));
     }
     path.reverse();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::measure::MeasureKind;
+    use crate::warp::{Mode, WarpConfig, Warper};
+
+    fn walk(frames: usize, c: usize, seed: u64) -> Sequence {
+        // A deterministic pseudo-random walk (an LCG: no shrinking needed here).
+        let mut x = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let mut v = vec![0.0f32; frames * c];
+        for k in 0..c {
+            let mut y = 0.0f32;
+            for t in 0..frames {
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                y += ((x >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 4.0;
+                v[t * c + k] = y;
+            }
+        }
+        Sequence::from_values(&v, c)
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(120))]
+
+        /// Wide motions: many vectors, remainder blocks, uneven groups, long rows.
+        #[test]
+        fn wide_motions_match_the_scalar_kernel(c in 1usize..40, n in 1usize..70, m in 1usize..70,
+                                                 k in 0usize..20, gs in 1usize..6, seed in 0u64..1000,
+                                                 kind in proptest::sample::select(MeasureKind::ALL.to_vec())) {
+            let names: Vec<String> = (0..c).map(|x| format!("J{}.C{}", x / gs, x % gs)).collect();
+            let (a, b) = (walk(n, c, seed), walk(m, c, seed + 7));
+            let w: Vec<f32> = (0..c).map(|x| 0.5 + (x % 3) as f32).collect();
+            for mode in Mode::ALL {
+                let layout = Layout::new(&names, mode, Some(&w));
+                let cfg = WarpConfig { measure: kind, band: k, mode };
+                let mut wp = Warper::new(cfg, layout.clone());
+                let got = wp.cost(&a, &b);
+                let want = crate::warp::naive::cost(&a, &b, &layout, k, kind, &mut Default::default());
+                proptest::prop_assert!((got - want).abs() <= 1e-4 * want.max(1.0), "{} {}: {} vs {}", kind, mode, got, want);
+                let full = wp.warp(&a, &b);
+                proptest::prop_assert!((full.cost - got).abs() <= 1e-4 * got.max(1.0));
+                let sum: f32 = full.group_costs.iter().sum();
+                proptest::prop_assert!((sum - got).abs() <= 1e-4 * got.max(1.0));
+            }
+        }
+    }
+
+    /// Every instruction set computes the same costs (the dispatch is process-wide,
+    /// so the portable body is called directly here).
+    #[test]
+    fn portable_body_matches_dispatched() {
+        let c = 11;
+        let names: Vec<String> = (0..c).map(|k| format!("J{}.C{}", k / 3, k % 3)).collect();
+        let mk = |len: usize, ph: f32| {
+            let v: Vec<f32> = (0..len * c)
+                .map(|x| ((x as f32) * 0.37 + ph).sin() * 3.0)
+                .collect();
+            Sequence::from_values(&v, c)
+        };
+        let (a, b) = (mk(37, 0.0), mk(45, 1.3));
+        for kind in MeasureKind::ALL {
+            for mode in Mode::ALL {
+                let cfg = WarpConfig {
+                    measure: kind,
+                    band: 6,
+                    mode,
+                };
+                let mut wp = Warper::for_names(cfg, &names);
+                let want = wp.cost(&a, &b);
+                let layout = Layout::new(&names, mode, None);
+                let mut s = Scratch::default();
+                s.band.compute(a.frames(), b.frames(), 6);
+                prepare(&a, &b, &layout, &mut s, false, 8);
+                let got = crate::with_measure!(kind, M => dp::<M, 8, 4>(&mut s, layout.groups(), false, INF))
+                    .unwrap();
+                assert!(
+                    (got - want).abs() <= 1e-4 * want.max(1.0),
+                    "{kind} {mode}: {got} vs {want}"
+                );
+            }
+        }
+    }
 }

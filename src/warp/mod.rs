@@ -14,10 +14,13 @@
 //! [`Warper`] and its output buffers have warmed up.
 
 mod band;
+pub mod bounds;
 mod kernel;
+pub mod naive;
 mod resample;
 
 pub use band::Band;
+pub use kernel::isa_name;
 
 use crate::measure::MeasureKind;
 use crate::motion::{derivatives_into, Motion};
