@@ -1,1 +1,511 @@
-//! Placeholder: being written.
+//! Agglomerative clustering of primitive motions (§4.1 of the paper).
+//!
+//! Every motion starts in a group of its own. The distance of two groups `G_a`, `G_b`
+//! is the average discrepancy `δ` over all pairs inside their union (eq. 5):
+//!
+//! ```text
+//! D_ab = (S_aa + S_bb + S_ab) / C(n_a + n_b, 2)
+//! ```
+//!
+//! where `S_aa` is the sum of `δ` over the pairs inside `G_a` and `S_ab` the sum over
+//! the pairs with one motion in each group. The closest pair merges, until the next
+//! merge would exceed `D_max` (eq. 6).
+//!
+//! Keeping the group sums makes a merge cost O(groups): merging `a` and `b` into `k`
+//! only needs `S_kk = S_aa + S_bb + S_ab` and `S_kl = S_al + S_bl` for every other `l`,
+//! and only distances involving `k` change. Each group caches its nearest other
+//! group; after a merge only groups whose nearest was `a` or `b` rescan their row, the
+//! rest compare against the new group once. 2,000 motions cluster in about a second.
+//!
+//! The distance is not a reducible linkage (a merged group can be *closer* to a third
+//! group than either part was, because the union's average includes the tight
+//! inner pairs), so the sequence of merge distances need not rise: the stopping rule
+//! stops at the first merge above `D_max`, exactly as eq. (6) says, and
+//! [`Dendrogram::cut`] replays that prefix of the merges.
+
+/// A symmetric matrix of discrepancies with a zero diagonal, stored as its strict upper
+/// triangle (`n(n−1)/2` floats).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Discrepancies {
+    n: usize,
+    upper: Vec<f32>,
+}
+
+impl Discrepancies {
+    /// An `n × n` matrix of zeros.
+    pub fn zeros(n: usize) -> Self {
+        Discrepancies {
+            n,
+            upper: vec![0.0; n * n.saturating_sub(1) / 2],
+        }
+    }
+
+    /// Builds the matrix from `f(i, j)` for every `i < j`.
+    pub fn from_fn(n: usize, mut f: impl FnMut(usize, usize) -> f32) -> Self {
+        let mut d = Self::zeros(n);
+        for i in 0..n {
+            for j in i + 1..n {
+                d.set(i, j, f(i, j));
+            }
+        }
+        d
+    }
+
+    /// Builds the matrix from its strict upper triangle in row order
+    /// (`(0,1), (0,2), …, (0,n−1), (1,2), …`), as [`Discrepancies::pairs`] lists it.
+    ///
+    /// # Panics
+    /// When `upper.len() != n(n−1)/2`.
+    pub fn from_upper(n: usize, upper: Vec<f32>) -> Self {
+        assert_eq!(upper.len(), n * n.saturating_sub(1) / 2, "not a triangle");
+        Discrepancies { n, upper }
+    }
+
+    /// Every pair `(i, j)`, `i < j`, in storage order.
+    pub fn pairs(n: usize) -> impl Iterator<Item = (usize, usize)> {
+        (0..n).flat_map(move |i| (i + 1..n).map(move |j| (i, j)))
+    }
+
+    /// Number of motions.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Whether the matrix is empty.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    #[inline]
+    fn index(&self, i: usize, j: usize) -> usize {
+        debug_assert!(i < j && j < self.n);
+        // Rows 0..i hold (n−1) + (n−2) + … + (n−i) entries.
+        i * (2 * self.n - i - 1) / 2 + (j - i - 1)
+    }
+
+    /// `δ(i, j)` (0 on the diagonal).
+    #[inline]
+    pub fn get(&self, i: usize, j: usize) -> f32 {
+        match i.cmp(&j) {
+            std::cmp::Ordering::Equal => 0.0,
+            std::cmp::Ordering::Less => self.upper[self.index(i, j)],
+            std::cmp::Ordering::Greater => self.upper[self.index(j, i)],
+        }
+    }
+
+    /// Sets `δ(i, j) = δ(j, i) = v` (`i ≠ j`).
+    pub fn set(&mut self, i: usize, j: usize, v: f32) {
+        let k = if i < j {
+            self.index(i, j)
+        } else {
+            self.index(j, i)
+        };
+        self.upper[k] = v;
+    }
+
+    /// The sub-matrix of the motions `idx` (in that order).
+    pub fn subset(&self, idx: &[usize]) -> Discrepancies {
+        Discrepancies::from_fn(idx.len(), |a, b| self.get(idx[a], idx[b]))
+    }
+}
+
+/// One merge of the agglomeration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Merge {
+    /// A motion of the first group (its smallest index).
+    pub a: usize,
+    /// A motion of the second group (its smallest index); `a < b`.
+    pub b: usize,
+    /// The distance of the two groups: the average `δ` inside their union.
+    pub distance: f32,
+    /// Size of the merged group.
+    pub size: usize,
+}
+
+/// The full merge history of an agglomeration, down to a single group.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Dendrogram {
+    /// Number of motions.
+    pub n: usize,
+    /// The `n − 1` merges in the order they happen.
+    pub merges: Vec<Merge>,
+}
+
+/// Runs the agglomeration to the end (one group) and records every merge.
+///
+/// Ties go to the pair with the smallest indices, so the result is deterministic.
+/// Sums are kept in f64 so that thousands of additions do not drift.
+pub fn agglomerate(delta: &Discrepancies) -> Dendrogram {
+    let n = delta.len();
+    let mut merges = Vec::with_capacity(n.saturating_sub(1));
+    if n < 2 {
+        return Dendrogram { n, merges };
+    }
+    // Group k lives in slot k (its smallest member); `inner[k]` is S_kk, `between` is
+    // the full square of S_kl.
+    let mut between = vec![0.0f64; n * n];
+    for i in 0..n {
+        for j in i + 1..n {
+            let v = delta.get(i, j) as f64;
+            between[i * n + j] = v;
+            between[j * n + i] = v;
+        }
+    }
+    let mut inner = vec![0.0f64; n];
+    let mut size = vec![1usize; n];
+    let mut alive: Vec<usize> = (0..n).collect();
+    let dist = |inner: &[f64], size: &[usize], between: &[f64], a: usize, b: usize| -> f64 {
+        let s = size[a] + size[b];
+        let pairs = (s * (s - 1) / 2) as f64;
+        (inner[a] + inner[b] + between[a * n + b]) / pairs
+    };
+    // Nearest other group of each group: (distance, slot).
+    let mut nearest = vec![(f64::INFINITY, usize::MAX); n];
+    let rescan = |k: usize,
+                  alive: &[usize],
+                  inner: &[f64],
+                  size: &[usize],
+                  between: &[f64]|
+     -> (f64, usize) {
+        let mut best = (f64::INFINITY, usize::MAX);
+        for &l in alive {
+            if l != k {
+                let d = dist(inner, size, between, k, l);
+                if d < best.0 || (d == best.0 && l < best.1) {
+                    best = (d, l);
+                }
+            }
+        }
+        best
+    };
+    for &k in &alive {
+        nearest[k] = rescan(k, &alive, &inner, &size, &between);
+    }
+    while alive.len() > 1 {
+        // The closest pair: the group whose nearest neighbour is nearest.
+        let mut best = (f64::INFINITY, usize::MAX, usize::MAX);
+        for &k in &alive {
+            let (d, l) = nearest[k];
+            let (lo, hi) = (k.min(l), k.max(l));
+            if d < best.0 || (d == best.0 && (lo, hi) < (best.1, best.2)) {
+                best = (d, lo, hi);
+            }
+        }
+        let (d, a, b) = best;
+        // Merge b into a (a < b keeps "slot = smallest member").
+        inner[a] += inner[b] + between[a * n + b];
+        size[a] += size[b];
+        alive.retain(|&x| x != b);
+        for &l in &alive {
+            if l != a {
+                let v = between[a * n + l] + between[b * n + l];
+                between[a * n + l] = v;
+                between[l * n + a] = v;
+            }
+        }
+        merges.push(Merge {
+            a,
+            b,
+            distance: d as f32,
+            size: size[a],
+        });
+        if alive.len() < 2 {
+            break;
+        }
+        nearest[a] = rescan(a, &alive, &inner, &size, &between);
+        for i in 0..alive.len() {
+            let l = alive[i];
+            if l == a {
+                continue;
+            }
+            if nearest[l].1 == a || nearest[l].1 == b {
+                nearest[l] = rescan(l, &alive, &inner, &size, &between);
+            } else {
+                let d = dist(&inner, &size, &between, l, a);
+                if d < nearest[l].0 || (d == nearest[l].0 && a < nearest[l].1) {
+                    nearest[l] = (d, a);
+                }
+            }
+        }
+    }
+    Dendrogram { n, merges }
+}
+
+/// How [`Dendrogram::auto_dmax`] chose its threshold.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AutoDmax {
+    /// The chosen `D_max`.
+    pub dmax: f32,
+    /// Merges applied before the cut.
+    pub merges: usize,
+    /// The largest merge distance applied so far at the cut (`M_k`).
+    pub below: f32,
+    /// The first merge distance refused (`d_{k+1}`); infinite when nothing is refused.
+    pub above: f32,
+    /// Whether a clear gap was found; otherwise everything merges into one group.
+    pub gap_found: bool,
+}
+
+impl Dendrogram {
+    /// The groups after applying merges while their distance is `≤ dmax` and stopping
+    /// at the first that exceeds it (eq. 6). Returns one group index per motion;
+    /// groups are numbered by their smallest member, in increasing order.
+    pub fn cut(&self, dmax: f32) -> Vec<usize> {
+        let k = self
+            .merges
+            .iter()
+            .position(|m| m.distance > dmax)
+            .unwrap_or(self.merges.len());
+        self.cut_after(k)
+    }
+
+    /// The groups after the first `k` merges (see [`Dendrogram::cut`]).
+    pub fn cut_after(&self, k: usize) -> Vec<usize> {
+        let mut parent: Vec<usize> = (0..self.n).collect();
+        fn find(p: &mut [usize], mut x: usize) -> usize {
+            while p[x] != x {
+                p[x] = p[p[x]];
+                x = p[x];
+            }
+            x
+        }
+        for m in &self.merges[..k.min(self.merges.len())] {
+            let (ra, rb) = (find(&mut parent, m.a), find(&mut parent, m.b));
+            let (lo, hi) = (ra.min(rb), ra.max(rb));
+            parent[hi] = lo;
+        }
+        let roots: Vec<usize> = (0..self.n).map(|x| find(&mut parent, x)).collect();
+        let mut ids = vec![usize::MAX; self.n];
+        let mut next = 0;
+        let mut out = vec![0; self.n];
+        for x in 0..self.n {
+            let r = roots[x];
+            if ids[r] == usize::MAX {
+                ids[r] = next;
+                next += 1;
+            }
+            out[x] = ids[r];
+        }
+        out
+    }
+
+    /// An automatic `D_max` from the merge-distance curve: the largest jump.
+    ///
+    /// With `M_k` the largest merge distance among the first `k` merges and `d_{k+1}`
+    /// the next one, the cut goes after the `k` (`1 ≤ k ≤ n−2`) with the largest gap
+    /// `d_{k+1} − M_k`, and `D_max` is the midpoint of that gap (so replaying eq. 6
+    /// with it stops exactly there). A gap only counts when `d_{k+1} ≥ min_ratio · M_k`:
+    /// motions that are all alike have no such jump and then stay one group
+    /// (`D_max` = the last merge distance) instead of being split at noise.
+    /// Fewer than three motions always form one group.
+    pub fn auto_dmax(&self, min_ratio: f32) -> AutoDmax {
+        let d: Vec<f32> = self.merges.iter().map(|m| m.distance).collect();
+        let all = AutoDmax {
+            dmax: d.iter().copied().fold(0.0, f32::max),
+            merges: d.len(),
+            below: d.iter().copied().fold(0.0, f32::max),
+            above: f32::INFINITY,
+            gap_found: false,
+        };
+        if d.len() < 2 {
+            return all;
+        }
+        let mut best: Option<(f32, usize, f32)> = None;
+        let mut running = d[0];
+        for k in 1..d.len() {
+            let next = d[k];
+            let gap = next - running;
+            if next >= min_ratio * running && gap > 0.0 && best.map_or(true, |b| gap > b.0) {
+                best = Some((gap, k, running));
+            }
+            running = running.max(next);
+        }
+        match best {
+            Some((_, k, below)) => AutoDmax {
+                dmax: below + 0.5 * (d[k] - below),
+                merges: k,
+                below,
+                above: d[k],
+                gap_found: true,
+            },
+            None => all,
+        }
+    }
+}
+
+/// The medoid of `members`: the member with the least summed (hence mean) `δ` to the
+/// others; ties go to the first.
+pub fn medoid(delta: &Discrepancies, members: &[usize]) -> usize {
+    let mut best = (f64::INFINITY, members[0]);
+    for &i in members {
+        let s: f64 = members.iter().map(|&j| delta.get(i, j) as f64).sum();
+        if s < best.0 {
+            best = (s, i);
+        }
+    }
+    best.1
+}
+
+/// Adjusted Rand index of two labellings of the same items (Hubert & Arabie 1985):
+/// 1 for identical partitions (up to renaming), about 0 for independent ones.
+pub fn adjusted_rand_index(a: &[usize], b: &[usize]) -> f64 {
+    assert_eq!(a.len(), b.len(), "labellings of different lengths");
+    let n = a.len();
+    if n < 2 {
+        return 1.0;
+    }
+    let ka = a.iter().max().map_or(0, |m| m + 1);
+    let kb = b.iter().max().map_or(0, |m| m + 1);
+    let mut table = vec![0u64; ka * kb];
+    for (&x, &y) in a.iter().zip(b) {
+        table[x * kb + y] += 1;
+    }
+    let c2 = |x: u64| (x * x.saturating_sub(1) / 2) as f64;
+    let index: f64 = table.iter().map(|&x| c2(x)).sum();
+    let rows: f64 = (0..ka)
+        .map(|i| c2(table[i * kb..(i + 1) * kb].iter().sum()))
+        .sum();
+    let cols: f64 = (0..kb)
+        .map(|j| c2((0..ka).map(|i| table[i * kb + j]).sum()))
+        .sum();
+    let total = c2(n as u64);
+    let expected = rows * cols / total;
+    let max = 0.5 * (rows + cols);
+    if max == expected {
+        // Both partitions are all-singletons or all-one-group: identical iff equal.
+        return if index == expected { 1.0 } else { 0.0 };
+    }
+    (index - expected) / (max - expected)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The paper's algorithm written the obvious way: recompute every group distance
+    /// from δ at every step.
+    fn naive(delta: &Discrepancies) -> Vec<(Vec<usize>, f32)> {
+        let n = delta.len();
+        let mut groups: Vec<Vec<usize>> = (0..n).map(|i| vec![i]).collect();
+        let mut out = Vec::new();
+        while groups.len() > 1 {
+            let mut best = (f64::INFINITY, 0, 0);
+            for x in 0..groups.len() {
+                for y in x + 1..groups.len() {
+                    let u: Vec<usize> = groups[x].iter().chain(&groups[y]).copied().collect();
+                    let mut s = 0.0f64;
+                    for p in 0..u.len() {
+                        for q in p + 1..u.len() {
+                            s += delta.get(u[p], u[q]) as f64;
+                        }
+                    }
+                    let d = s / (u.len() * (u.len() - 1) / 2) as f64;
+                    if d < best.0 {
+                        best = (d, x, y);
+                    }
+                }
+            }
+            let (d, x, y) = best;
+            let gy = groups.remove(y);
+            groups[x].extend(gy);
+            groups[x].sort();
+            out.push((groups[x].clone(), d as f32));
+        }
+        out
+    }
+
+    #[test]
+    fn group_sums_match_naive_recomputation() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        for n in [2usize, 3, 5, 9, 17, 30] {
+            for _ in 0..5 {
+                let d = Discrepancies::from_fn(n, |_, _| rng.gen_range(0.0f32..10.0));
+                let fast = agglomerate(&d);
+                let slow = naive(&d);
+                assert_eq!(fast.merges.len(), slow.len());
+                for (k, (m, (members, dist))) in fast.merges.iter().zip(&slow).enumerate() {
+                    assert!(
+                        (m.distance - dist).abs() <= 1e-4 * dist.max(1.0),
+                        "n={n} merge {k}: {} vs {dist}",
+                        m.distance
+                    );
+                    assert_eq!(m.size, members.len(), "n={n} merge {k}");
+                    // The merged group is the same set of motions.
+                    let labels = fast.cut_after(k + 1);
+                    let got: Vec<usize> = (0..n).filter(|&x| labels[x] == labels[m.a]).collect();
+                    assert_eq!(&got, members, "n={n} merge {k}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn two_clear_groups_and_auto_dmax() {
+        // Motions 0..4 close to each other, 4..9 close, the groups far apart.
+        let g = |i: usize| usize::from(i >= 4);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let d = Discrepancies::from_fn(9, |i, j| {
+            if g(i) == g(j) {
+                rng.gen_range(1.0..2.0)
+            } else {
+                rng.gen_range(20.0..25.0)
+            }
+        });
+        let den = agglomerate(&d);
+        let auto = den.auto_dmax(2.0);
+        assert!(auto.gap_found);
+        assert!(auto.dmax > 2.0 && auto.dmax < 20.0, "{auto:?}");
+        let labels = den.cut(auto.dmax);
+        let truth: Vec<usize> = (0..9).map(g).collect();
+        assert_eq!(adjusted_rand_index(&labels, &truth), 1.0);
+        assert_eq!(den.cut(-1.0), (0..9).collect::<Vec<_>>());
+        assert_eq!(den.cut(f32::INFINITY), vec![0; 9]);
+    }
+
+    #[test]
+    fn alike_motions_stay_one_group() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let d = Discrepancies::from_fn(12, |_, _| rng.gen_range(1.0..1.5));
+        let auto = agglomerate(&d).auto_dmax(2.0);
+        assert!(!auto.gap_found, "{auto:?}");
+        assert_eq!(agglomerate(&d).cut(auto.dmax), vec![0; 12]);
+    }
+
+    #[test]
+    fn medoid_is_least_mean_discrepancy() {
+        // Points on a line: 0, 1, 2, 10 → the medoid of all four is 1 or 2 (sums 12, 11... ).
+        let x = [0.0f32, 1.0, 2.0, 10.0];
+        let d = Discrepancies::from_fn(4, |i, j| (x[i] - x[j]).abs());
+        // sums: 13, 11, 11, 27 → first of the tie.
+        assert_eq!(medoid(&d, &[0, 1, 2, 3]), 1);
+        assert_eq!(medoid(&d, &[2, 3]), 2);
+    }
+
+    #[test]
+    fn ari_known_values() {
+        assert_eq!(adjusted_rand_index(&[0, 0, 1, 1], &[1, 1, 0, 0]), 1.0);
+        // Classic example: ARI of these two partitions is 0.24242...
+        let a = [0, 0, 0, 1, 1, 1];
+        let b = [0, 0, 1, 1, 2, 2];
+        let ari = adjusted_rand_index(&a, &b);
+        assert!((ari - 0.242424).abs() < 1e-4, "{ari}");
+    }
+
+    #[test]
+    fn triangle_indexing() {
+        let d = Discrepancies::from_fn(6, |i, j| (10 * i + j) as f32);
+        for i in 0..6 {
+            for j in 0..6 {
+                let want = if i == j {
+                    0.0
+                } else {
+                    (10 * i.min(j) + i.max(j)) as f32
+                };
+                assert_eq!(d.get(i, j), want);
+            }
+        }
+        let pairs: Vec<_> = Discrepancies::pairs(4).collect();
+        assert_eq!(pairs, vec![(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]);
+    }
+}

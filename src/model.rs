@@ -1,1 +1,330 @@
-//! Placeholder: being written.
+//! The model file: a set of generic models (§4.2 of the paper) as JSON.
+//!
+//! One [`Model`] holds everything a classifier needs, so a model file alone labels
+//! motion: the raw channels the input must provide (by name), the feature map that
+//! turns them into curves, the warp configuration, per-curve joint weights, and one
+//! [`GenericModel`] per cluster (prototype curves, Gaussian means and variances per
+//! parameter, prior, cost gate and score threshold, class label). Training metadata
+//! says where it came from.
+//!
+//! [`Model::load`] validates everything a hand edit, a truncated copy or a newer
+//! program could break and names what is wrong and where (`clusters[2].variance[17]
+//! is NaN`). [`Model::save`] writes a temporary file next to the target and renames it,
+//! so a daemon watching the file never reads half a model.
+
+use crate::features::{FeatureConfig, FeatureMap};
+use crate::warp::WarpConfig;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The model file format this build reads and writes.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// A trained model: generic models plus what is needed to apply them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Model {
+    /// File format version, [`SCHEMA_VERSION`].
+    pub schema_version: u32,
+    /// Raw input channels (`Joint.Channel`), in the order [`crate::classify::Classifier::classify`]
+    /// expects them in a frame.
+    pub channels: Vec<String>,
+    /// How raw channels become feature curves.
+    pub features: FeatureConfig,
+    /// Names of the feature curves (derived from `features` and `channels`; stored so
+    /// a mismatch between the program's feature map and the file is caught on load).
+    pub feature_names: Vec<String>,
+    /// Seconds per frame of the training clips.
+    pub frame_time: f32,
+    /// Measure, band and warping mode.
+    pub warp: WarpConfig,
+    /// Weight of each feature curve (its joint's weight `w_l`), used both in the warp
+    /// cost and as exponents of the likelihood.
+    pub weights: Vec<f32>,
+    /// The generic models.
+    pub clusters: Vec<GenericModel>,
+    /// Where the model came from.
+    pub training: TrainingInfo,
+}
+
+/// One cluster's generic model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GenericModel {
+    /// Class label (`cluster-<k>` when trained without labels).
+    pub label: String,
+    /// Prior probability `P(G_i)`.
+    pub prior: f32,
+    /// Frames of the prototype; every parameter array is `frames × feature_names.len()`.
+    pub frames: usize,
+    /// The medoid's feature curves, time-major: what candidates are warped onto.
+    pub prototype: Vec<f32>,
+    /// Per-parameter mean of the members warped onto the prototype.
+    pub mean: Vec<f32>,
+    /// Per-parameter unbiased variance (floored).
+    pub variance: Vec<f32>,
+    /// Cost gate `τ_i`: a candidate is considered only when its normalised warp cost
+    /// onto the prototype is at most this.
+    pub cost_gate: f32,
+    /// Score threshold: a winning candidate with a lower score is rejected.
+    pub score_threshold: f32,
+    /// Number of training clips in the cluster.
+    pub members: usize,
+    /// The prototype's source clip.
+    pub prototype_source: String,
+    /// The members' source clips.
+    pub member_sources: Vec<String>,
+}
+
+/// How the model was trained.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrainingInfo {
+    /// motionwarp version that trained it.
+    pub program: String,
+    /// UTC time of training (RFC 3339), if the caller set it.
+    pub created: String,
+    /// Training clips.
+    pub clips: usize,
+    /// Training files (or other sources).
+    pub files: Vec<String>,
+    /// The `D_max` used in each clustered group (one per label, or one without labels).
+    pub dmax: Vec<DmaxInfo>,
+    /// Training settings that are not part of applying the model (margins, floors).
+    pub settings: serde_json::Value,
+}
+
+/// The `D_max` of one clustered group (one label, or every clip without labels).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DmaxInfo {
+    /// The label (`None` without labels).
+    pub label: Option<String>,
+    /// Clips in the group.
+    pub clips: usize,
+    /// The threshold used.
+    pub dmax: f32,
+    /// Whether it was chosen automatically (largest jump) or given.
+    pub auto: bool,
+    /// Clusters it produced.
+    pub clusters: usize,
+    /// Every merge distance of the group's dendrogram, in merge order.
+    pub merge_distances: Vec<f32>,
+}
+
+/// Why a model could not be read, written or used.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// The file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file is not valid JSON or does not have the model's fields.
+    #[error("{path}: not a valid model file: {message} (a truncated or hand-edited file? retrain or restore it)")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// serde's message, with line and column.
+        message: String,
+    },
+    /// The file is from an incompatible format version.
+    #[error("{path}: model schema_version {found} is not supported (this motionwarp reads version {SCHEMA_VERSION}); retrain the model with this version")]
+    Version {
+        /// The file.
+        path: PathBuf,
+        /// The version in the file.
+        found: u32,
+    },
+    /// The fields parse but do not make a usable model.
+    #[error("{path}: invalid model: {message}")]
+    Invalid {
+        /// The file (`<memory>` for a model that was never saved).
+        path: PathBuf,
+        /// What is wrong and where.
+        message: String,
+    },
+}
+
+#[derive(Deserialize)]
+struct VersionProbe {
+    schema_version: Option<u32>,
+}
+
+fn check_finite(what: &str, v: &[f32]) -> Result<(), String> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(k) => Err(format!("{what}[{k}] is {} (must be finite)", v[k])),
+        None => Ok(()),
+    }
+}
+
+impl Model {
+    /// Number of feature curves.
+    pub fn curves(&self) -> usize {
+        self.feature_names.len()
+    }
+
+    /// The class labels, one per cluster.
+    pub fn labels(&self) -> impl Iterator<Item = &str> {
+        self.clusters.iter().map(|c| c.label.as_str())
+    }
+
+    /// Reads and validates a model file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Model, ModelError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::from_json(&text, path)
+    }
+
+    /// Parses and validates a model from JSON text; `path` is only used in messages.
+    pub fn from_json(text: &str, path: &Path) -> Result<Model, ModelError> {
+        let parse = |e: serde_json::Error| ModelError::Parse {
+            path: path.to_owned(),
+            message: e.to_string(),
+        };
+        // The version first, so a newer file gets "unsupported version" instead of
+        // whatever field it happens to lack.
+        let probe: VersionProbe = serde_json::from_str(text).map_err(parse)?;
+        match probe.schema_version {
+            Some(SCHEMA_VERSION) => {}
+            Some(found) => {
+                return Err(ModelError::Version {
+                    path: path.to_owned(),
+                    found,
+                })
+            }
+            None => {
+                return Err(ModelError::Parse {
+                    path: path.to_owned(),
+                    message: "missing field `schema_version`".into(),
+                })
+            }
+        }
+        let model: Model = serde_json::from_str(text).map_err(parse)?;
+        model.validate().map_err(|message| ModelError::Invalid {
+            path: path.to_owned(),
+            message,
+        })?;
+        Ok(model)
+    }
+
+    /// Checks every invariant a classifier relies on; the message says what and where.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.schema_version != SCHEMA_VERSION {
+            return Err(format!(
+                "schema_version is {}, expected {SCHEMA_VERSION}",
+                self.schema_version
+            ));
+        }
+        if self.channels.is_empty() {
+            return Err("`channels` is empty".into());
+        }
+        let map = FeatureMap::new(&self.features, &self.channels)
+            .map_err(|e| format!("`features` do not fit `channels`: {e}"))?;
+        if map.names() != self.feature_names.as_slice() {
+            return Err(format!(
+                "`feature_names` ({} curves) differ from what `features` makes of `channels` ({} curves)",
+                self.feature_names.len(),
+                map.names().len()
+            ));
+        }
+        if !(self.frame_time.is_finite() && self.frame_time > 0.0) {
+            return Err(format!(
+                "frame_time is {} (must be a positive number of seconds)",
+                self.frame_time
+            ));
+        }
+        let c = self.curves();
+        if self.weights.len() != c {
+            return Err(format!(
+                "`weights` has {} entries, expected one per feature curve ({c})",
+                self.weights.len()
+            ));
+        }
+        check_finite("weights", &self.weights)?;
+        if let Some(k) = self.weights.iter().position(|&w| w < 0.0) {
+            return Err(format!("weights[{k}] is negative"));
+        }
+        if self.clusters.is_empty() {
+            return Err("`clusters` is empty: the model has nothing to classify with".into());
+        }
+        for (i, g) in self.clusters.iter().enumerate() {
+            let at = |f: &str| format!("clusters[{i}].{f}");
+            if g.frames == 0 {
+                return Err(format!("{} is 0", at("frames")));
+            }
+            let want = g.frames * c;
+            for (name, v) in [
+                ("prototype", &g.prototype),
+                ("mean", &g.mean),
+                ("variance", &g.variance),
+            ] {
+                if v.len() != want {
+                    return Err(format!(
+                        "{} has {} values, expected frames × curves = {} × {c} = {want}",
+                        at(name),
+                        v.len(),
+                        g.frames
+                    ));
+                }
+                check_finite(&at(name), v)?;
+            }
+            if let Some(k) = g.variance.iter().position(|&v| v <= 0.0) {
+                return Err(format!("{}[{k}] is {} (must be > 0)", at("variance"), g.variance[k]));
+            }
+            if !(g.prior.is_finite() && g.prior > 0.0 && g.prior <= 1.0) {
+                return Err(format!("{} is {} (must be in (0, 1])", at("prior"), g.prior));
+            }
+            if g.cost_gate.is_nan() || g.cost_gate < 0.0 {
+                return Err(format!("{} is {} (must be ≥ 0)", at("cost_gate"), g.cost_gate));
+            }
+            if g.score_threshold.is_nan() {
+                return Err(format!("{} is NaN", at("score_threshold")));
+            }
+        }
+        Ok(())
+    }
+
+    /// Serialises to pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a model always serialises")
+    }
+
+    /// Validates and writes the model atomically: a temporary file in the same folder,
+    /// flushed to disk, then renamed over `path`.
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), ModelError> {
+        let path = path.as_ref();
+        self.validate().map_err(|message| ModelError::Invalid {
+            path: path.to_owned(),
+            message,
+        })?;
+        let io = |source| ModelError::Io {
+            path: path.to_owned(),
+            source,
+        };
+        let dir = match path.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
+            _ => PathBuf::from("."),
+        };
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "model".into());
+        let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+        let write = || -> std::io::Result<()> {
+            use std::io::Write;
+            let mut f = std::fs::File::create(&tmp)?;
+            f.write_all(self.to_json().as_bytes())?;
+            f.write_all(b"\n")?;
+            f.sync_all()?;
+            std::fs::rename(&tmp, path)
+        };
+        write().map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            io(e)
+        })
+    }
+}

@@ -1,1 +1,658 @@
-//! Placeholder: being written.
+//! Training: primitive motions → clusters → generic models (§4 of the paper).
+//!
+//! [`fit`] is pure (no I/O): it takes loaded clips, optional class labels and a
+//! [`TrainConfig`], and returns a [`Model`] ready to save. The steps:
+//!
+//! 1. **Features.** Every clip's raw channels (picked by name, so clips may list them
+//!    in any order or carry extra ones) go through the configured
+//!    [`FeatureMap`]; the curves are joint-weighted in the warp cost.
+//! 2. **δ matrix.** Whole-motion warping of every pair, on all cores (rayon). With
+//!    labels only pairs inside a label are warped: clustering never crosses labels.
+//!    Warping B onto A is not warping A onto B (the warped sequence differs, and a
+//!    kernel may break ties or bands differently), so
+//!    `δ(a, b) = ½ (c(a←b) + c(b←a)) / (n_a + n_b)`: the **mean** of both
+//!    directions, because it uses both alignments (max would let one poor alignment
+//!    decide, min would hide it), divided by `n_a + n_b` (the longest possible
+//!    warping path), so clips of different lengths compare on a per-step scale. For
+//!    clips of one length the division is a constant factor that leaves the
+//!    clustering exactly the paper's. Memory: `N(N−1)/2` floats.
+//! 3. **Clustering** ([`crate::cluster`]): average-of-union agglomeration, stopping at
+//!    `D_max`; without `dmax` it is chosen per clustered group from the largest jump
+//!    of its merge-distance curve ([`crate::cluster::Dendrogram::auto_dmax`]).
+//! 4. **Generic models.** Prototype = medoid; every member warped onto it
+//!    ([`Warper::warp_into`], feature space); per parameter (frame × curve) the mean
+//!    and the unbiased variance (eq. 7), floored at
+//!    `max(variance_floor, variance_floor_rel · pooled_c)` where `pooled_c` is curve
+//!    `c`'s pooled within-cluster variance. A singleton cluster has no variance of
+//!    its own and takes the pooled one (floored), which is more honest than the bare
+//!    floor (it would make one clip's model absurdly sharp).
+//! 5. **Priors**: `1/K` ([`Priors::Uniform`], the paper's choice) or `N_i/N`.
+//! 6. **Rejection**, learned from the training clips:
+//!    - cost gate `τ_i = cost_margin · max_x ĉ(x)`, with `ĉ(x) = c(T_i←x)/(n_T + n_x)`
+//!      the normalised cost of each member onto the prototype (for the prototype
+//!      itself: its least δ to another member);
+//!    - score threshold: the weighted mean squared z-score of each member under the
+//!      Gaussians of the *other* members (leave one out) gives `Z_i = score_margin ·
+//!      max_x z̄²(x) + score_slack`, and the threshold is the score a candidate with
+//!      mean squared z-score `Z_i` would get (see [`crate::classify`]).
+//!
+//!    A singleton cluster has no members to learn from and takes the median `τ` base
+//!    and `Z` of the clusters that do (or, when every cluster is a singleton, half its
+//!    δ to the nearest other clip).
+
+use crate::cluster::{agglomerate, medoid, Discrepancies};
+use crate::features::{FeatureConfig, FeatureError, FeatureMap};
+use crate::model::{DmaxInfo, GenericModel, Model, TrainingInfo, SCHEMA_VERSION};
+use crate::motion::Motion;
+use crate::warp::{Layout, Sequence, Warp, WarpConfig, Warper};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// How priors `P(G_i)` are set.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Priors {
+    /// `1/K` for each of the `K` clusters (the paper's choice: the training set is a
+    /// small sample of all motions, so its frequencies say little).
+    #[default]
+    Uniform,
+    /// `N_i / N`: the share of training clips in the cluster.
+    Frequency,
+}
+
+/// Everything [`fit`] needs besides the clips. Start from [`TrainConfig::default`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrainConfig {
+    /// Measure, band and warping mode.
+    pub warp: WarpConfig,
+    /// Raw channels → feature curves.
+    pub features: FeatureConfig,
+    /// Raw channels to train on (`Joint.Channel`); `None`: every channel of the first
+    /// clip. Every clip must have them all.
+    pub channels: Option<Vec<String>>,
+    /// Weight `w_l` per joint name (default 1): scales the joint's curves in the warp
+    /// cost and is its exponent in the likelihood.
+    pub joint_weights: BTreeMap<String, f32>,
+    /// `D_max`; `None`: automatic (largest jump of the merge curve).
+    pub dmax: Option<f32>,
+    /// For the automatic `D_max`: a jump counts only if the next merge distance is at
+    /// least this many times the largest so far.
+    pub auto_dmax_ratio: f32,
+    /// Priors.
+    pub priors: Priors,
+    /// Absolute variance floor (feature units squared).
+    pub variance_floor: f32,
+    /// Variance floor relative to the curve's pooled within-cluster variance.
+    pub variance_floor_rel: f32,
+    /// Cost gate = this × the largest member cost.
+    pub cost_margin: f32,
+    /// Allowed mean squared z-score = this × the worst leave-one-out member …
+    pub score_margin: f32,
+    /// … plus this.
+    pub score_slack: f32,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            warp: WarpConfig::default(),
+            features: FeatureConfig::default(),
+            channels: None,
+            joint_weights: BTreeMap::new(),
+            dmax: None,
+            auto_dmax_ratio: 2.0,
+            priors: Priors::Uniform,
+            variance_floor: 1e-3,
+            variance_floor_rel: 0.05,
+            cost_margin: 1.5,
+            score_margin: 2.0,
+            score_slack: 2.0,
+        }
+    }
+}
+
+/// Why training failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// No clips.
+    #[error("no training clips")]
+    NoClips,
+    /// `labels` does not have one entry per clip.
+    #[error("{labels} labels for {clips} clips")]
+    LabelCount {
+        /// Labels given.
+        labels: usize,
+        /// Clips given.
+        clips: usize,
+    },
+    /// A clip lacks a channel the model needs.
+    #[error("{clip}: has no channel `{channel}` (the model trains on the channels of {first}; restrict them with --channels)")]
+    MissingChannel {
+        /// The clip's source.
+        clip: String,
+        /// The channel.
+        channel: String,
+        /// Where the channel list came from.
+        first: String,
+    },
+    /// A clip has another frame rate.
+    #[error("{clip}: frame time {found} s differs from {expected} s of the other clips (resample the clips to one rate)")]
+    FrameTime {
+        /// The clip's source.
+        clip: String,
+        /// Its frame time.
+        found: f32,
+        /// The first clip's.
+        expected: f32,
+    },
+    /// A clip has no frames.
+    #[error("{0}: has no frames")]
+    Empty(String),
+    /// A clip holds NaN or infinite values.
+    #[error("{clip}: frame {frame}, channel `{channel}` is {value}")]
+    NotFinite {
+        /// The clip's source.
+        clip: String,
+        /// The frame.
+        frame: usize,
+        /// The channel.
+        channel: String,
+        /// The value.
+        value: f32,
+    },
+    /// The feature map does not fit the channels.
+    #[error("features: {0}")]
+    Features(#[from] FeatureError),
+    /// A setting is out of range.
+    #[error("invalid setting: {0}")]
+    Config(String),
+}
+
+/// Raw cost → the normalised cost that δ, `D_max` and the cost gates are in: divided by
+/// `n + m`, the length of the longest warping path between `n` and `m` frames.
+pub fn normalised_cost(cost: f32, n: usize, m: usize) -> f32 {
+    cost / (n + m).max(1) as f32
+}
+
+/// Per-curve weights: each feature curve gets its joint's weight (default 1).
+pub fn curve_weights(feature_names: &[String], joint_weights: &BTreeMap<String, f32>) -> Vec<f32> {
+    feature_names
+        .iter()
+        .map(|n| *joint_weights.get(Motion::joint_of(n)).unwrap_or(&1.0))
+        .collect()
+}
+
+/// The clips' raw channels in model order, mapped to features and prepared for warping.
+fn prepare(
+    clips: &[Motion],
+    channels: &[String],
+    map: &FeatureMap,
+    first: &str,
+) -> Result<Vec<Sequence>, TrainError> {
+    let expected = clips[0].frame_time;
+    clips
+        .par_iter()
+        .map(|clip| {
+            if (clip.frame_time - expected).abs() > 1e-4 * expected.abs().max(1e-6) {
+                return Err(TrainError::FrameTime {
+                    clip: clip.source.clone(),
+                    found: clip.frame_time,
+                    expected,
+                });
+            }
+            if clip.frames() == 0 {
+                return Err(TrainError::Empty(clip.source.clone()));
+            }
+            let idx: Vec<usize> = channels
+                .iter()
+                .map(|ch| {
+                    clip.index_of(ch).ok_or_else(|| TrainError::MissingChannel {
+                        clip: clip.source.clone(),
+                        channel: ch.clone(),
+                        first: first.to_string(),
+                    })
+                })
+                .collect::<Result<_, _>>()?;
+            let mut raw = Vec::with_capacity(clip.frames() * idx.len());
+            for t in 0..clip.frames() {
+                let f = clip.frame(t);
+                for &k in &idx {
+                    if !f[k].is_finite() {
+                        return Err(TrainError::NotFinite {
+                            clip: clip.source.clone(),
+                            frame: t,
+                            channel: clip.names[k].clone(),
+                            value: f[k],
+                        });
+                    }
+                    raw.push(f[k]);
+                }
+            }
+            let mut feat = Vec::new();
+            map.apply_frames(&raw, clip.frames(), &mut feat);
+            Ok(Sequence::from_values(&feat, map.names().len()))
+        })
+        .collect()
+}
+
+/// One clustered group's result, before the generic models are built.
+struct GroupCut {
+    label: Option<String>,
+    /// Global clip indices of each cluster's members.
+    clusters: Vec<Vec<usize>>,
+    /// Local δ of the group (indices into `members`).
+    delta: Discrepancies,
+    /// The group's clips (global indices), in δ order.
+    members: Vec<usize>,
+    info: DmaxInfo,
+}
+
+/// Trains a model.
+///
+/// `labels`, when given, has one class label per clip and clustering stays inside
+/// each label; without labels clusters are named `cluster-0`, `cluster-1`, ….
+/// `progress(done, total)` is called (from worker threads) as δ pairs complete.
+pub fn fit(
+    clips: &[Motion],
+    labels: Option<&[String]>,
+    cfg: &TrainConfig,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Model, TrainError> {
+    if clips.is_empty() {
+        return Err(TrainError::NoClips);
+    }
+    if let Some(l) = labels {
+        if l.len() != clips.len() {
+            return Err(TrainError::LabelCount {
+                labels: l.len(),
+                clips: clips.len(),
+            });
+        }
+    }
+    for (name, v) in [
+        ("variance_floor", cfg.variance_floor),
+        ("cost_margin", cfg.cost_margin),
+        ("score_margin", cfg.score_margin),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(TrainError::Config(format!("{name} must be > 0, got {v}")));
+        }
+    }
+    if let Some(d) = cfg.dmax {
+        if d.is_nan() {
+            return Err(TrainError::Config("dmax is NaN".into()));
+        }
+    }
+    let (channels, first) = match &cfg.channels {
+        Some(c) => (c.clone(), "--channels".to_string()),
+        None => (clips[0].names.clone(), clips[0].source.clone()),
+    };
+    let map = FeatureMap::new(&cfg.features, &channels)?;
+    let names = map.names().to_vec();
+    let weights = curve_weights(&names, &cfg.joint_weights);
+    let layout = Layout::new(&names, cfg.warp.mode, Some(&weights));
+    let seqs = prepare(clips, &channels, &map, &first)?;
+
+    // Groups to cluster: one per label (sorted), or everything.
+    let groups: Vec<(Option<String>, Vec<usize>)> = match labels {
+        Some(l) => {
+            let mut by: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
+            for (i, lab) in l.iter().enumerate() {
+                by.entry(lab.as_str()).or_default().push(i);
+            }
+            by.into_iter()
+                .map(|(k, v)| (Some(k.to_string()), v))
+                .collect()
+        }
+        None => vec![(None, (0..clips.len()).collect())],
+    };
+
+    // Every within-group pair, warped both ways, on all cores.
+    let jobs: Vec<(usize, usize)> = groups
+        .iter()
+        .flat_map(|(_, m)| Discrepancies::pairs(m.len()).map(|(a, b)| (m[a], m[b])))
+        .collect();
+    let total = jobs.len();
+    let done = AtomicUsize::new(0);
+    progress(0, total);
+    let values: Vec<f32> = jobs
+        .par_iter()
+        .map_init(
+            || Warper::new(cfg.warp, layout.clone()),
+            |w, &(a, b)| {
+                let (sa, sb) = (&seqs[a], &seqs[b]);
+                let ab = w.cost(sa, sb);
+                let ba = w.cost(sb, sa);
+                let d = normalised_cost(0.5 * (ab + ba), sa.frames(), sb.frames());
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
+                d
+            },
+        )
+        .collect();
+
+    let mut cuts = Vec::with_capacity(groups.len());
+    let mut offset = 0;
+    for (label, members) in groups {
+        let n = members.len();
+        let k = n * n.saturating_sub(1) / 2;
+        let delta = Discrepancies::from_upper(n, values[offset..offset + k].to_vec());
+        offset += k;
+        let den = agglomerate(&delta);
+        let (dmax, auto) = match cfg.dmax {
+            Some(d) => (d, false),
+            None => (den.auto_dmax(cfg.auto_dmax_ratio).dmax, true),
+        };
+        let assign = den.cut(dmax);
+        let count = assign.iter().max().map_or(0, |m| m + 1);
+        let mut clusters = vec![Vec::new(); count];
+        for (local, &c) in assign.iter().enumerate() {
+            clusters[c].push(local);
+        }
+        cuts.push(GroupCut {
+            info: DmaxInfo {
+                label: label.clone(),
+                clips: n,
+                dmax,
+                auto,
+                clusters: count,
+                merge_distances: den.merges.iter().map(|m| m.distance).collect(),
+            },
+            label,
+            clusters,
+            delta,
+            members,
+        });
+    }
+
+    let mut built = build_generic_models(&cuts, &seqs, cfg, &layout, names.len());
+    finish_thresholds(&mut built, cfg);
+
+    let k = built.len();
+    let clusters: Vec<GenericModel> = built
+        .into_iter()
+        .enumerate()
+        .map(|(i, b)| {
+            let prior = match cfg.priors {
+                Priors::Uniform => 1.0 / k as f32,
+                Priors::Frequency => b.members.len() as f32 / clips.len() as f32,
+            };
+            let w_total = b.frames as f64 * weights.iter().map(|&w| w as f64).sum::<f64>();
+            let norm = b
+                .variance
+                .chunks(names.len())
+                .flat_map(|f| f.iter().zip(&weights))
+                .map(|(&v, &w)| w as f64 * -0.5 * (2.0 * std::f64::consts::PI * v as f64).ln())
+                .sum::<f64>()
+                / w_total.max(f64::MIN_POSITIVE);
+            let score_threshold =
+                ((prior as f64).ln() / w_total.max(f64::MIN_POSITIVE) + norm - 0.5 * b.allowed_z2)
+                    as f32;
+            GenericModel {
+                label: b.label.unwrap_or_else(|| format!("cluster-{i}")),
+                prior,
+                frames: b.frames,
+                prototype: b.prototype,
+                mean: b.mean,
+                variance: b.variance,
+                cost_gate: b.cost_gate,
+                score_threshold,
+                members: b.members.len(),
+                prototype_source: clips[b.proto].source.clone(),
+                member_sources: b.members.iter().map(|&m| clips[m].source.clone()).collect(),
+            }
+        })
+        .collect();
+
+    Ok(Model {
+        schema_version: SCHEMA_VERSION,
+        channels,
+        features: cfg.features.clone(),
+        feature_names: names,
+        frame_time: clips[0].frame_time,
+        warp: cfg.warp,
+        weights,
+        clusters,
+        training: TrainingInfo {
+            program: format!("motionwarp {}", env!("CARGO_PKG_VERSION")),
+            created: String::new(),
+            clips: clips.len(),
+            files: clips.iter().map(|c| c.source.clone()).collect(),
+            dmax: cuts.into_iter().map(|c| c.info).collect(),
+            settings: serde_json::json!({
+                "auto_dmax_ratio": cfg.auto_dmax_ratio,
+                "priors": cfg.priors,
+                "variance_floor": cfg.variance_floor,
+                "variance_floor_rel": cfg.variance_floor_rel,
+                "cost_margin": cfg.cost_margin,
+                "score_margin": cfg.score_margin,
+                "score_slack": cfg.score_slack,
+                "joint_weights": cfg.joint_weights,
+            }),
+        },
+    })
+}
+
+/// A generic model under construction.
+struct Built {
+    label: Option<String>,
+    proto: usize,
+    members: Vec<usize>,
+    frames: usize,
+    prototype: Vec<f32>,
+    mean: Vec<f32>,
+    variance: Vec<f32>,
+    /// Members warped onto the prototype, one `frames × curves` block each.
+    warped: Vec<Vec<f32>>,
+    /// Largest normalised member cost (None for singletons).
+    cost_base: Option<f32>,
+    /// Least δ of the prototype to any other clip of its group, for the fallback gate.
+    nearest_other: Option<f32>,
+    cost_gate: f32,
+    allowed_z2: f64,
+}
+
+fn build_generic_models(
+    cuts: &[GroupCut],
+    seqs: &[Sequence],
+    cfg: &TrainConfig,
+    layout: &Layout,
+    curves: usize,
+) -> Vec<Built> {
+    // (group, cluster) in order: labels sorted, clusters by smallest member.
+    let work: Vec<(usize, usize)> = cuts
+        .iter()
+        .enumerate()
+        .flat_map(|(g, c)| (0..c.clusters.len()).map(move |k| (g, k)))
+        .collect();
+    let mut built: Vec<Built> = work
+        .par_iter()
+        .map_init(
+            || (Warper::new(cfg.warp, layout.clone()), Warp::default()),
+            |(w, out), &(g, k)| {
+                let cut = &cuts[g];
+                let local = &cut.clusters[k];
+                let p_local = medoid(&cut.delta, local);
+                let proto = cut.members[p_local];
+                let members: Vec<usize> = local.iter().map(|&l| cut.members[l]).collect();
+                let ps = &seqs[proto];
+                let n = ps.frames();
+                let mut warped = Vec::with_capacity(members.len());
+                let mut base: Option<f32> = None;
+                for (&l, &m) in local.iter().zip(&members) {
+                    w.warp_into(ps, &seqs[m], out);
+                    warped.push(out.warped.clone());
+                    let c = if m == proto {
+                        // The prototype costs nothing onto itself; what it would cost as
+                        // a new motion is better told by its nearest fellow member.
+                        local
+                            .iter()
+                            .filter(|&&o| o != l)
+                            .map(|&o| cut.delta.get(l, o))
+                            .fold(None, |a: Option<f32>, d| Some(a.map_or(d, |a| a.min(d))))
+                    } else {
+                        Some(normalised_cost(out.cost, n, seqs[m].frames()))
+                    };
+                    if let Some(c) = c {
+                        base = Some(base.map_or(c, |b| b.max(c)));
+                    }
+                }
+                let nearest_other = (0..cut.members.len())
+                    .filter(|&o| o != p_local)
+                    .map(|o| cut.delta.get(p_local, o))
+                    .reduce(f32::min);
+                let p = n * curves;
+                let cnt = members.len() as f64;
+                let mut mean = vec![0.0f32; p];
+                let mut variance = vec![0.0f32; p];
+                for q in 0..p {
+                    let s: f64 = warped.iter().map(|x| x[q] as f64).sum();
+                    let mu = s / cnt;
+                    mean[q] = mu as f32;
+                    if members.len() > 1 {
+                        let ss: f64 = warped.iter().map(|x| (x[q] as f64 - mu).powi(2)).sum();
+                        variance[q] = (ss / (cnt - 1.0)) as f32;
+                    }
+                }
+                Built {
+                    label: cut.label.clone(),
+                    proto,
+                    members,
+                    frames: n,
+                    prototype: ps.values.clone(),
+                    mean,
+                    variance,
+                    warped,
+                    cost_base: base,
+                    nearest_other,
+                    cost_gate: 0.0,
+                    allowed_z2: 0.0,
+                }
+            },
+        )
+        .collect();
+
+    // Floors from the pooled within-cluster variance of each curve.
+    let mut pooled = vec![0.0f64; curves];
+    let mut dof = 0.0f64;
+    for b in built.iter().filter(|b| b.members.len() > 1) {
+        let df = (b.members.len() - 1) as f64;
+        for f in b.variance.chunks(curves) {
+            for (acc, &v) in pooled.iter_mut().zip(f) {
+                *acc += df * v as f64;
+            }
+        }
+        dof += df * b.frames as f64;
+    }
+    let floor: Vec<f32> = pooled
+        .iter()
+        .map(|&s| {
+            let pooled = if dof > 0.0 { (s / dof) as f32 } else { 0.0 };
+            cfg.variance_floor.max(cfg.variance_floor_rel * pooled)
+        })
+        .collect();
+    let pooled: Vec<f32> = pooled
+        .iter()
+        .zip(&floor)
+        .map(|(&s, &fl)| if dof > 0.0 { ((s / dof) as f32).max(fl) } else { fl })
+        .collect();
+    for b in &mut built {
+        let singleton = b.members.len() < 2;
+        for f in b.variance.chunks_mut(curves) {
+            for ((v, &fl), &pv) in f.iter_mut().zip(&floor).zip(&pooled) {
+                *v = if singleton { pv } else { v.max(fl) };
+            }
+        }
+    }
+    // Leave-one-out mean squared z-scores, needing the floors and pooled variances.
+    for b in &mut built {
+        b.allowed_z2 = f64::NAN;
+        let n = b.members.len();
+        if n < 2 {
+            continue;
+        }
+        let p = b.frames * curves;
+        let cnt = n as f64;
+        let mut s1 = vec![0.0f64; p];
+        let mut s2 = vec![0.0f64; p];
+        for x in &b.warped {
+            for q in 0..p {
+                let v = x[q] as f64;
+                s1[q] += v;
+                s2[q] += v * v;
+            }
+        }
+        let w_total: f64 =
+            b.frames as f64 * layout.weights.iter().map(|&w| w as f64).sum::<f64>();
+        let mut worst = 0.0f64;
+        for x in &b.warped {
+            let mut z = 0.0f64;
+            for q in 0..p {
+                let c = q % curves;
+                let v = x[q] as f64;
+                let m = (s1[q] - v) / (cnt - 1.0);
+                let var = if n >= 3 {
+                    ((s2[q] - v * v - (cnt - 1.0) * m * m) / (cnt - 2.0)).max(0.0)
+                } else {
+                    pooled[c] as f64
+                };
+                let var = var.max(floor[c] as f64);
+                z += layout.weights[c] as f64 * (v - m) * (v - m) / var;
+            }
+            worst = worst.max(z / w_total.max(f64::MIN_POSITIVE));
+        }
+        b.allowed_z2 = cfg.score_margin as f64 * worst + cfg.score_slack as f64;
+    }
+    for b in &mut built {
+        b.warped = Vec::new();
+    }
+    built
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let m = v.len() / 2;
+    Some(if v.len() % 2 == 1 {
+        v[m]
+    } else {
+        0.5 * (v[m - 1] + v[m])
+    })
+}
+
+/// Cost gates, and the fallbacks of singleton clusters.
+fn finish_thresholds(built: &mut [Built], cfg: &TrainConfig) {
+    let bases: Vec<f64> = built
+        .iter()
+        .filter_map(|b| b.cost_base.map(f64::from))
+        .collect();
+    let zs: Vec<f64> = built
+        .iter()
+        .filter(|b| b.allowed_z2.is_finite())
+        .map(|b| b.allowed_z2)
+        .collect();
+    let base_med = median(bases);
+    // With no cluster to learn from, a singleton's expected mean squared z-score under
+    // the pooled variance is about 2 (one deviation from a one-sample mean).
+    let z_med = median(zs).unwrap_or(cfg.score_margin as f64 * 2.0 + cfg.score_slack as f64);
+    for b in built.iter_mut() {
+        let base = match (b.cost_base, base_med, b.nearest_other) {
+            (Some(c), _, _) => Some(c as f64),
+            (None, Some(m), _) => Some(m),
+            (None, None, Some(near)) => Some(0.5 * near as f64 / cfg.cost_margin as f64),
+            (None, None, None) => None,
+        };
+        b.cost_gate = match base {
+            Some(base) => (cfg.cost_margin as f64 * base) as f32,
+            // Nothing at all to learn from (one clip): no gate.
+            None => f32::MAX,
+        };
+        if !b.allowed_z2.is_finite() {
+            b.allowed_z2 = z_med;
+        }
+    }
+}
