@@ -1,9 +1,437 @@
-//! `motionwarp train` (placeholder; being written).
+//! `motionwarp train`: BVH clips (+ optional labels CSV) → model file.
+
+use anyhow::{bail, Context};
+use motionwarp::bvh::{self, Selection};
+use motionwarp::features::{FeatureConfig, Heading, Rotation};
+use motionwarp::measure::MeasureKind;
+use motionwarp::model::Model;
+use motionwarp::motion::Motion;
+use motionwarp::train::{self, Priors, TrainConfig};
+use motionwarp::warp::{Mode, WarpConfig};
+use rayon::prelude::*;
+use std::collections::HashMap;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `motionwarp train`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// BVH files or folders (searched recursively for `*.bvh`); every file is one
+    /// primitive motion.
+    #[arg(required = true)]
+    pub paths: Vec<PathBuf>,
+    /// Where to write the model (JSON).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// CSV with a header, a `file` column (file name, or path relative to the CSV) and
+    /// the label column. Clustering then stays inside each label.
+    #[arg(long)]
+    pub labels: Option<PathBuf>,
+    /// The label column of `--labels`.
+    #[arg(long, default_value = "label")]
+    pub label_column: String,
+    /// D_max: stop merging when the closest groups' average discrepancy exceeds it
+    /// (default: automatic, at the largest jump of the merge-distance curve).
+    #[arg(long)]
+    pub dmax: Option<f32>,
+    /// Element measure (default: the project default).
+    #[arg(long, value_enum)]
+    pub measure: Option<MeasureKind>,
+    /// Sakoe-Chiba band radius in frames.
+    #[arg(long)]
+    pub band: Option<usize>,
+    /// How curves share warping paths.
+    #[arg(long, value_enum)]
+    pub mode: Option<Mode>,
+    /// Rotation representation of the features.
+    #[arg(long, value_enum)]
+    pub rotation: Option<Rotation>,
+    /// Treatment of the facing direction.
+    #[arg(long, value_enum)]
+    pub heading: Option<Heading>,
+    /// Train on these channels only, comma-separated: `Joint.Channel` names or joint
+    /// names (all rotation channels of the joint).
+    #[arg(long, value_delimiter = ',')]
+    pub channels: Vec<String>,
+    /// Also load the position channels of this joint (e.g. `Hips`).
+    #[arg(long)]
+    pub root_position: Option<String>,
+    /// Per-joint weight `JOINT=W` (repeatable, default 1): warp-cost factor and
+    /// likelihood exponent.
+    #[arg(long = "joint-weight", value_parser = parse_weight)]
+    pub joint_weights: Vec<(String, f32)>,
+    /// Cluster priors.
+    #[arg(long, value_enum, default_value_t = Priors::Uniform)]
+    pub priors: Priors,
+    /// Cost gate = this × the largest member cost onto the prototype.
+    #[arg(long)]
+    pub cost_margin: Option<f32>,
+    /// Allowed mean squared z-score = this × the worst leave-one-out member + slack.
+    #[arg(long)]
+    pub score_margin: Option<f32>,
+    /// Absolute variance floor (feature units squared).
+    #[arg(long)]
+    pub variance_floor: Option<f32>,
+    /// Worker threads for the discrepancy matrix (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("train is not implemented yet")
+fn parse_weight(s: &str) -> Result<(String, f32), String> {
+    let (j, w) = s
+        .split_once('=')
+        .ok_or_else(|| format!("`{s}`: expected JOINT=WEIGHT"))?;
+    let w: f32 = w
+        .parse()
+        .map_err(|_| format!("`{s}`: weight `{w}` is not a number"))?;
+    if !(w.is_finite() && w >= 0.0) {
+        return Err(format!("`{s}`: weight must be ≥ 0"));
+    }
+    Ok((j.to_string(), w))
+}
+
+/// Every `*.bvh` under `paths` (files are taken as given), sorted per folder.
+pub(crate) fn collect_bvh(paths: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> anyhow::Result<()> {
+        let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+            .with_context(|| format!("{}: cannot read folder", dir.display()))?
+            .map(|e| e.map(|e| e.path()))
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("{}: cannot read folder", dir.display()))?;
+        entries.sort();
+        for p in entries {
+            if p.is_dir() {
+                walk(&p, out)?;
+            } else if p
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("bvh"))
+            {
+                out.push(p);
+            }
+        }
+        Ok(())
+    }
+    let mut out = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let before = out.len();
+            walk(p, &mut out)?;
+            if out.len() == before {
+                eprintln!("motionwarp: warning: {}: no .bvh files", p.display());
+            }
+        } else if p.exists() {
+            out.push(p.clone());
+        } else {
+            bail!("{}: no such file or folder", p.display());
+        }
+    }
+    Ok(out)
+}
+
+/// The BVH selection that yields `channels` (rotations, plus one joint's positions
+/// when the channels include positions).
+pub(crate) fn selection_for(channels: &[String]) -> Selection {
+    match channels.iter().find(|c| c.ends_with("position")) {
+        Some(c) => Selection::rotations().with_position_of(Motion::joint_of(c)),
+        None => Selection::rotations(),
+    }
+}
+
+/// Labels from a CSV: `file` column + `column`, matched to clip paths.
+struct Labels {
+    csv: PathBuf,
+    by_path: HashMap<PathBuf, String>,
+    by_name: HashMap<String, Option<String>>,
+}
+
+impl Labels {
+    fn read(csv_path: &Path, column: &str) -> anyhow::Result<Labels> {
+        let mut rdr = csv::Reader::from_path(csv_path)
+            .with_context(|| format!("{}: cannot open the labels CSV", csv_path.display()))?;
+        let headers = rdr
+            .headers()
+            .with_context(|| format!("{}: cannot read the header", csv_path.display()))?
+            .clone();
+        let find = |name: &str| headers.iter().position(|h| h.trim() == name);
+        let cols = || headers.iter().collect::<Vec<_>>().join(", ");
+        let fcol = find("file").with_context(|| {
+            format!(
+                "{}: no `file` column (columns: {})",
+                csv_path.display(),
+                cols()
+            )
+        })?;
+        let lcol = find(column).with_context(|| {
+            format!(
+                "{}: no `{column}` column for --label-column (columns: {})",
+                csv_path.display(),
+                cols()
+            )
+        })?;
+        let dir = csv_path.parent().unwrap_or(Path::new("."));
+        let mut by_path = HashMap::new();
+        let mut by_name: HashMap<String, Option<String>> = HashMap::new();
+        for (k, rec) in rdr.records().enumerate() {
+            let line = k + 2;
+            let rec = rec.with_context(|| format!("{}: line {line}", csv_path.display()))?;
+            let file = rec.get(fcol).unwrap_or("").trim();
+            let label = rec.get(lcol).unwrap_or("").trim();
+            if file.is_empty() || label.is_empty() {
+                bail!(
+                    "{}: line {line}: empty `file` or `{column}` field",
+                    csv_path.display()
+                );
+            }
+            let p = dir.join(file);
+            if let Ok(c) = p.canonicalize() {
+                by_path.insert(c, label.to_string());
+            }
+            if !file.contains(['/', '\\']) {
+                // The same bare name with two labels is ambiguous: remember that.
+                let e = by_name
+                    .entry(file.to_string())
+                    .or_insert_with(|| Some(label.to_string()));
+                if e.as_deref() != Some(label) {
+                    *e = None;
+                }
+            }
+        }
+        Ok(Labels {
+            csv: csv_path.to_owned(),
+            by_path,
+            by_name,
+        })
+    }
+
+    fn get(&self, file: &Path) -> anyhow::Result<String> {
+        if let Some(l) = file.canonicalize().ok().and_then(|c| self.by_path.get(&c)) {
+            return Ok(l.clone());
+        }
+        let name = file
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        match self.by_name.get(&name) {
+            Some(Some(l)) => Ok(l.clone()),
+            Some(None) => bail!(
+                "{}: `{name}` has several labels in {}; give its path relative to the CSV",
+                file.display(),
+                self.csv.display()
+            ),
+            None => bail!(
+                "{}: not listed in {} (add a row, or leave the file out)",
+                file.display(),
+                self.csv.display()
+            ),
+        }
+    }
+}
+
+/// Picks the channels named by `--channels` from the first clip.
+fn resolve_channels(wanted: &[String], first: &Motion) -> anyhow::Result<Vec<String>> {
+    let mut out = Vec::new();
+    for w in wanted {
+        let before = out.len();
+        for n in &first.names {
+            let hit = if w.contains('.') {
+                n == w
+            } else {
+                Motion::joint_of(n) == w && !n.ends_with("position")
+            };
+            if hit && !out.contains(n) {
+                out.push(n.clone());
+            }
+        }
+        if out.len() == before {
+            bail!(
+                "--channels: `{w}` matches no channel of {} (channels look like `{}`)",
+                first.source,
+                first.names.first().map_or("", |s| s.as_str())
+            );
+        }
+    }
+    // Keep file order so a joint's channels stay together (per-joint warping).
+    out.sort_by_key(|n| first.index_of(n));
+    Ok(out)
+}
+
+/// A UTC timestamp, RFC 3339, without a date crate.
+pub(crate) fn utc_now() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs()) as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Howard Hinnant's civil_from_days.
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+/// Trains and writes the model, printing a summary of the dendrogram.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(t) = args.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t.max(1))
+            .build_global()
+            .context("setting up worker threads")?;
+    }
+    let started = std::time::Instant::now();
+    let files = collect_bvh(&args.paths)?;
+    if files.is_empty() {
+        bail!("no BVH files to train on");
+    }
+    let sel = match &args.root_position {
+        Some(j) => Selection::rotations().with_position_of(j),
+        None => Selection::rotations(),
+    };
+    let loaded: Vec<Result<Motion, bvh::BvhError>> =
+        files.par_iter().map(|f| bvh::load(f, &sel)).collect();
+    let mut clips = Vec::with_capacity(files.len());
+    let mut bad = 0;
+    for r in loaded {
+        match r {
+            Ok(m) => clips.push(m),
+            Err(e) => {
+                eprintln!("motionwarp: error: {e}");
+                bad += 1;
+            }
+        }
+    }
+    if bad > 0 {
+        bail!("{bad} of {} files could not be read; fix or leave them out", files.len());
+    }
+    let labels = match &args.labels {
+        Some(csv) => {
+            let l = Labels::read(csv, &args.label_column)?;
+            Some(files.iter().map(|f| l.get(f)).collect::<anyhow::Result<Vec<_>>>()?)
+        }
+        None => None,
+    };
+
+    let mut cfg = TrainConfig::default();
+    let d = WarpConfig::default();
+    cfg.warp = WarpConfig {
+        measure: args.measure.unwrap_or(d.measure),
+        band: args.band.unwrap_or(d.band),
+        mode: args.mode.unwrap_or(d.mode),
+    };
+    let fd = FeatureConfig::default();
+    cfg.features = FeatureConfig {
+        rotation: args.rotation.unwrap_or(fd.rotation),
+        heading: args.heading.unwrap_or(fd.heading),
+        positions: args.root_position.is_some() || fd.positions,
+        ..fd
+    };
+    if !args.channels.is_empty() {
+        let mut ch = resolve_channels(&args.channels, &clips[0])?;
+        if let Some(j) = &args.root_position {
+            for n in &clips[0].names {
+                if Motion::joint_of(n) == j && n.ends_with("position") && !ch.contains(n) {
+                    ch.push(n.clone());
+                }
+            }
+            ch.sort_by_key(|n| clips[0].index_of(n));
+        }
+        cfg.channels = Some(ch);
+    }
+    cfg.joint_weights = args.joint_weights.iter().cloned().collect();
+    cfg.dmax = args.dmax;
+    cfg.priors = args.priors;
+    if let Some(v) = args.cost_margin {
+        cfg.cost_margin = v;
+    }
+    if let Some(v) = args.score_margin {
+        cfg.score_margin = v;
+    }
+    if let Some(v) = args.variance_floor {
+        cfg.variance_floor = v;
+    }
+
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let pb = indicatif::ProgressBar::new(0);
+        pb.set_style(
+            indicatif::ProgressStyle::with_template(
+                "δ matrix {bar:40} {pos}/{len} pairs  {elapsed_precise} elapsed, ETA {eta}",
+            )
+            .expect("a valid template"),
+        );
+        pb
+    });
+    let progress = |done: usize, total: usize| {
+        if let Some(pb) = &bar {
+            if pb.length() != Some(total as u64) {
+                pb.set_length(total as u64);
+            }
+            pb.set_position(done as u64);
+        }
+    };
+    let mut model = train::fit(&clips, labels.as_deref(), &cfg, &progress)?;
+    if let Some(pb) = &bar {
+        pb.finish_and_clear();
+    }
+    model.training.created = utc_now();
+    model.training.files = files.iter().map(|f| f.display().to_string()).collect();
+    model
+        .save(&args.out)
+        .with_context(|| "writing the model".to_string())?;
+    print_summary(&model);
+    println!(
+        "wrote {} ({} clusters from {} clips, {}, band {}, {}, features {}) in {:.1} s",
+        args.out.display(),
+        model.clusters.len(),
+        model.training.clips,
+        model.warp.measure,
+        model.warp.band,
+        model.warp.mode,
+        model.features.rotation,
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// One block per clustered group: clusters and their sizes, `D_max` and how it was
+/// chosen, and the tail of the merge curve around the cut.
+pub(crate) fn print_summary(model: &Model) {
+    let mut k = 0;
+    for g in &model.training.dmax {
+        let name = g.label.as_deref().unwrap_or("(all clips)");
+        let sizes: Vec<String> = model.clusters[k..k + g.clusters]
+            .iter()
+            .map(|c| c.members.to_string())
+            .collect();
+        let applied = g.clips - g.clusters;
+        let d = &g.merge_distances;
+        let from = applied.saturating_sub(3);
+        let to = (applied + 3).min(d.len());
+        let tail: Vec<String> = (from..to)
+            .map(|i| {
+                let mark = if i == applied { "| " } else { "" };
+                format!("{mark}{:.4}", d[i])
+            })
+            .collect();
+        println!(
+            "{name}: {} clips → {} cluster{} (sizes {}), D_max {:.4} ({}); merges …{}{}",
+            g.clips,
+            g.clusters,
+            if g.clusters == 1 { "" } else { "s" },
+            sizes.join(" "),
+            g.dmax,
+            if g.auto { "auto" } else { "given" },
+            tail.join(" "),
+            if to == d.len() { "" } else { " …" },
+        );
+        k += g.clusters;
+    }
 }
