@@ -168,9 +168,7 @@ impl Classifier {
                     .variance
                     .chunks(curves)
                     .flat_map(|f| f.iter().zip(&model.weights))
-                    .map(|(&v, &w)| {
-                        w as f64 * -0.5 * (2.0 * std::f64::consts::PI * v as f64).ln()
-                    })
+                    .map(|(&v, &w)| w as f64 * -0.5 * (2.0 * std::f64::consts::PI * v as f64).ln())
                     .sum();
                 Cluster {
                     proto: Sequence::from_values(&g.prototype, curves),

@@ -120,6 +120,15 @@ pub struct Merge {
     pub distance: f32,
     /// Size of the merged group.
     pub size: usize,
+    /// The average `δ` between the two groups only (`S_ab / (n_a n_b)`, average
+    /// linkage): how far apart they were, undiluted by their inner pairs.
+    pub between: f32,
+    /// Size of the smaller of the two groups.
+    pub smaller: usize,
+    /// `between` over the larger inner average `δ` of the two groups (counting only
+    /// groups of two or more): how many times farther apart the groups are than their
+    /// members are from each other. 0 when both groups are single motions.
+    pub separation: f32,
 }
 
 /// The full merge history of an agglomeration, down to a single group.
@@ -192,6 +201,19 @@ pub fn agglomerate(delta: &Discrepancies) -> Dendrogram {
             }
         }
         let (d, a, b) = best;
+        let between_avg = between[a * n + b] / (size[a] * size[b]) as f64;
+        let inner_avg =
+            |k: usize| (size[k] > 1).then(|| inner[k] / (size[k] * (size[k] - 1) / 2) as f64);
+        let spread = match (inner_avg(a), inner_avg(b)) {
+            (Some(x), Some(y)) => Some(x.max(y)),
+            (x, y) => x.or(y),
+        };
+        let separation = match spread {
+            Some(w) if w > 0.0 => between_avg / w,
+            Some(_) => f64::INFINITY,
+            None => 0.0,
+        };
+        let smaller = size[a].min(size[b]);
         // Merge b into a (a < b keeps "slot = smallest member").
         inner[a] += inner[b] + between[a * n + b];
         size[a] += size[b];
@@ -208,6 +230,9 @@ pub fn agglomerate(delta: &Discrepancies) -> Dendrogram {
             b,
             distance: d as f32,
             size: size[a],
+            between: between_avg as f32,
+            smaller,
+            separation: separation as f32,
         });
         if alive.len() < 2 {
             break;
@@ -289,46 +314,43 @@ impl Dendrogram {
         out
     }
 
-    /// An automatic `D_max` from the merge-distance curve: the largest jump.
+    /// An automatic `D_max` from the dendrogram: cut before the first merge of two real
+    /// groups that are clearly apart.
     ///
-    /// With `M_k` the largest merge distance among the first `k` merges and `d_{k+1}`
-    /// the next one, the cut goes after the `k` (`1 ≤ k ≤ n−2`) with the largest gap
-    /// `d_{k+1} − M_k`, and `D_max` is the midpoint of that gap (so replaying eq. 6
-    /// with it stops exactly there). A gap only counts when `d_{k+1} ≥ min_ratio · M_k`:
-    /// motions that are all alike have no such jump and then stay one group
-    /// (`D_max` = the last merge distance) instead of being split at noise.
-    /// Fewer than three motions always form one group.
+    /// The union-average distance of eq. (5) dilutes the gap between two groups with
+    /// their tight inner pairs (two equal groups with inner average `w` and mutual
+    /// average `b` merge at about `(w + b)/2`), so jumps of the merge-distance curve
+    /// are faint. The rule looks at each merge's [`Merge::separation`] instead
+    /// (`b / w`, how many times farther apart the groups are than their members) and
+    /// cuts before the first merge whose two groups both have at least two motions
+    /// and whose separation is at least `min_ratio`, provided eq. (6) can stop there
+    /// (its union distance exceeds every earlier one). `D_max` is then the midpoint
+    /// between the largest merge distance applied and the refused one, so replaying
+    /// eq. (6) with it stops exactly there. Without such a merge the motions are
+    /// taken as one group (`D_max` = the last merge distance). Single outliers never
+    /// trigger a cut: they join the nearest group.
     pub fn auto_dmax(&self, min_ratio: f32) -> AutoDmax {
         let d: Vec<f32> = self.merges.iter().map(|m| m.distance).collect();
-        let all = AutoDmax {
-            dmax: d.iter().copied().fold(0.0, f32::max),
+        let top = d.iter().copied().fold(0.0, f32::max);
+        let mut running = f32::NEG_INFINITY;
+        for (k, m) in self.merges.iter().enumerate() {
+            if k > 0 && m.smaller >= 2 && m.separation >= min_ratio && m.distance > running {
+                return AutoDmax {
+                    dmax: running + 0.5 * (m.distance - running),
+                    merges: k,
+                    below: running,
+                    above: m.distance,
+                    gap_found: true,
+                };
+            }
+            running = running.max(m.distance);
+        }
+        AutoDmax {
+            dmax: top,
             merges: d.len(),
-            below: d.iter().copied().fold(0.0, f32::max),
+            below: top,
             above: f32::INFINITY,
             gap_found: false,
-        };
-        if d.len() < 2 {
-            return all;
-        }
-        let mut best: Option<(f32, usize, f32)> = None;
-        let mut running = d[0];
-        for k in 1..d.len() {
-            let next = d[k];
-            let gap = next - running;
-            if next >= min_ratio * running && gap > 0.0 && best.map_or(true, |b| gap > b.0) {
-                best = Some((gap, k, running));
-            }
-            running = running.max(next);
-        }
-        match best {
-            Some((_, k, below)) => AutoDmax {
-                dmax: below + 0.5 * (d[k] - below),
-                merges: k,
-                below,
-                above: d[k],
-                gap_found: true,
-            },
-            None => all,
         }
     }
 }
@@ -453,7 +475,7 @@ mod tests {
             }
         });
         let den = agglomerate(&d);
-        let auto = den.auto_dmax(2.0);
+        let auto = den.auto_dmax(1.6);
         assert!(auto.gap_found);
         assert!(auto.dmax > 2.0 && auto.dmax < 20.0, "{auto:?}");
         let labels = den.cut(auto.dmax);
@@ -467,7 +489,7 @@ mod tests {
     fn alike_motions_stay_one_group() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(5);
         let d = Discrepancies::from_fn(12, |_, _| rng.gen_range(1.0..1.5));
-        let auto = agglomerate(&d).auto_dmax(2.0);
+        let auto = agglomerate(&d).auto_dmax(1.6);
         assert!(!auto.gap_found, "{auto:?}");
         assert_eq!(agglomerate(&d).cut(auto.dmax), vec![0; 12]);
     }

@@ -107,6 +107,9 @@ pub struct DmaxInfo {
     pub clusters: usize,
     /// Every merge distance of the group's dendrogram, in merge order.
     pub merge_distances: Vec<f32>,
+    /// The average-linkage distance (between the two merged groups only) of every merge.
+    #[serde(default)]
+    pub merge_between: Vec<f32>,
 }
 
 /// Why a model could not be read, written or used.
@@ -273,13 +276,25 @@ impl Model {
                 check_finite(&at(name), v)?;
             }
             if let Some(k) = g.variance.iter().position(|&v| v <= 0.0) {
-                return Err(format!("{}[{k}] is {} (must be > 0)", at("variance"), g.variance[k]));
+                return Err(format!(
+                    "{}[{k}] is {} (must be > 0)",
+                    at("variance"),
+                    g.variance[k]
+                ));
             }
             if !(g.prior.is_finite() && g.prior > 0.0 && g.prior <= 1.0) {
-                return Err(format!("{} is {} (must be in (0, 1])", at("prior"), g.prior));
+                return Err(format!(
+                    "{} is {} (must be in (0, 1])",
+                    at("prior"),
+                    g.prior
+                ));
             }
             if g.cost_gate.is_nan() || g.cost_gate < 0.0 {
-                return Err(format!("{} is {} (must be ≥ 0)", at("cost_gate"), g.cost_gate));
+                return Err(format!(
+                    "{} is {} (must be ≥ 0)",
+                    at("cost_gate"),
+                    g.cost_gate
+                ));
             }
             if g.score_threshold.is_nan() {
                 return Err(format!("{} is NaN", at("score_threshold")));

@@ -17,8 +17,8 @@
 //!    clips of one length the division is a constant factor that leaves the
 //!    clustering exactly the paper's. Memory: `N(N−1)/2` floats.
 //! 3. **Clustering** ([`crate::cluster`]): average-of-union agglomeration, stopping at
-//!    `D_max`; without `dmax` it is chosen per clustered group from the largest jump
-//!    of its merge-distance curve ([`crate::cluster::Dendrogram::auto_dmax`]).
+//!    `D_max`; without `dmax` it is chosen per clustered group, before the first merge
+//!    of two groups that are clearly apart ([`crate::cluster::Dendrogram::auto_dmax`]).
 //! 4. **Generic models.** Prototype = medoid; every member warped onto it
 //!    ([`Warper::warp_into`], feature space); per parameter (frame × curve) the mean
 //!    and the unbiased variance (eq. 7), floored at
@@ -78,8 +78,8 @@ pub struct TrainConfig {
     pub joint_weights: BTreeMap<String, f32>,
     /// `D_max`; `None`: automatic (largest jump of the merge curve).
     pub dmax: Option<f32>,
-    /// For the automatic `D_max`: a jump counts only if the next merge distance is at
-    /// least this many times the largest so far.
+    /// For the automatic `D_max`: the separation (mutual over inner average δ) at
+    /// which two groups count as distinct (see [`crate::cluster::Dendrogram::auto_dmax`]).
     pub auto_dmax_ratio: f32,
     /// Priors.
     pub priors: Priors,
@@ -103,7 +103,7 @@ impl Default for TrainConfig {
             channels: None,
             joint_weights: BTreeMap::new(),
             dmax: None,
-            auto_dmax_ratio: 2.0,
+            auto_dmax_ratio: 1.6,
             priors: Priors::Uniform,
             variance_floor: 1e-3,
             variance_floor_rel: 0.05,
@@ -359,6 +359,7 @@ pub fn fit(
                 auto,
                 clusters: count,
                 merge_distances: den.merges.iter().map(|m| m.distance).collect(),
+                merge_between: den.merges.iter().map(|m| m.between).collect(),
             },
             label,
             clusters,
@@ -387,9 +388,8 @@ pub fn fit(
                 .map(|(&v, &w)| w as f64 * -0.5 * (2.0 * std::f64::consts::PI * v as f64).ln())
                 .sum::<f64>()
                 / w_total.max(f64::MIN_POSITIVE);
-            let score_threshold =
-                ((prior as f64).ln() / w_total.max(f64::MIN_POSITIVE) + norm - 0.5 * b.allowed_z2)
-                    as f32;
+            let score_threshold = ((prior as f64).ln() / w_total.max(f64::MIN_POSITIVE) + norm
+                - 0.5 * b.allowed_z2) as f32;
             GenericModel {
                 label: b.label.unwrap_or_else(|| format!("cluster-{i}")),
                 prior,
@@ -556,7 +556,13 @@ fn build_generic_models(
     let pooled: Vec<f32> = pooled
         .iter()
         .zip(&floor)
-        .map(|(&s, &fl)| if dof > 0.0 { ((s / dof) as f32).max(fl) } else { fl })
+        .map(|(&s, &fl)| {
+            if dof > 0.0 {
+                ((s / dof) as f32).max(fl)
+            } else {
+                fl
+            }
+        })
         .collect();
     for b in &mut built {
         let singleton = b.members.len() < 2;
@@ -584,8 +590,7 @@ fn build_generic_models(
                 s2[q] += v * v;
             }
         }
-        let w_total: f64 =
-            b.frames as f64 * layout.weights.iter().map(|&w| w as f64).sum::<f64>();
+        let w_total: f64 = b.frames as f64 * layout.weights.iter().map(|&w| w as f64).sum::<f64>();
         let mut worst = 0.0f64;
         for x in &b.warped {
             let mut z = 0.0f64;

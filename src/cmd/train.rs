@@ -102,10 +102,7 @@ pub(crate) fn collect_bvh(paths: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
         for p in entries {
             if p.is_dir() {
                 walk(&p, out)?;
-            } else if p
-                .extension()
-                .is_some_and(|e| e.eq_ignore_ascii_case("bvh"))
-            {
+            } else if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh")) {
                 out.push(p);
             }
         }
@@ -310,12 +307,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     if bad > 0 {
-        bail!("{bad} of {} files could not be read; fix or leave them out", files.len());
+        bail!(
+            "{bad} of {} files could not be read; fix or leave them out",
+            files.len()
+        );
     }
     let labels = match &args.labels {
         Some(csv) => {
             let l = Labels::read(csv, &args.label_column)?;
-            Some(files.iter().map(|f| l.get(f)).collect::<anyhow::Result<Vec<_>>>()?)
+            Some(
+                files
+                    .iter()
+                    .map(|f| l.get(f))
+                    .collect::<anyhow::Result<Vec<_>>>()?,
+            )
         }
         None => None,
     };

@@ -1,0 +1,273 @@
+//! Training and classification end to end on synthetic gestures.
+
+use motionwarp::classify::{Classifier, NO_CLUSTER};
+use motionwarp::cluster::adjusted_rand_index;
+use motionwarp::model::Model;
+use motionwarp::motion::Motion;
+use motionwarp::synth::{self, SynthConfig, CLASSES};
+use motionwarp::train::{fit, TrainConfig};
+use rand::{Rng, SeedableRng};
+
+fn clips(per_class: usize, seed: u64, classes: &[&str]) -> (Vec<Motion>, Vec<String>) {
+    let cfg = SynthConfig {
+        per_class,
+        seed,
+        classes: classes.iter().map(|s| s.to_string()).collect(),
+        ..SynthConfig::default()
+    };
+    synth::generate(&cfg).into_iter().unzip()
+}
+
+fn no_progress(_: usize, _: usize) {}
+
+fn ids(labels: &[String]) -> Vec<usize> {
+    let mut names: Vec<&String> = labels.iter().collect();
+    names.sort();
+    names.dedup();
+    labels
+        .iter()
+        .map(|l| names.iter().position(|n| *n == l).unwrap())
+        .collect()
+}
+
+/// `raise-hand` is `wave`'s deliberate twin in the generator (the same raised arm, only
+/// the rhythm differs): their mutual discrepancy is about 1.3× their inner one, below
+/// the automatic cut's 1.6, so without labels they merge (ARI 0.83 on all seven
+/// classes). Labelled training keeps them apart (see the next test).
+#[test]
+fn unsupervised_clustering_recovers_the_synthetic_classes() {
+    let classes: Vec<&str> = CLASSES
+        .iter()
+        .copied()
+        .filter(|c| *c != "raise-hand")
+        .collect();
+    for seed in [11, 12] {
+        let (motions, labels) = clips(6, seed, &classes);
+        let model = fit(&motions, None, &TrainConfig::default(), &no_progress).unwrap();
+        // Each clip's cluster, from the member lists the model records.
+        let found: Vec<usize> = motions
+            .iter()
+            .map(|m| {
+                model
+                    .clusters
+                    .iter()
+                    .position(|c| c.member_sources.contains(&m.source))
+                    .expect("every clip is in a cluster")
+            })
+            .collect();
+        let ari = adjusted_rand_index(&found, &ids(&labels));
+        let sizes: Vec<usize> = model.clusters.iter().map(|c| c.members).collect();
+        assert!(
+            ari >= 0.9,
+            "seed {seed}: ARI {ari:.3}, {} clusters of sizes {sizes:?} for {} classes; D_max {:?}",
+            model.clusters.len(),
+            classes.len(),
+            model.training.dmax[0].dmax
+        );
+        assert!(model
+            .clusters
+            .iter()
+            .all(|c| c.label.starts_with("cluster-")));
+        assert!(model.training.dmax[0].auto);
+    }
+}
+
+#[test]
+fn labelled_model_classifies_fresh_clips() {
+    let (motions, labels) = clips(6, 1, &[]);
+    let model = fit(
+        &motions,
+        Some(&labels),
+        &TrainConfig::default(),
+        &no_progress,
+    )
+    .unwrap();
+    let (test, truth) = clips(4, 99, &[]);
+    let mut clf = Classifier::new(&model);
+    let mut right = 0;
+    let mut report = Vec::new();
+    for (m, t) in test.iter().zip(&truth) {
+        let d = clf.classify_motion(m).unwrap();
+        if d.label.as_deref() == Some(t.as_str()) {
+            right += 1;
+        } else {
+            report.push(format!("{} → {:?} (score {})", m.source, d.label, d.score));
+        }
+    }
+    let acc = right as f64 / test.len() as f64;
+    assert!(acc >= 0.9, "accuracy {acc:.3}; wrong: {report:#?}");
+}
+
+/// Random-walk "motion" over the same channels: no model should claim it.
+fn noise_motion(like: &Motion, seed: u64) -> Motion {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let c = like.curves();
+    let frames = like.frames();
+    let mut v = vec![0.0f32; frames * c];
+    for k in 0..c {
+        let mut x: f32 = rng.gen_range(-90.0..90.0);
+        for t in 0..frames {
+            x += rng.gen_range(-8.0..8.0);
+            v[t * c + k] = x;
+        }
+    }
+    Motion::new(like.names.clone(), like.frame_time, "noise".into(), v)
+}
+
+#[test]
+fn unrelated_motion_is_rejected() {
+    // Train without one gesture family; its clips and noise must come back rejected.
+    let held_out = "kick";
+    let known: Vec<&str> = CLASSES.iter().copied().filter(|c| *c != held_out).collect();
+    let (motions, labels) = clips(6, 3, &known);
+    let model = fit(
+        &motions,
+        Some(&labels),
+        &TrainConfig::default(),
+        &no_progress,
+    )
+    .unwrap();
+    let mut clf = Classifier::new(&model);
+
+    let (unknown, _) = clips(6, 4, &[held_out]);
+    let taken: Vec<String> = unknown
+        .iter()
+        .filter_map(|m| {
+            let d = clf.classify_motion(m).unwrap();
+            d.label.map(|l| format!("{} → {l} ({})", m.source, d.score))
+        })
+        .collect();
+    assert!(
+        taken.len() <= 1,
+        "held-out {held_out} clips accepted: {taken:#?}"
+    );
+
+    for seed in 0..5 {
+        let d = clf
+            .classify_motion(&noise_motion(&motions[0], seed))
+            .unwrap();
+        assert!(
+            d.rejected && d.label.is_none(),
+            "noise {seed} accepted: {d:?}"
+        );
+    }
+
+    // And the known families still pass (rejection is not "reject everything").
+    let (fresh, truth) = clips(2, 5, &known);
+    let ok = fresh
+        .iter()
+        .zip(&truth)
+        .filter(|(m, t)| clf.classify_motion(m).unwrap().label.as_deref() == Some(t.as_str()))
+        .count();
+    assert!(
+        ok * 10 >= fresh.len() * 9,
+        "{ok}/{} known clips accepted",
+        fresh.len()
+    );
+}
+
+#[test]
+fn model_file_round_trip_classifies_identically() {
+    let (motions, labels) = clips(4, 21, &["wave", "punch", "squat"]);
+    let model = fit(
+        &motions,
+        Some(&labels),
+        &TrainConfig::default(),
+        &no_progress,
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.json");
+    model.save(&path).unwrap();
+    let back = Model::load(&path).unwrap();
+    assert_eq!(back, model);
+    let (test, _) = clips(3, 22, &["wave", "punch", "squat", "bow"]);
+    let (mut a, mut b) = (Classifier::new(&model), Classifier::new(&back));
+    for m in &test {
+        let (da, db) = (a.classify_motion(m).unwrap(), b.classify_motion(m).unwrap());
+        assert_eq!(da, db, "{}", m.source);
+        assert_eq!(da.score.to_bits(), db.score.to_bits(), "{}", m.source);
+    }
+    // No temporary file is left next to the model.
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert_eq!(left.len(), 1);
+}
+
+#[test]
+fn pruning_never_changes_a_decision() {
+    let (motions, labels) = clips(5, 31, &[]);
+    let model = fit(
+        &motions,
+        Some(&labels),
+        &TrainConfig::default(),
+        &no_progress,
+    )
+    .unwrap();
+    let (test, _) = clips(3, 32, &[]);
+    let mut fast = Classifier::new(&model);
+    let mut slow = Classifier::new(&model);
+    slow.set_pruning(false);
+    let mut inputs: Vec<Motion> = test.clone();
+    inputs.extend((0..3).map(|s| noise_motion(&test[0], s)));
+    // Truncated clips exercise the gates near their edges.
+    inputs.extend(test.iter().map(|m| m.slice(0, m.frames() * 2 / 3)));
+    for m in &inputs {
+        let (a, b) = (
+            fast.classify_motion(m).unwrap(),
+            slow.classify_motion(m).unwrap(),
+        );
+        assert_eq!(a, b, "{}", m.source);
+        assert_eq!(a.score.to_bits(), b.score.to_bits(), "{}", m.source);
+    }
+    assert!(
+        fast.pruned() > 0,
+        "pruning never skipped anything: the test proves nothing"
+    );
+    assert_eq!(slow.pruned(), 0);
+}
+
+#[test]
+fn closed_set_never_rejects_and_agrees_with_open_set_winners() {
+    let (motions, labels) = clips(4, 41, &["wave", "clap", "bow"]);
+    let model = fit(
+        &motions,
+        Some(&labels),
+        &TrainConfig::default(),
+        &no_progress,
+    )
+    .unwrap();
+    let mut open = Classifier::new(&model);
+    let mut closed = Classifier::new(&model);
+    closed.set_open_set(false);
+    let (test, _) = clips(2, 42, &["wave", "clap", "bow", "kick"]);
+    for m in &test {
+        let (o, c) = (
+            open.classify_motion(m).unwrap(),
+            closed.classify_motion(m).unwrap(),
+        );
+        assert!(!c.rejected && c.cluster != NO_CLUSTER, "{c:?}");
+        if !o.rejected {
+            assert_eq!(o, c, "{}", m.source);
+        }
+    }
+}
+
+#[test]
+fn missing_channel_is_an_error_naming_it() {
+    let (motions, labels) = clips(3, 51, &["wave", "bow"]);
+    let model = fit(
+        &motions,
+        Some(&labels),
+        &TrainConfig::default(),
+        &no_progress,
+    )
+    .unwrap();
+    let mut clf = Classifier::new(&model);
+    let mut m = motions[0].clone();
+    m.names[2] = "Nope.Xrotation".into();
+    let e = clf.classify_motion(&m).unwrap_err().to_string();
+    assert!(
+        e.contains(&motions[0].names[2]) && e.contains(&m.source),
+        "{e}"
+    );
+}

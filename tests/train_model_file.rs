@@ -1,0 +1,148 @@
+//! Damaged model files are refused with an error that says what is wrong and where.
+
+use motionwarp::model::{Model, ModelError};
+use motionwarp::synth::{self, SynthConfig};
+use motionwarp::train::{fit, TrainConfig};
+use std::path::Path;
+
+fn model_json() -> String {
+    let cfg = SynthConfig {
+        per_class: 3,
+        seed: 5,
+        classes: vec!["wave".into(), "squat".into()],
+        ..SynthConfig::default()
+    };
+    let (m, l): (Vec<_>, Vec<_>) = synth::generate(&cfg).into_iter().unzip();
+    fit(&m, Some(&l), &TrainConfig::default(), &|_, _| {})
+        .unwrap()
+        .to_json()
+}
+
+fn load_text(text: &str) -> Result<Model, ModelError> {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("damaged.json");
+    std::fs::write(&p, text).unwrap();
+    Model::load(&p)
+}
+
+fn err(text: &str) -> String {
+    let s = match load_text(text) {
+        Ok(_) => panic!("a damaged model was accepted"),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        s.contains("damaged.json"),
+        "error does not name the file: {s}"
+    );
+    s
+}
+
+#[test]
+fn intact_model_loads() {
+    let m = load_text(&model_json()).unwrap();
+    assert_eq!(m.clusters.len(), 2);
+}
+
+#[test]
+fn bad_version() {
+    let j = model_json().replacen("\"schema_version\": 1", "\"schema_version\": 99", 1);
+    let e = err(&j);
+    assert!(
+        e.contains("schema_version 99") && e.contains("version 1"),
+        "{e}"
+    );
+}
+
+#[test]
+fn nan_and_out_of_range_values() {
+    let v: serde_json::Value = serde_json::from_str(&model_json()).unwrap();
+    // JSON has no NaN: a writer that emits it leaves a bare token (parse error) ...
+    let mut text = serde_json::to_string_pretty(&v).unwrap();
+    let first_var = text.find("\"variance\": [").unwrap();
+    let at = first_var + "\"variance\": [".len();
+    let end = at + text[at..].find(',').unwrap();
+    text.replace_range(at..end, "\n NaN");
+    let e = err(&text);
+    assert!(e.contains("line") && e.contains("column"), "{e}");
+    // ... or null (serde_json's rendering of NaN): both refused with a position.
+    let mut v2 = v.clone();
+    v2["clusters"][1]["mean"][7] = serde_json::Value::Null;
+    let e = err(&serde_json::to_string(&v2).unwrap());
+    assert!(e.contains("null") && e.contains("line"), "{e}");
+    // A number too large for f32 becomes infinite: refused by validation, with the place.
+    let mut v3 = v.clone();
+    v3["clusters"][1]["variance"][7] = serde_json::json!(1e300);
+    let e = err(&serde_json::to_string(&v3).unwrap());
+    assert!(
+        e.contains("clusters[1].variance[7]") && e.contains("inf"),
+        "{e}"
+    );
+    // A zero variance would divide by zero.
+    let mut v4 = v;
+    v4["clusters"][0]["variance"][3] = serde_json::json!(0.0);
+    let e = err(&serde_json::to_string(&v4).unwrap());
+    assert!(e.contains("clusters[0].variance[3]"), "{e}");
+}
+
+#[test]
+fn missing_field() {
+    let mut v: serde_json::Value = serde_json::from_str(&model_json()).unwrap();
+    v["clusters"][0].as_object_mut().unwrap().remove("mean");
+    let e = err(&serde_json::to_string(&v).unwrap());
+    assert!(e.contains("missing field `mean`"), "{e}");
+    let mut v: serde_json::Value = serde_json::from_str(&model_json()).unwrap();
+    v.as_object_mut().unwrap().remove("schema_version");
+    let e = err(&serde_json::to_string(&v).unwrap());
+    assert!(e.contains("schema_version"), "{e}");
+}
+
+#[test]
+fn truncated_json() {
+    let j = model_json();
+    let e = err(&j[..j.len() / 2]);
+    assert!(e.contains("EOF") && e.contains("truncated"), "{e}");
+    let e = err("");
+    assert!(e.contains("not a valid model file"), "{e}");
+}
+
+#[test]
+fn shape_mismatch() {
+    let mut v: serde_json::Value = serde_json::from_str(&model_json()).unwrap();
+    v["clusters"][1]["prototype"]
+        .as_array_mut()
+        .unwrap()
+        .truncate(10);
+    let e = err(&serde_json::to_string(&v).unwrap());
+    assert!(
+        e.contains("clusters[1].prototype") && e.contains("has 10 values"),
+        "{e}"
+    );
+    let mut v: serde_json::Value = serde_json::from_str(&model_json()).unwrap();
+    v["weights"].as_array_mut().unwrap().pop();
+    let e = err(&serde_json::to_string(&v).unwrap());
+    assert!(e.contains("`weights`"), "{e}");
+    let mut v: serde_json::Value = serde_json::from_str(&model_json()).unwrap();
+    v["channels"][5] = serde_json::json!("Other.Zrotation");
+    let e = err(&serde_json::to_string(&v).unwrap());
+    assert!(e.contains("feature_names"), "{e}");
+}
+
+#[test]
+fn missing_file_names_it() {
+    let e = Model::load(Path::new("/nonexistent/model.json")).unwrap_err();
+    assert!(e.to_string().contains("/nonexistent/model.json"), "{e}");
+}
+
+#[test]
+fn save_is_atomic_and_refuses_invalid_models() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("m.json");
+    let good: Model = serde_json::from_str(&model_json()).unwrap();
+    good.save(&p).unwrap();
+    let mut bad = good.clone();
+    bad.clusters[0].variance[0] = f32::NAN;
+    assert!(bad.save(&p).is_err());
+    // The good file is untouched and nothing temporary is left behind.
+    assert_eq!(Model::load(&p).unwrap(), good);
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+}
