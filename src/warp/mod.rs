@@ -17,10 +17,12 @@ mod band;
 pub mod bounds;
 mod kernel;
 pub mod naive;
+mod pairwise;
 mod resample;
 
 pub use band::Band;
 pub use kernel::isa_name;
+pub use pairwise::{pairwise, pairwise_mirrored, pairwise_with_progress};
 
 use crate::measure::MeasureKind;
 use crate::motion::{derivatives_into, Motion};
