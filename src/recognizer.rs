@@ -16,6 +16,8 @@
 //! keeps its own scratch), and the work per frame is bounded: at most one hop of
 //! `lengths().len()` classifications.
 
+use crate::classify::Classifier;
+use crate::model::Model;
 use crate::stream::FrameRing;
 use std::sync::Arc;
 use std::time::Instant;
@@ -35,6 +37,59 @@ pub trait WindowClassifier {
     /// score, or `None` when it is rejected. Must not allocate once warmed up on the longest
     /// window the recogniser hands it ([`Recognizer::lengths`]).
     fn classify_window(&mut self, raw: &[f32], frames: usize) -> Option<(usize, f32)>;
+}
+
+/// The model's [`Classifier`] as a [`WindowClassifier`]: the allocation-free
+/// [`Classifier::decide`] path, plus the prototype lengths the candidate windows follow.
+pub struct ModelClassifier {
+    classifier: Classifier,
+    frames: Vec<usize>,
+}
+
+impl ModelClassifier {
+    /// Wraps a classifier for `model`, or says what is wrong with the model.
+    pub fn new(model: &Model) -> Result<Self, String> {
+        Ok(ModelClassifier {
+            classifier: Classifier::try_new(model)?,
+            frames: model.clusters.iter().map(|g| g.frames).collect(),
+        })
+    }
+
+    /// The wrapped classifier.
+    pub fn classifier(&mut self) -> &mut Classifier {
+        &mut self.classifier
+    }
+}
+
+impl WindowClassifier for ModelClassifier {
+    fn channels(&self) -> usize {
+        self.classifier.channels().len()
+    }
+    fn clusters(&self) -> usize {
+        self.frames.len()
+    }
+    fn label(&self, cluster: usize) -> &str {
+        &self.classifier.labels()[cluster]
+    }
+    fn prototype_frames(&self, cluster: usize) -> usize {
+        self.frames[cluster]
+    }
+    fn classify_window(&mut self, raw: &[f32], frames: usize) -> Option<(usize, f32)> {
+        let v = self.classifier.decide(raw, frames);
+        (!v.rejected).then_some((v.cluster, v.score))
+    }
+}
+
+impl Recognizer<ModelClassifier> {
+    /// A recogniser for one performer on `model` (frames in `model.channels` order, at the
+    /// model's frame time), or what is wrong with the model.
+    pub fn new(model: &Model, config: &RecognizerConfig) -> Result<Self, String> {
+        Ok(Recognizer::with_classifier(
+            ModelClassifier::new(model)?,
+            model.frame_time,
+            config,
+        ))
+    }
 }
 
 /// Tuning of a [`Recognizer`]. Frame counts left `None` are derived from the frame time, so one

@@ -1,9 +1,175 @@
-//! `motionwarp serve` (placeholder; being written).
+//! `motionwarp serve`: the daemon — label live OSC motion frames.
+
+use anyhow::Context;
+use motionwarp::daemon::{self, EventsOut, ServeConfig};
+use motionwarp::recognizer::RecognizerConfig;
+use std::net::{SocketAddr, ToSocketAddrs};
+use std::path::PathBuf;
+use std::time::Duration;
+use tracing::info;
 
 /// Arguments of `motionwarp serve`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// Model file (from `motionwarp train`).
+    #[arg(long, default_value = "models/default.json")]
+    pub model: PathBuf,
+    /// UDP address to listen on. Only loopback unless you say otherwise here
+    /// (for example 0.0.0.0:9000 to take frames from the network); port 0 picks a free port.
+    #[arg(long, default_value = "127.0.0.1:9000")]
+    pub listen: SocketAddr,
+    /// Where to write events, one JSON object per line (`-`: standard output).
+    #[arg(long, default_value = "-")]
+    pub events: String,
+    /// Also send every event as `/mocap/label` to HOST:PORT (Max, TouchDesigner…).
+    #[arg(long)]
+    pub osc_out: Option<String>,
+    /// CPU worker threads (performers are spread over them); default: cores, at most 4.
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Reload the model when its file changes (SIGHUP always reloads).
+    #[arg(long)]
+    pub watch: bool,
+    /// Seconds between counter log lines (0: never).
+    #[arg(long, default_value_t = 10.0)]
+    pub stats_interval: f64,
+    /// Frames between classification rounds (default: 0.1 s worth).
+    #[arg(long)]
+    pub hop: Option<usize>,
+    /// Frames without a better window before a gesture is emitted (default: 0.2 s worth).
+    #[arg(long)]
+    pub settle: Option<usize>,
+    /// Longest wait in frames from first finding a gesture to emitting it (default: 0.6 s worth).
+    #[arg(long)]
+    pub max_delay: Option<usize>,
+    /// Candidate window lengths as multiples of each prototype's length.
+    #[arg(long, value_delimiter = ',', default_value = "0.7,0.85,1,1.15,1.3")]
+    pub scales: Vec<f32>,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("serve is not implemented yet")
+/// Logs to stderr; `RUST_LOG` overrides the default level `info`.
+pub fn init_logging() {
+    use std::io::IsTerminal;
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_target(false)
+        .try_init();
+}
+
+/// The recogniser settings of the command line.
+pub fn recognizer_config(a: &Args) -> RecognizerConfig {
+    RecognizerConfig {
+        hop: a.hop,
+        settle: a.settle,
+        max_delay: a.max_delay,
+        scales: a.scales.clone(),
+        ..RecognizerConfig::default()
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    init_logging();
+    let osc_out = match &args.osc_out {
+        Some(s) => Some(
+            s.to_socket_addrs()
+                .with_context(|| format!("--osc-out {s}: not a HOST:PORT"))?
+                .next()
+                .with_context(|| format!("--osc-out {s}: resolves to no address"))?,
+        ),
+        None => None,
+    };
+    let mut cfg = ServeConfig::new(
+        args.model.clone(),
+        daemon::model_loader(recognizer_config(&args)),
+    );
+    cfg.listen = args.listen;
+    cfg.events = match args.events.as_str() {
+        "-" => EventsOut::Stdout,
+        p => EventsOut::File(PathBuf::from(p)),
+    };
+    cfg.osc_out = osc_out;
+    if let Some(w) = args.workers {
+        cfg.workers = w.max(1);
+    }
+    cfg.watch = args.watch;
+    cfg.stats_every =
+        (args.stats_interval > 0.0).then(|| Duration::from_secs_f64(args.stats_interval));
+
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    // Signal handlers exist before the ready line, so a supervisor (or a test) that signals
+    // right after it never meets the default handler.
+    let _guard = rt.enter();
+    let mut signals = Signals::new()?;
+    let handle = daemon::spawn(cfg)?;
+    rt.block_on(async {
+        loop {
+            match signals.next().await {
+                Sig::Stop(name) => {
+                    info!("{name}: finishing the windows in flight and flushing the events");
+                    break;
+                }
+                Sig::Reload => {
+                    info!("SIGHUP: reloading the model");
+                    handle.reload();
+                }
+            }
+        }
+    });
+    let snap = handle.shutdown();
+    snap.log();
+    info!("motionwarp serve stopped");
+    Ok(())
+}
+
+enum Sig {
+    Stop(&'static str),
+    Reload,
+}
+
+#[cfg(unix)]
+struct Signals {
+    term: tokio::signal::unix::Signal,
+    int: tokio::signal::unix::Signal,
+    hup: tokio::signal::unix::Signal,
+}
+
+#[cfg(unix)]
+impl Signals {
+    fn new() -> std::io::Result<Self> {
+        use tokio::signal::unix::{signal, SignalKind};
+        Ok(Signals {
+            term: signal(SignalKind::terminate())?,
+            int: signal(SignalKind::interrupt())?,
+            hup: signal(SignalKind::hangup())?,
+        })
+    }
+
+    async fn next(&mut self) -> Sig {
+        tokio::select! {
+            _ = self.term.recv() => Sig::Stop("SIGTERM"),
+            _ = self.int.recv() => Sig::Stop("SIGINT"),
+            _ = self.hup.recv() => Sig::Reload,
+        }
+    }
+}
+
+#[cfg(not(unix))]
+struct Signals;
+
+#[cfg(not(unix))]
+impl Signals {
+    fn new() -> std::io::Result<Self> {
+        Ok(Signals)
+    }
+
+    async fn next(&mut self) -> Sig {
+        let _ = tokio::signal::ctrl_c().await;
+        Sig::Stop("Ctrl-C")
+    }
 }

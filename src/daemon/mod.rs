@@ -70,6 +70,36 @@ pub struct Engine {
 /// Loads an [`Engine`] from a model file (the daemon calls it at start and on every reload).
 pub type Loader = Arc<dyn Fn(&Path) -> anyhow::Result<Engine> + Send + Sync>;
 
+/// The loader of real model files: [`crate::model::Model::load`] (which validates), one
+/// [`Recognizer`] per performer with `config`.
+pub fn model_loader(config: crate::recognizer::RecognizerConfig) -> Loader {
+    Arc::new(move |path: &Path| {
+        let model = crate::model::Model::load(path)?;
+        // Fail here, once, rather than in a worker for every new performer.
+        Recognizer::new(&model, &config)
+            .map_err(|e| anyhow::anyhow!("{}: unusable model: {e}", path.display()))?;
+        let labels: std::collections::BTreeSet<&str> = model.labels().collect();
+        let description = format!(
+            "{} clusters of {} classes, {} channels at {:.0} fps",
+            model.clusters.len(),
+            labels.len(),
+            model.channels.len(),
+            1.0 / model.frame_time
+        );
+        let channels = model.channels.clone();
+        let model = Arc::new(model);
+        let config = config.clone();
+        Ok(Engine {
+            channels,
+            make: Box::new(move || {
+                Box::new(Recognizer::new(&model, &config).expect("validated at load"))
+                    as Box<dyn Spotter>
+            }),
+            description,
+        })
+    })
+}
+
 /// One event as the daemon reports it: the performer and the recogniser's event.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EventRecord {
