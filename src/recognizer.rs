@@ -108,6 +108,9 @@ pub struct RecognizerConfig {
     /// Two spans overlapping by more than this fraction of the shorter one are the same
     /// occurrence.
     pub overlap: f32,
+    /// Candidate lengths closer than this relative step are merged (0.06: lengths at least 6 %
+    /// apart), which bounds the windows per round whatever the number of prototypes.
+    pub length_step: f32,
     /// Gaps in the frame index up to this many frames (UDP loss) are bridged by linear
     /// interpolation; longer gaps restart the stream (default 0.25 s).
     pub max_gap: Option<usize>,
@@ -121,6 +124,7 @@ impl Default for RecognizerConfig {
             settle: None,
             max_delay: None,
             overlap: 0.3,
+            length_step: 0.06,
             max_gap: None,
         }
     }
@@ -204,6 +208,7 @@ pub struct Recognizer<C: WindowClassifier> {
     /// Span of the last emitted event, for the refractory check.
     emitted: Option<(i64, i64)>,
     last_round_us: u32,
+    last_round_windows: u32,
     rounds: u64,
 }
 
@@ -230,7 +235,16 @@ impl<C: WindowClassifier> Recognizer<C> {
             })
             .collect();
         lengths.sort_unstable();
-        lengths.dedup();
+        // Lengths closer than `length_step` carry the same information for a DTW that warps
+        // anyway, and each costs a full classification per round: keep one of each cluster.
+        let step = 1.0 + config.length_step.max(0.0);
+        let mut kept: Vec<usize> = Vec::with_capacity(lengths.len());
+        for l in lengths {
+            if kept.last().map_or(true, |&k| l as f32 >= k as f32 * step && l > k) {
+                kept.push(l);
+            }
+        }
+        let lengths = kept;
         let timing = config.timing(frame_time);
         let longest = *lengths.last().expect("at least one cluster");
         let mut r = Recognizer {
@@ -247,6 +261,7 @@ impl<C: WindowClassifier> Recognizer<C> {
             pending: None,
             emitted: None,
             last_round_us: 0,
+            last_round_windows: 0,
             rounds: 0,
         };
         r.warm_up();
@@ -285,6 +300,12 @@ impl<C: WindowClassifier> Recognizer<C> {
     /// Microseconds the last classification round took (0 before the first).
     pub fn last_round_us(&self) -> u32 {
         self.last_round_us
+    }
+
+    /// Windows the last round classified (candidates skipped as overlapping an emitted event
+    /// are not counted).
+    pub fn last_round_windows(&self) -> u32 {
+        self.last_round_windows
     }
 
     /// Classification rounds run so far.
@@ -430,6 +451,7 @@ impl<C: WindowClassifier> Recognizer<C> {
     fn round(&mut self, now: i64) -> Option<Candidate> {
         let t0 = Instant::now();
         let mut best: Option<Candidate> = None;
+        let mut windows = 0u32;
         for i in 0..self.lengths.len() {
             let n = self.lengths[i];
             if n > self.ring.len() {
@@ -442,6 +464,7 @@ impl<C: WindowClassifier> Recognizer<C> {
                     break;
                 }
             }
+            windows += 1;
             if let Some((cluster, score)) = self.classifier.classify_window(self.ring.last(n), n) {
                 if best.map_or(true, |b| score > b.score) {
                     best = Some(Candidate {
@@ -458,6 +481,7 @@ impl<C: WindowClassifier> Recognizer<C> {
         }
         let us = t0.elapsed().as_micros().min(u32::MAX as u128) as u32;
         self.last_round_us = us;
+        self.last_round_windows = windows;
         self.rounds += 1;
         best.map(|b| Candidate {
             compute_us: us,

@@ -49,9 +49,19 @@ pub struct Args {
 
 /// Logs to stderr; `RUST_LOG` overrides the default level `info`.
 pub fn init_logging() {
+    init_logging_at("info");
+}
+
+/// Logs to stderr at warnings only (unless `RUST_LOG` says otherwise): for the demo, whose
+/// output is its own table.
+pub fn init_logging_quiet() {
+    init_logging_at("warn");
+}
+
+fn init_logging_at(level: &str) {
     use std::io::IsTerminal;
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
