@@ -240,7 +240,10 @@ impl<C: WindowClassifier> Recognizer<C> {
         let step = 1.0 + config.length_step.max(0.0);
         let mut kept: Vec<usize> = Vec::with_capacity(lengths.len());
         for l in lengths {
-            if kept.last().map_or(true, |&k| l as f32 >= k as f32 * step && l > k) {
+            if kept
+                .last()
+                .map_or(true, |&k| l as f32 >= k as f32 * step && l > k)
+            {
                 kept.push(l);
             }
         }

@@ -24,7 +24,8 @@ pub struct Args {
 enum BenchCommand {
     /// Time the cost-only banded warp on random data.
     Warp(WarpArgs),
-    // `Stream` (the spotting path) is added by the daemon's owner.
+    /// Drive synthetic performers through the real spotting path (no sockets).
+    Stream(super::bench_stream::StreamArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -68,6 +69,7 @@ struct WarpArgs {
 pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
         BenchCommand::Warp(a) => bench_warp(a),
+        BenchCommand::Stream(a) => super::bench_stream::run(a),
     }
 }
 

@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 
 pub mod bench;
+pub mod bench_stream;
 pub mod classify;
 pub mod demo;
 pub mod eval;
