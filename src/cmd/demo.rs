@@ -116,7 +116,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let e = &r.event;
         let hit = truth.iter().find(|t| {
             let inter = (t.end.min(e.end_frame) - t.start.max(e.start_frame) + 1).max(0);
-            inter * 2 >= t.end - t.start + 1
+            inter * 2 > t.end - t.start
         });
         let verdict = match hit {
             Some(t) if t.label == *e.label => format!("{} ✓", t.label),
