@@ -6,6 +6,7 @@
 //! [`leave_one_group_out`], so the same split logic serves the model-based
 //! classifier and the [`nearest_neighbour`] baseline.
 
+use crate::motion::Motion;
 use crate::warp::{Sequence, Warper};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -351,6 +352,66 @@ where
         .collect()
 }
 
+/// Per-curve weighting of the warp cost.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Weights {
+    /// All curves weigh 1.
+    None,
+    /// 1 / (floored) standard deviation of each curve.
+    Std,
+    /// 1 / (floored) RMS standard deviation of each joint's curves.
+    JointStd,
+}
+
+/// Curve weights from the spread of every curve over all frames of `seqs`, scaled to
+/// mean 1 (`None` for [`Weights::None`]); `floor` is a fraction of the median deviation.
+///
+/// Dividing a curve by `s` scales every measure's element cost of that curve by `1/s`
+/// (`1/s²` for the product form), so weights are the cheap way to z-normalise.
+pub fn spread_weights(
+    seqs: &[Sequence],
+    names: &[String],
+    kind: Weights,
+    floor: f32,
+) -> Option<Vec<f32>> {
+    if kind == Weights::None {
+        return None;
+    }
+    let c = names.len();
+    let (mut n, mut sum, mut sq) = (0f64, vec![0f64; c], vec![0f64; c]);
+    for s in seqs {
+        for f in s.values.chunks_exact(c) {
+            n += 1.0;
+            for k in 0..c {
+                sum[k] += f[k] as f64;
+                sq[k] += (f[k] as f64).powi(2);
+            }
+        }
+    }
+    let mut sd: Vec<f64> = (0..c)
+        .map(|k| (sq[k] / n - (sum[k] / n).powi(2)).max(0.0).sqrt())
+        .collect();
+    if kind == Weights::JointStd {
+        let mut k = 0;
+        while k < c {
+            let j = Motion::joint_of(&names[k]);
+            let end = (k..c)
+                .find(|&e| Motion::joint_of(&names[e]) != j)
+                .unwrap_or(c);
+            let rms = (sd[k..end].iter().map(|v| v * v).sum::<f64>() / (end - k) as f64).sqrt();
+            sd[k..end].iter_mut().for_each(|v| *v = rms);
+            k = end;
+        }
+    }
+    let mut sorted = sd.clone();
+    sorted.sort_by(|a, b| a.total_cmp(b));
+    let median = sorted[c / 2];
+    let fl = (median * floor as f64).max(1e-6);
+    let w: Vec<f64> = sd.iter().map(|&v| 1.0 / v.max(fl)).collect();
+    let mean = w.iter().sum::<f64>() / c as f64;
+    Some(w.iter().map(|v| (v / mean) as f32).collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -401,6 +462,29 @@ mod tests {
         // expected 6·3/15 = 1.2, max 4.5 → (2 − 1.2)/(4.5 − 1.2) = 0.2424…
         let r = adjusted_rand_index(&[0, 0, 0, 1, 1, 1], &[0, 0, 1, 1, 2, 2]);
         assert!((r - 0.8 / 3.3).abs() < 1e-12, "{r}");
+    }
+
+    #[test]
+    fn spread_weights_are_inverse_deviations() {
+        let names: Vec<String> = ["a.X", "a.Y", "b.X"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        // Curve deviations 1, 2, 0 (constant): plain z-normalisation would give the
+        // constant curve an unbounded weight; a floor of half the median (1) caps it.
+        let s = Sequence::from_values(&[-1.0, -2.0, 5.0, 1.0, 2.0, 5.0], 3);
+        let w = spread_weights(std::slice::from_ref(&s), &names, Weights::Std, 0.5).unwrap();
+        let raw = [1.0, 0.5, 2.0];
+        let mean = raw.iter().sum::<f32>() / 3.0;
+        for (x, r) in w.iter().zip(raw) {
+            assert!((x - r / mean).abs() < 1e-6, "{w:?}");
+        }
+        // Per joint: joint a has RMS deviation sqrt((1 + 4) / 2), the median; joint b
+        // is floored at half of it.
+        let w = spread_weights(std::slice::from_ref(&s), &names, Weights::JointStd, 0.5).unwrap();
+        assert_eq!(w[0], w[1]);
+        assert!((w[0] / w[2] - 0.5).abs() < 1e-5, "{w:?}");
+        assert_eq!(spread_weights(&[s], &names, Weights::None, 0.5), None);
     }
 
     #[test]

@@ -171,3 +171,84 @@ fn real_data_leave_one_style_out_knn_is_far_above_chance() {
     let acc = v["accuracy"].as_f64().unwrap();
     assert!(acc > 0.5, "leave-one-style-out 1-NN accuracy {acc}");
 }
+
+#[test]
+fn model_leave_one_performer_out_on_synthetic_clips() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let bin = || assert_cmd::Command::cargo_bin("motionwarp").unwrap();
+    bin()
+        .args([
+            "synth",
+            "--per-class",
+            "6",
+            "--performers",
+            "3",
+            "--classes",
+            "wave,squat,bow",
+        ])
+        .arg("--out")
+        .arg(&data)
+        .assert()
+        .success();
+    let model = dir.path().join("m.json");
+    bin()
+        .arg("train")
+        .arg("--labels")
+        .arg(data.join("labels.csv"))
+        .args(["--label-column", "label", "--out"])
+        .arg(&model)
+        .arg(&data)
+        .assert()
+        .success();
+    let plot = dir.path().join("confusion.svg");
+    let out = bin()
+        .arg("eval")
+        .arg("--model")
+        .arg(&model)
+        .arg("--labels")
+        .arg(data.join("labels.csv"))
+        .args([
+            "--label-column",
+            "label",
+            "--hold-out-column",
+            "performer",
+            "--json",
+        ])
+        .arg("--plot")
+        .arg(&plot)
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["method"], "model");
+    assert_eq!(v["clips"], 18);
+    assert_eq!(v["folds"].as_object().unwrap().len(), 3);
+    // Three classes: chance is a third.
+    let acc = v["closed_set_accuracy"].as_f64().unwrap();
+    assert!(acc > 0.6, "closed-set accuracy {acc}");
+    let svg = std::fs::read_to_string(&plot).unwrap();
+    assert!(
+        svg.starts_with("<svg") && svg.contains("squat"),
+        "not an SVG confusion plot"
+    );
+    // A setting that does not exist is a clear error.
+    let bad = bin()
+        .arg("eval")
+        .arg("--model")
+        .arg(&model)
+        .arg("--labels")
+        .arg(data.join("labels.csv"))
+        .args(["--label-column", "label", "--hold-out-column", "performer"])
+        .args(["--train-set", "no_such=1"])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("no training setting `no_such`"));
+}

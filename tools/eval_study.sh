@@ -3,7 +3,7 @@
 # ../shared/data/bandai-2 over measure × band × mode × representation (and a few
 # follow-ups), one JSON line per configuration appended to $OUT.
 #
-#   tools/eval_study.sh [grid|followup|all]      # default: all
+#   tools/eval_study.sh [grid|followup|fullrate|all]   # default: all
 #   python3 tools/eval_table.py study.jsonl      # markdown tables
 #
 # Bands are in frames after --downsample (2 by default: 15 fps, so band 8 = 16
@@ -15,7 +15,7 @@ OUT=${OUT:-study.jsonl}
 DS=${DS:-2}
 BIN=target/release/motionwarp
 [ -f "$DATA/labels.csv" ] || { echo "no $DATA/labels.csv: the study needs the real clips" >&2; exit 1; }
-cargo build --release --quiet
+[ -n "${NO_BUILD:-}" ] || cargo build --release --quiet
 
 run() {
     # Skip configurations already measured (the study can be resumed).
@@ -76,9 +76,20 @@ followup() {
     done
 }
 
+fullrate() {
+    # The chosen family at the full 30 fps (band in 30 fps frames), to check that
+    # downsampling did not decide the ranking.
+    for measure in vddtw-sum dtw; do
+        for band in 2 4 8; do
+            run --rotation quaternion --mode dependent --measure "$measure" --band "$band" --norm length --downsample 1
+        done
+    done
+}
+
 case "${1:-all}" in
     grid) grid ;;
     followup) followup ;;
-    all) grid; followup ;;
-    *) echo "usage: $0 [grid|followup|all]" >&2; exit 2 ;;
+    fullrate) fullrate ;;
+    all) grid; followup; fullrate ;;
+    *) echo "usage: $0 [grid|followup|fullrate|all]" >&2; exit 2 ;;
 esac

@@ -57,6 +57,6 @@ if extra:
     for r in extra:
         w = r.get("weights", "None")
         if w != "None":
-            w += f" ({r.get('std_floor', 0)})"
+            w += f" ({r.get('std_floor', 0):g})"
         print(f"| {r['rotation']} | {r['mode']} | {r['measure']} | {r['band']} | {r['downsample']} | {r['norm']} | "
               f"{r['heading']} | {r['root_position']} | {'kept' if r.get('keep_constant') else 'dropped'} | {w} | {r['accuracy']:.3f} | {r['seconds']:.0f} |")

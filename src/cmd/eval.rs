@@ -4,10 +4,13 @@
 
 use anyhow::{bail, Context, Result};
 use motionwarp::bvh;
-use motionwarp::eval::{self, Confusion, CostNorm, HoldOutReport};
+use motionwarp::classify::Classifier;
+use motionwarp::eval::{self, Confusion, CostNorm, HoldOutReport, Weights};
 use motionwarp::features::{self, FeatureConfig, FeatureMap, Heading, Rotation};
 use motionwarp::measure::MeasureKind;
+use motionwarp::model::Model;
 use motionwarp::motion::Motion;
+use motionwarp::train::{self, TrainConfig};
 use motionwarp::warp::{Mode, Sequence, WarpConfig, Warper};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -55,7 +58,9 @@ pub struct Args {
     /// time and carry nothing).
     #[arg(long)]
     pub keep_constant: bool,
-    /// Add the root position (the first joint whose position moves) to the features.
+    /// Add the root position (the first joint whose position moves, `Hips` in the
+    /// Bandai clips) to the features; best with `--heading first-frame`, which makes
+    /// it relative to the clip's start.
     #[arg(long)]
     pub root_position: bool,
     /// Distance used by `--knn`: the raw warp cost or the cost per frame.
@@ -76,68 +81,14 @@ pub struct Args {
     /// Write the (pooled) confusion matrix as SVG to this file.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// With `--model` and `--hold-out-column`: override a training setting of the
+    /// model for the per-fold retraining, `KEY=VALUE` with VALUE in JSON (repeatable;
+    /// for example `dmax=1e9`, `variance_floor_rel=1`, `warp={"measure":"dtw",...}`).
+    #[arg(long, value_name = "KEY=VALUE")]
+    pub train_set: Vec<String>,
     /// Print one JSON summary line instead of the text report.
     #[arg(long)]
     pub json: bool,
-}
-
-/// Per-curve weighting of the warp cost.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum Weights {
-    /// All curves weigh 1.
-    None,
-    /// 1 / (floored) standard deviation of each curve.
-    Std,
-    /// 1 / (floored) RMS standard deviation of each joint's curves.
-    JointStd,
-}
-
-/// Curve weights from the spread of every curve over all frames of `seqs`.
-///
-/// Dividing a curve by `s` scales every measure's element cost of that curve by `1/s`
-/// (`1/s²` for the product form), so weights are the cheap way to z-normalise.
-fn curve_weights(
-    seqs: &[Sequence],
-    names: &[String],
-    kind: Weights,
-    floor: f32,
-) -> Option<Vec<f32>> {
-    if kind == Weights::None {
-        return None;
-    }
-    let c = names.len();
-    let (mut n, mut sum, mut sq) = (0f64, vec![0f64; c], vec![0f64; c]);
-    for s in seqs {
-        for f in s.values.chunks_exact(c) {
-            n += 1.0;
-            for k in 0..c {
-                sum[k] += f[k] as f64;
-                sq[k] += (f[k] as f64).powi(2);
-            }
-        }
-    }
-    let mut sd: Vec<f64> = (0..c)
-        .map(|k| (sq[k] / n - (sum[k] / n).powi(2)).max(0.0).sqrt())
-        .collect();
-    if kind == Weights::JointStd {
-        let mut k = 0;
-        while k < c {
-            let j = Motion::joint_of(&names[k]);
-            let end = (k..c)
-                .find(|&e| Motion::joint_of(&names[e]) != j)
-                .unwrap_or(c);
-            let rms = (sd[k..end].iter().map(|v| v * v).sum::<f64>() / (end - k) as f64).sqrt();
-            sd[k..end].iter_mut().for_each(|v| *v = rms);
-            k = end;
-        }
-    }
-    let mut sorted = sd.clone();
-    sorted.sort_by(|a, b| a.total_cmp(b));
-    let median = sorted[c / 2];
-    let fl = (median * floor as f64).max(1e-6);
-    let w: Vec<f64> = sd.iter().map(|&v| 1.0 / v.max(fl)).collect();
-    let mean = w.iter().sum::<f64>() / c as f64;
-    Some(w.iter().map(|v| (v / mean) as f32).collect())
 }
 
 /// Labelled clips loaded from BVH files and a labels CSV.
@@ -266,14 +217,12 @@ fn downsample(m: &Motion, k: usize) -> Motion {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    if args.model.is_some() {
-        bail!(
-            "model-based evaluation needs the classifier (`train`), which has not landed yet; use --knn"
-        );
+    if let Some(model) = &args.model {
+        return run_model(&args, model);
     }
     let start = Instant::now();
     let sel = if args.root_position {
-        bvh::Selection::rotations().with_position_of("Hips")
+        bvh::Selection::rotations().with_root_position()
     } else {
         bvh::Selection::rotations()
     };
@@ -302,7 +251,7 @@ pub fn run(args: Args) -> Result<()> {
         .map(|m| Sequence::from_motion(&downsample(&fmap.apply(m), args.downsample)))
         .collect();
     let names = fmap.names().to_vec();
-    let weights = curve_weights(&seqs, &names, args.weights, args.std_floor);
+    let weights = eval::spread_weights(&seqs, &names, args.weights, args.std_floor);
     let layout = motionwarp::warp::Layout::new(&names, wcfg.mode, weights.as_deref());
     let make = || Warper::new(wcfg, layout.clone());
     let loaded = start.elapsed().as_secs_f64();
@@ -386,6 +335,209 @@ pub fn run(args: Args) -> Result<()> {
             println!("mean over folds   accuracy {:.4}", report.mean_accuracy());
         }
         print!("{}", report.pooled.to_text());
+    }
+    Ok(())
+}
+
+/// The training settings a model was made with, to retrain it on each fold.
+fn train_config(model: &Model, overrides: &[String]) -> Result<TrainConfig> {
+    let mut cfg: TrainConfig =
+        serde_json::from_value(model.training.settings.clone()).unwrap_or_default();
+    cfg.warp = model.warp;
+    cfg.features = model.features.clone();
+    cfg.channels = Some(model.channels.clone());
+    cfg.dmax = match model.training.dmax.first() {
+        Some(d) if model.training.dmax.iter().all(|d| !d.auto) => Some(d.dmax),
+        _ => None,
+    };
+    if overrides.is_empty() {
+        return Ok(cfg);
+    }
+    let mut v = serde_json::to_value(&cfg)?;
+    for o in overrides {
+        let (key, value) = o
+            .split_once('=')
+            .with_context(|| format!("--train-set `{o}`: expected KEY=VALUE"))?;
+        let obj = v.as_object_mut().expect("a struct serialises to an object");
+        if !obj.contains_key(key) {
+            bail!(
+                "--train-set `{o}`: no training setting `{key}` (settings: {})",
+                obj.keys().cloned().collect::<Vec<_>>().join(", ")
+            );
+        }
+        let parsed = serde_json::from_str(value).unwrap_or(serde_json::Value::String(value.into()));
+        obj.insert(key.to_string(), parsed);
+    }
+    serde_json::from_value(v).context("--train-set: a value has the wrong type")
+}
+
+/// One decision per clip, `None` = rejected.
+type Decisions = Vec<Option<String>>;
+
+/// Decisions (open set, closed set) of `classifier` on `motions`.
+fn decide_all(classifier: &mut Classifier, motions: &[&Motion]) -> Result<(Decisions, Decisions)> {
+    let (mut open, mut closed) = (Vec::new(), Vec::new());
+    for m in motions {
+        classifier.set_open_set(true);
+        open.push(classifier.classify_motion(m)?.label);
+        classifier.set_open_set(false);
+        closed.push(classifier.classify_motion(m)?.label);
+    }
+    classifier.set_open_set(true);
+    Ok((open, closed))
+}
+
+/// `--model`: classify with the model, or retrain it per held-out group with its own
+/// settings (`--hold-out-column`). Reports the open-set classifier (rejections count
+/// as errors) and the closed-set argmax next to it.
+fn run_model(args: &Args, path: &Path) -> Result<()> {
+    let start = Instant::now();
+    let model = Model::load(path)?;
+    let sel = match model
+        .channels
+        .iter()
+        .find(|c| c.to_ascii_lowercase().ends_with("position"))
+    {
+        Some(c) => bvh::Selection::rotations().with_position_of(Motion::joint_of(c)),
+        None => bvh::Selection::rotations(),
+    };
+    let mut data = load_dataset(args, &sel)?;
+    if args.downsample > 1 {
+        data.motions = data
+            .motions
+            .iter()
+            .map(|m| downsample(m, args.downsample))
+            .collect();
+    }
+    // What the folds train with (the model's own settings unless overridden).
+    let cfg = train_config(&model, &args.train_set)?;
+    if !args.train_set.is_empty() && data.groups.is_none() {
+        bail!("--train-set only applies to retraining, with --hold-out-column");
+    }
+    let (open, closed, clusters) = match &data.groups {
+        Some(groups) => {
+            let mut closed_pred = vec![None; data.motions.len()];
+            let mut clusters = Vec::new();
+            let open =
+                eval::leave_one_group_out::<_, _, _, anyhow::Error>(&data.labels, groups, |f| {
+                    let clips: Vec<Motion> =
+                        f.train.iter().map(|&i| data.motions[i].clone()).collect();
+                    let labels: Vec<String> =
+                        f.train.iter().map(|&i| data.labels[i].clone()).collect();
+                    let m = train::fit(&clips, Some(&labels), &cfg, &|_, _| {})
+                        .with_context(|| format!("training without {}", f.group))?;
+                    clusters.push((f.group.clone(), m.clusters.len()));
+                    let mut c = Classifier::new(&m);
+                    let test: Vec<&Motion> = f.test.iter().map(|&i| &data.motions[i]).collect();
+                    let (o, cl) = decide_all(&mut c, &test)?;
+                    for (&i, p) in f.test.iter().zip(cl) {
+                        closed_pred[i] = p;
+                    }
+                    if !args.json {
+                        eprintln!(
+                            "held out {}: {} clusters, {:.0} s",
+                            f.group,
+                            m.clusters.len(),
+                            start.elapsed().as_secs_f64()
+                        );
+                    }
+                    Ok(o)
+                })?;
+            let closed =
+                eval::leave_one_group_out::<_, _, _, anyhow::Error>(&data.labels, groups, |f| {
+                    Ok(f.test.iter().map(|&i| closed_pred[i].clone()).collect())
+                })?;
+            (open, closed, clusters)
+        }
+        None => {
+            let mut c = Classifier::new(&model);
+            let all: Vec<&Motion> = data.motions.iter().collect();
+            let (o, cl) = decide_all(&mut c, &all)?;
+            let one = |p: &[Option<String>]| {
+                let pooled = Confusion::from_pairs(&data.labels, p);
+                HoldOutReport {
+                    folds: vec![eval::FoldResult {
+                        group: "all".into(),
+                        confusion: pooled.clone(),
+                    }],
+                    pooled,
+                }
+            };
+            (
+                one(&o),
+                one(&cl),
+                vec![("all".to_string(), model.clusters.len())],
+            )
+        }
+    };
+    let secs = start.elapsed().as_secs_f64();
+    if let Some(p) = &args.plot {
+        plot_confusion(&open.pooled, p)?;
+    }
+    let per_fold = |r: &HoldOutReport| -> serde_json::Map<String, serde_json::Value> {
+        r.folds
+            .iter()
+            .map(|f| (f.group.clone(), serde_json::json!(f.confusion.accuracy())))
+            .collect()
+    };
+    if args.json {
+        let line = serde_json::json!({
+            "method": "model",
+            "model": path.display().to_string(),
+            "measure": cfg.warp.measure.name(),
+            "band": cfg.warp.band,
+            "mode": cfg.warp.mode.name(),
+            "rotation": cfg.features.rotation.name(),
+            "heading": format!("{:?}", cfg.features.heading),
+            "root_position": cfg.features.positions,
+            "downsample": args.downsample,
+            "curves": model.feature_names.len(),
+            "clips": data.motions.len(),
+            "accuracy": open.pooled.accuracy(),
+            "rejected": open.pooled.rejected(),
+            "closed_set_accuracy": closed.pooled.accuracy(),
+            "train_set": args.train_set,
+            "mean_fold_accuracy": open.mean_accuracy(),
+            "folds": per_fold(&open),
+            "closed_set_folds": per_fold(&closed),
+            "clusters": clusters.iter().map(|(g, n)| (g.clone(), serde_json::json!(n))).collect::<serde_json::Map<_, _>>(),
+            "seconds": secs,
+        });
+        println!("{line}");
+    } else {
+        println!(
+            "model {} ({} band {} {}, {} features), {} clips, {:.1} s",
+            path.display(),
+            cfg.warp.measure,
+            cfg.warp.band,
+            cfg.warp.mode,
+            cfg.features.rotation,
+            data.motions.len(),
+            secs
+        );
+        if data.groups.is_some() {
+            for (f, c) in open.folds.iter().zip(&closed.folds) {
+                println!(
+                    "held out {:<12} accuracy {:.4} ({} of {}, {} rejected), closed set {:.4}",
+                    f.group,
+                    f.confusion.accuracy(),
+                    f.confusion.correct(),
+                    f.confusion.total(),
+                    f.confusion.rejected(),
+                    c.confusion.accuracy()
+                );
+            }
+            println!(
+                "mean over folds   accuracy {:.4}, closed set {:.4}",
+                open.mean_accuracy(),
+                closed.mean_accuracy()
+            );
+        }
+        print!("{}", open.pooled.to_text());
+        println!(
+            "closed set (no rejection): accuracy {:.4}",
+            closed.pooled.accuracy()
+        );
     }
     Ok(())
 }
