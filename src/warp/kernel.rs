@@ -42,7 +42,7 @@
 
 use super::band::Band;
 use super::{Layout, Sequence};
-use crate::measure::Measure;
+use crate::measure::{Measure, MeasureKind};
 use std::sync::atomic::{AtomicU8, Ordering};
 
 const INF: f32 = f32::INFINITY;
@@ -207,6 +207,23 @@ fn transpose(src: &[f32], c: usize, stride: usize, dst: &mut Vec<f32>) {
     }
 }
 
+/// Whether measure `M` reads (values, derivatives).
+fn uses<M: Measure>() -> (bool, bool) {
+    match M::KIND {
+        MeasureKind::Dtw => (true, false),
+        MeasureKind::Ddtw => (false, true),
+        MeasureKind::Vddtw | MeasureKind::VddtwSum => (true, true),
+    }
+}
+
+fn pick<'a>(uses: (bool, bool), v: &'a [f32], d: &'a [f32]) -> (&'a [f32], &'a [f32]) {
+    match uses {
+        (true, false) => (v, v),
+        (false, true) => (d, d),
+        _ => (v, d),
+    }
+}
+
 /// Lays out the band, the packed inputs and the DP rows for vector width `width`.
 fn prepare(
     a: &Sequence,
@@ -215,6 +232,7 @@ fn prepare(
     s: &mut Scratch,
     trace: bool,
     width: usize,
+    uses: (bool, bool),
 ) {
     let (n, c, g) = (a.frames(), a.curves, layout.groups());
     debug_assert_eq!(s.band.rows(), n);
@@ -247,10 +265,14 @@ fn prepare(
                 }
             }
             let f = s.frame;
-            pack(&a.values, c, &s.idx, f, &mut s.av);
-            pack(&a.derivs, c, &s.idx, f, &mut s.ad);
-            pack(&b.values, c, &s.idx, f, &mut s.bv);
-            pack(&b.derivs, c, &s.idx, f, &mut s.bd);
+            if uses.0 {
+                pack(&a.values, c, &s.idx, f, &mut s.av);
+                pack(&b.values, c, &s.idx, f, &mut s.bv);
+            }
+            if uses.1 {
+                pack(&a.derivs, c, &s.idx, f, &mut s.ad);
+                pack(&b.derivs, c, &s.idx, f, &mut s.bd);
+            }
             pack(&layout.weights, c, &s.idx, f, &mut s.w);
         }
         Schedule::Columns => {
@@ -260,12 +282,16 @@ fn prepare(
             s.spans.extend_from_slice(&layout.ranges);
             let m = b.frames();
             s.colstride = m + width;
-            transpose(&b.values, c, s.colstride, &mut s.bv);
-            transpose(&b.derivs, c, s.colstride, &mut s.bd);
-            s.av.clear();
-            s.av.extend_from_slice(&a.values);
-            s.ad.clear();
-            s.ad.extend_from_slice(&a.derivs);
+            if uses.0 {
+                transpose(&b.values, c, s.colstride, &mut s.bv);
+                s.av.clear();
+                s.av.extend_from_slice(&a.values);
+            }
+            if uses.1 {
+                transpose(&b.derivs, c, s.colstride, &mut s.bd);
+                s.ad.clear();
+                s.ad.extend_from_slice(&a.derivs);
+            }
             s.w.clear();
             s.w.extend_from_slice(&layout.weights);
             s.cost_stride = round_up(s.band.width, width) + width;
@@ -314,18 +340,18 @@ pub(crate) fn run<M: Measure>(
     match isa() {
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 => {
-            prepare(a, b, layout, scratch, trace, 16);
+            prepare(a, b, layout, scratch, trace, 16, uses::<M>());
             // SAFETY: `isa()` saw AVX-512F on this CPU.
             unsafe { dp_avx512::<M>(scratch, g, trace, abandon_above) }
         }
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2 => {
-            prepare(a, b, layout, scratch, trace, 8);
+            prepare(a, b, layout, scratch, trace, 8, uses::<M>());
             // SAFETY: `isa()` saw AVX2 and FMA on this CPU.
             unsafe { dp_avx2::<M>(scratch, g, trace, abandon_above) }
         }
         Isa::Base => {
-            prepare(a, b, layout, scratch, trace, 8);
+            prepare(a, b, layout, scratch, trace, 8, uses::<M>());
             dp::<M, 8, 4>(scratch, g, trace, abandon_above)
         }
     }
@@ -384,6 +410,10 @@ fn dp<M: Measure, const W: usize, const B: usize>(
         ..
     } = s;
     let (slots, lanes, frame, parts) = (*slots, *lanes, *frame, *parts);
+    // A measure that ignores values (or derivatives) gets the other array in their
+    // place: its loads are dead code, and nothing was packed for them.
+    let (av, ad) = pick(uses::<M>(), av, ad);
+    let (bv, bd) = pick(uses::<M>(), bv, bd);
     let (colstride, cost_stride) = (*colstride, *cost_stride);
     let n = band.rows();
     let row_len = slots * lanes;
@@ -415,13 +445,12 @@ fn dp<M: Measure, const W: usize, const B: usize>(
             ad: &ad[i * frame..(i + 1) * frame],
         };
         match schedule {
-            Schedule::Lanes => {
-                if parts == 1 {
-                    lanes_row::<M, W, B, 1>(&row, lanes, parts, frame, bv, bd, w, cur);
-                } else {
-                    lanes_row::<M, W, B, 0>(&row, lanes, parts, frame, bv, bd, w, cur);
-                }
-            }
+            Schedule::Lanes => match parts {
+                1 => lanes_row::<M, W, B, 1>(&row, lanes, parts, frame, bv, bd, w, cur),
+                2 => lanes_row::<M, W, B, 2>(&row, lanes, parts, frame, bv, bd, w, cur),
+                3 => lanes_row::<M, W, B, 3>(&row, lanes, parts, frame, bv, bd, w, cur),
+                _ => lanes_row::<M, W, B, 0>(&row, lanes, parts, frame, bv, bd, w, cur),
+            },
             Schedule::Columns => {
                 let cols = Cols {
                     bv,
@@ -541,15 +570,20 @@ fn lanes_block<M: Measure, const W: usize, const B: usize, const P: usize>(
     let off = |b: usize| (q0 + b) * W;
     let mut left = [[INF; W]; B];
     let mut diag = [[0.0f32; W]; B];
-    let (mut va, mut da, mut wk) = ([[0.0f32; W]; B], [[0.0f32; W]; B], [[0.0f32; W]; B]);
+    // With `P` known, A's frame and the weights stay in registers along the row
+    // (index `b * 3 + p`; `P` is at most 3 here).
+    let mut va = [[0.0f32; W]; 12];
+    let mut da = [[0.0f32; W]; 12];
+    let mut wk = [[0.0f32; W]; 12];
     // SAFETY (all unchecked accesses): offsets are below the asserted lengths.
     unsafe {
         for b in 0..B {
             diag[b] = ldu::<W>(prev, (lo - plo) * lanes + off(b));
-            if P == 1 {
-                va[b] = ldu::<W>(row.av, off(b));
-                da[b] = ldu::<W>(row.ad, off(b));
-                wk[b] = ldu::<W>(w, off(b));
+            for p in 0..P {
+                let o = p * lanes + off(b);
+                va[b * 3 + p] = ldu::<W>(row.av, o);
+                da[b * 3 + p] = ldu::<W>(row.ad, o);
+                wk[b * 3 + p] = ldu::<W>(w, o);
             }
         }
         let mut su = (lo - plo + 1) * lanes;
@@ -559,10 +593,14 @@ fn lanes_block<M: Measure, const W: usize, const B: usize, const P: usize>(
             for b in 0..B {
                 let up = ldu::<W>(prev, su + off(b));
                 let mut c = [0.0f32; W];
-                if P == 1 {
-                    let (vb, db) = (ldu::<W>(bv, bj + off(b)), ldu::<W>(bd, bj + off(b)));
-                    for l in 0..W {
-                        c[l] = wk[b][l] * M::elem(va[b][l], da[b][l], vb[l], db[l]);
+                if P > 0 {
+                    for p in 0..P {
+                        let o = p * lanes + off(b);
+                        let (vb, db) = (ldu::<W>(bv, bj + o), ldu::<W>(bd, bj + o));
+                        let (x, y, z) = (&va[b * 3 + p], &da[b * 3 + p], &wk[b * 3 + p]);
+                        for l in 0..W {
+                            c[l] += z[l] * M::elem(x[l], y[l], vb[l], db[l]);
+                        }
                     }
                 } else {
                     for p in 0..parts {
@@ -807,6 +845,15 @@ mod tests {
                 proptest::prop_assert!((full.cost - got).abs() <= 1e-4 * got.max(1.0));
                 let sum: f32 = full.group_costs.iter().sum();
                 proptest::prop_assert!((sum - got).abs() <= 1e-4 * got.max(1.0));
+                // Early abandoning is exact: the same value at or above the cost, nothing below.
+                for f in [0.3f32, 0.9, 0.999, 1.0, 1.001, 2.0] {
+                    let below = wp.cost_below(&a, &b, got * f);
+                    if got * f >= got {
+                        proptest::prop_assert_eq!(below, Some(got));
+                    } else {
+                        proptest::prop_assert_eq!(below, None);
+                    }
+                }
             }
         }
     }
@@ -836,7 +883,7 @@ mod tests {
                 let layout = Layout::new(&names, mode, None);
                 let mut s = Scratch::default();
                 s.band.compute(a.frames(), b.frames(), 6);
-                prepare(&a, &b, &layout, &mut s, false, 8);
+                prepare(&a, &b, &layout, &mut s, false, 8, (true, true));
                 let got = crate::with_measure!(kind, M => dp::<M, 8, 4>(&mut s, layout.groups(), false, INF))
                     .unwrap();
                 assert!(
