@@ -1,12 +1,23 @@
 //! Classification with generic models (§4.3 of the paper), with rejection.
 //!
 //! A candidate motion (raw channels in the model's order) is mapped to feature curves,
-//! warped onto every cluster's prototype `T_i`, and scored:
+//! warped onto every cluster's prototype `T_i`, and scored by the model's
+//! [`Scoring`]:
+//!
+//! - [`Scoring::Cost`] (the default of [`crate::train::TrainConfig`]): `score_i =
+//!   −c(T_i←x)/(n_i + m)`, minus the normalised warp cost: nearest prototype. Measured
+//!   on the Bandai clips with one style held out (elderly, 60 clips, all other styles
+//!   trained, auto `D_max`): 53/60 right against 23/60 for the likelihood and 48/60 for
+//!   1-NN over all training clips; the per-parameter Gaussians of clusters of a few
+//!   clips are too sharp for a style they never saw.
+//! - [`Scoring::Likelihood`], the paper's θ:
 //!
 //! ```text
 //! log θ_i = log P(G_i) + Σ_l w_l Σ_{params p of joint l} log g_ip(s_p)
 //! score_i = log θ_i / W_i,      W_i = frames_i · Σ_curves w_c
 //! ```
+//!
+//! For the likelihood:
 //!
 //! - **Weights are exponents.** The paper's `θ_i = P(G_i) ∏ w_l g_il` with a weight that
 //!   is the same for every class only multiplies every `θ_i` by the same constant and
@@ -24,14 +35,15 @@
 //! when the normalised warp cost of the input onto `T_i`,
 //! `c(T_i←x) / (n_i + m)` (see [`crate::train::normalised_cost`]), is at most its cost gate
 //! `τ_i`; the candidate with the largest score wins; the result is rejected when no
-//! cluster is a candidate or the winner scores below its threshold. A cluster whose
+//! cluster is a candidate or (likelihood scoring) the winner scores below its threshold. A cluster whose
 //! cost is certain to exceed `τ_i` (lower bound, or early abandoning of the dynamic
 //! program) can therefore be skipped without ever changing a decision, and
 //! [`Classifier::set_pruning`] switches that off to check it.
 
 use crate::features::FeatureMap;
-use crate::model::Model;
+use crate::model::{Model, Scoring};
 use crate::motion::Motion;
+use crate::warp::bounds::{lb_keogh, lb_kim, Envelope};
 use crate::warp::{Layout, Sequence, Warp, Warper};
 
 /// `cluster` of a [`Decision`] when no cluster passed its cost gate.
@@ -122,11 +134,14 @@ pub struct Classifier {
     frame_time: f32,
     weights: Vec<f32>,
     clusters: Vec<Cluster>,
+    /// LB envelope of each prototype, for the last candidate length seen.
+    envelopes: Vec<Envelope>,
     warper: Warper,
     feat: Vec<f32>,
     seq: Sequence,
     warp: Warp,
     raw: Vec<f32>,
+    scoring: Scoring,
     open_set: bool,
     pruning: bool,
     pruned: u64,
@@ -187,12 +202,14 @@ impl Classifier {
             labels: model.clusters.iter().map(|g| g.label.clone()).collect(),
             frame_time: model.frame_time,
             weights: model.weights.clone(),
+            envelopes: vec![Envelope::default(); model.clusters.len()],
             clusters,
             warper: Warper::new(model.warp, layout),
             feat: Vec::new(),
             seq: Sequence::default(),
             warp: Warp::default(),
             raw: Vec::new(),
+            scoring: model.scoring,
             open_set: true,
             pruning: true,
             pruned: 0,
@@ -263,12 +280,44 @@ impl Classifier {
             } else {
                 f32::INFINITY
             };
+            let mut known = None;
             if self.pruning && limit.is_finite() {
-                // Exact: Some(cost) only when cost ≤ limit.
-                if self.warper.cost_below(&c.proto, &self.seq, limit).is_none() {
+                // Exact: cost ≥ bound, so bound > limit means cost > limit.
+                let env = &mut self.envelopes[i];
+                let (band, measure) = (self.warper.config().band, self.warper.config().measure);
+                if env.candidate_len() != m || env.prototype_len() != n || env.radius() != band {
+                    env.recompute(&c.proto, m, band);
+                }
+                let layout = self.warper.layout();
+                if lb_kim(env, &self.seq, layout, measure) > limit
+                    || lb_keogh(env, &self.seq, layout, measure) > limit
+                {
                     self.pruned += 1;
                     continue;
                 }
+                // Exact: Some(cost) only when cost ≤ limit.
+                match self.warper.cost_below(&c.proto, &self.seq, limit) {
+                    Some(cost) => known = Some(cost),
+                    None => {
+                        self.pruned += 1;
+                        continue;
+                    }
+                }
+            }
+            if self.scoring == Scoring::Cost {
+                // No warped sequence needed: the (exact) cost is the score.
+                let cost = known.unwrap_or_else(|| self.warper.cost(&c.proto, &self.seq));
+                if cost <= limit {
+                    let score = -crate::train::normalised_cost(cost, n, m);
+                    if best.cluster == NO_CLUSTER || score > best.score {
+                        best = Verdict {
+                            cluster: i,
+                            score,
+                            rejected: false,
+                        };
+                    }
+                }
+                continue;
             }
             self.warper.warp_into(&c.proto, &self.seq, &mut self.warp);
             if self.warp.cost > limit {
@@ -299,7 +348,7 @@ impl Classifier {
                 };
             }
         }
-        if best.cluster != NO_CLUSTER && self.open_set {
+        if best.cluster != NO_CLUSTER && self.open_set && self.scoring == Scoring::Likelihood {
             best.rejected = best.score < self.clusters[best.cluster].threshold;
         }
         best

@@ -20,6 +20,19 @@ use std::path::{Path, PathBuf};
 /// The model file format this build reads and writes.
 pub const SCHEMA_VERSION: u32 = 1;
 
+/// What a candidate's score is (see [`crate::classify`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Scoring {
+    /// The paper's θ: log prior plus the joint-weighted Gaussian log-likelihood of the
+    /// warped candidate, per weighted parameter; rejected below the learned threshold.
+    #[default]
+    Likelihood,
+    /// Minus the normalised warp cost onto the prototype (nearest prototype); the cost
+    /// gate is the only rejection.
+    Cost,
+}
+
 /// A trained model: generic models plus what is needed to apply them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Model {
@@ -37,6 +50,9 @@ pub struct Model {
     pub frame_time: f32,
     /// Measure, band and warping mode.
     pub warp: WarpConfig,
+    /// How candidates are scored (files without the field: the paper's likelihood).
+    #[serde(default)]
+    pub scoring: Scoring,
     /// Weight of each feature curve (its joint's weight `w_l`), used both in the warp
     /// cost and as exponents of the likelihood.
     pub weights: Vec<f32>,
@@ -116,12 +132,12 @@ pub struct DmaxInfo {
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
     /// The file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// The OS error (in the message, so not also a `source`).
+        error: std::io::Error,
     },
     /// The file is not valid JSON or does not have the model's fields.
     #[error("{path}: not a valid model file: {message} (a truncated or hand-edited file? retrain or restore it)")]
@@ -175,9 +191,9 @@ impl Model {
     /// Reads and validates a model file.
     pub fn load(path: impl AsRef<Path>) -> Result<Model, ModelError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| ModelError::Io {
             path: path.to_owned(),
-            source,
+            error,
         })?;
         Self::from_json(&text, path)
     }
@@ -303,9 +319,9 @@ impl Model {
         Ok(())
     }
 
-    /// Serialises to pretty JSON.
+    /// Serialises to compact JSON (prototypes hold thousands of numbers).
     pub fn to_json(&self) -> String {
-        serde_json::to_string_pretty(self).expect("a model always serialises")
+        serde_json::to_string(self).expect("a model always serialises")
     }
 
     /// Validates and writes the model atomically: a temporary file in the same folder,
@@ -316,9 +332,9 @@ impl Model {
             path: path.to_owned(),
             message,
         })?;
-        let io = |source| ModelError::Io {
+        let io = |error| ModelError::Io {
             path: path.to_owned(),
-            source,
+            error,
         };
         let dir = match path.parent() {
             Some(d) if !d.as_os_str().is_empty() => d.to_owned(),

@@ -42,7 +42,7 @@
 
 use crate::cluster::{agglomerate, medoid, Discrepancies};
 use crate::features::{FeatureConfig, FeatureError, FeatureMap};
-use crate::model::{DmaxInfo, GenericModel, Model, TrainingInfo, SCHEMA_VERSION};
+use crate::model::{DmaxInfo, GenericModel, Model, Scoring, TrainingInfo, SCHEMA_VERSION};
 use crate::motion::Motion;
 use crate::warp::{Layout, Sequence, Warp, WarpConfig, Warper};
 use rayon::prelude::*;
@@ -83,10 +83,17 @@ pub struct TrainConfig {
     pub auto_dmax_ratio: f32,
     /// Priors.
     pub priors: Priors,
+    /// How the classifier scores candidates.
+    pub scoring: Scoring,
     /// Absolute variance floor (feature units squared).
     pub variance_floor: f32,
     /// Variance floor relative to the curve's pooled within-cluster variance.
     pub variance_floor_rel: f32,
+    /// Shrinkage of each parameter's variance toward its curve's pooled within-cluster
+    /// variance, `v ← (1−λ)·v + λ·pooled_c` (0: the paper's plain estimate). Small
+    /// clusters estimate thousands of variances from a handful of clips; shrinking
+    /// keeps the ones that came out small by chance from dominating the score.
+    pub variance_shrink: f32,
     /// Cost gate = this × the largest member cost.
     pub cost_margin: f32,
     /// Allowed mean squared z-score = this × the worst leave-one-out member …
@@ -105,8 +112,10 @@ impl Default for TrainConfig {
             dmax: None,
             auto_dmax_ratio: 1.6,
             priors: Priors::Uniform,
+            scoring: Scoring::Cost,
             variance_floor: 1e-3,
             variance_floor_rel: 0.05,
+            variance_shrink: 0.0,
             cost_margin: 1.5,
             score_margin: 2.0,
             score_slack: 2.0,
@@ -413,6 +422,7 @@ pub fn fit(
         feature_names: names,
         frame_time: clips[0].frame_time,
         warp: cfg.warp,
+        scoring: cfg.scoring,
         weights,
         clusters,
         training: TrainingInfo {
@@ -426,6 +436,7 @@ pub fn fit(
                 "priors": cfg.priors,
                 "variance_floor": cfg.variance_floor,
                 "variance_floor_rel": cfg.variance_floor_rel,
+                "variance_shrink": cfg.variance_shrink,
                 "cost_margin": cfg.cost_margin,
                 "score_margin": cfg.score_margin,
                 "score_slack": cfg.score_slack,
@@ -564,11 +575,16 @@ fn build_generic_models(
             }
         })
         .collect();
+    let lambda = cfg.variance_shrink.clamp(0.0, 1.0);
     for b in &mut built {
         let singleton = b.members.len() < 2;
         for f in b.variance.chunks_mut(curves) {
             for ((v, &fl), &pv) in f.iter_mut().zip(&floor).zip(&pooled) {
-                *v = if singleton { pv } else { v.max(fl) };
+                *v = if singleton {
+                    pv
+                } else {
+                    ((1.0 - lambda) * *v + lambda * pv).max(fl)
+                };
             }
         }
     }
@@ -603,7 +619,8 @@ fn build_generic_models(
                 } else {
                     pooled[c] as f64
                 };
-                let var = var.max(floor[c] as f64);
+                let lam = lambda as f64;
+                let var = ((1.0 - lam) * var + lam * pooled[c] as f64).max(floor[c] as f64);
                 z += layout.weights[c] as f64 * (v - m) * (v - m) / var;
             }
             worst = worst.max(z / w_total.max(f64::MIN_POSITIVE));

@@ -2,7 +2,7 @@
 
 use motionwarp::classify::{Classifier, NO_CLUSTER};
 use motionwarp::cluster::adjusted_rand_index;
-use motionwarp::model::Model;
+use motionwarp::model::{Model, Scoring};
 use motionwarp::motion::Motion;
 use motionwarp::synth::{self, SynthConfig, CLASSES};
 use motionwarp::train::{fit, TrainConfig};
@@ -19,6 +19,15 @@ fn clips(per_class: usize, seed: u64, classes: &[&str]) -> (Vec<Motion>, Vec<Str
 }
 
 fn no_progress(_: usize, _: usize) {}
+
+fn config(scoring: Scoring) -> TrainConfig {
+    TrainConfig {
+        scoring,
+        ..TrainConfig::default()
+    }
+}
+
+const SCORINGS: [Scoring; 2] = [Scoring::Cost, Scoring::Likelihood];
 
 fn ids(labels: &[String]) -> Vec<usize> {
     let mut names: Vec<&String> = labels.iter().collect();
@@ -74,14 +83,14 @@ fn unsupervised_clustering_recovers_the_synthetic_classes() {
 
 #[test]
 fn labelled_model_classifies_fresh_clips() {
+    for scoring in SCORINGS {
+        labelled_model_classifies_fresh_clips_with(scoring);
+    }
+}
+
+fn labelled_model_classifies_fresh_clips_with(scoring: Scoring) {
     let (motions, labels) = clips(6, 1, &[]);
-    let model = fit(
-        &motions,
-        Some(&labels),
-        &TrainConfig::default(),
-        &no_progress,
-    )
-    .unwrap();
+    let model = fit(&motions, Some(&labels), &config(scoring), &no_progress).unwrap();
     let (test, truth) = clips(4, 99, &[]);
     let mut clf = Classifier::new(&model);
     let mut right = 0;
@@ -95,7 +104,10 @@ fn labelled_model_classifies_fresh_clips() {
         }
     }
     let acc = right as f64 / test.len() as f64;
-    assert!(acc >= 0.9, "accuracy {acc:.3}; wrong: {report:#?}");
+    assert!(
+        acc >= 0.9,
+        "{scoring:?}: accuracy {acc:.3}; wrong: {report:#?}"
+    );
 }
 
 /// Random-walk "motion" over the same channels: no model should claim it.
@@ -116,17 +128,17 @@ fn noise_motion(like: &Motion, seed: u64) -> Motion {
 
 #[test]
 fn unrelated_motion_is_rejected() {
+    for scoring in SCORINGS {
+        unrelated_motion_is_rejected_with(scoring);
+    }
+}
+
+fn unrelated_motion_is_rejected_with(scoring: Scoring) {
     // Train without one gesture family; its clips and noise must come back rejected.
     let held_out = "kick";
     let known: Vec<&str> = CLASSES.iter().copied().filter(|c| *c != held_out).collect();
     let (motions, labels) = clips(6, 3, &known);
-    let model = fit(
-        &motions,
-        Some(&labels),
-        &TrainConfig::default(),
-        &no_progress,
-    )
-    .unwrap();
+    let model = fit(&motions, Some(&labels), &config(scoring), &no_progress).unwrap();
     let mut clf = Classifier::new(&model);
 
     let (unknown, _) = clips(6, 4, &[held_out]);
@@ -168,14 +180,14 @@ fn unrelated_motion_is_rejected() {
 
 #[test]
 fn model_file_round_trip_classifies_identically() {
+    for scoring in SCORINGS {
+        model_file_round_trip_classifies_identically_with(scoring);
+    }
+}
+
+fn model_file_round_trip_classifies_identically_with(scoring: Scoring) {
     let (motions, labels) = clips(4, 21, &["wave", "punch", "squat"]);
-    let model = fit(
-        &motions,
-        Some(&labels),
-        &TrainConfig::default(),
-        &no_progress,
-    )
-    .unwrap();
+    let model = fit(&motions, Some(&labels), &config(scoring), &no_progress).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.json");
     model.save(&path).unwrap();
@@ -195,14 +207,14 @@ fn model_file_round_trip_classifies_identically() {
 
 #[test]
 fn pruning_never_changes_a_decision() {
+    for scoring in SCORINGS {
+        pruning_never_changes_a_decision_with(scoring);
+    }
+}
+
+fn pruning_never_changes_a_decision_with(scoring: Scoring) {
     let (motions, labels) = clips(5, 31, &[]);
-    let model = fit(
-        &motions,
-        Some(&labels),
-        &TrainConfig::default(),
-        &no_progress,
-    )
-    .unwrap();
+    let model = fit(&motions, Some(&labels), &config(scoring), &no_progress).unwrap();
     let (test, _) = clips(3, 32, &[]);
     let mut fast = Classifier::new(&model);
     let mut slow = Classifier::new(&model);

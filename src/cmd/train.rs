@@ -63,6 +63,13 @@ pub struct Args {
     /// Cluster priors.
     #[arg(long, value_enum, default_value_t = Priors::Uniform)]
     pub priors: Priors,
+    /// How candidates are scored: `cost` (nearest prototype, the default: it measured
+    /// better on unseen styles) or `likelihood` (the paper's θ).
+    #[arg(long, value_enum)]
+    pub scoring: Option<motionwarp::model::Scoring>,
+    /// Shrinkage λ of each parameter's variance toward the curve's pooled variance (0–1).
+    #[arg(long)]
+    pub variance_shrink: Option<f32>,
     /// Cost gate = this × the largest member cost onto the prototype.
     #[arg(long)]
     pub cost_margin: Option<f32>,
@@ -252,11 +259,17 @@ fn resolve_channels(wanted: &[String], first: &Motion) -> anyhow::Result<Vec<Str
     Ok(out)
 }
 
-/// A UTC timestamp, RFC 3339, without a date crate.
+/// A UTC timestamp, RFC 3339, without a date crate: now, or `SOURCE_DATE_EPOCH` when
+/// set (reproducible builds convention), so a retrained shipped model is byte-identical.
 pub(crate) fn utc_now() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs()) as i64;
+    let secs = std::env::var("SOURCE_DATE_EPOCH")
+        .ok()
+        .and_then(|s| s.trim().parse::<i64>().ok())
+        .unwrap_or_else(|| {
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs()) as i64
+        });
     let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
     // Howard Hinnant's civil_from_days.
     let z = days + 719_468;
@@ -363,6 +376,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(v) = args.variance_floor {
         cfg.variance_floor = v;
     }
+    if let Some(v) = args.scoring {
+        cfg.scoring = v;
+    }
+    if let Some(v) = args.variance_shrink {
+        cfg.variance_shrink = v;
+    }
 
     let bar = std::io::stderr().is_terminal().then(|| {
         let pb = indicatif::ProgressBar::new(0);
@@ -388,6 +407,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     model.training.created = utc_now();
     model.training.files = files.iter().map(|f| f.display().to_string()).collect();
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create the folder", dir.display()))?;
+    }
     model
         .save(&args.out)
         .with_context(|| "writing the model".to_string())?;

@@ -1,0 +1,98 @@
+//! On the real Bandai clips (skipped when `../shared/data` is absent): pruning with lower
+//! bounds and early abandoning never changes a decision, and a model trained on four
+//! styles labels the fifth.
+
+use motionwarp::bvh::{self, Selection};
+use motionwarp::classify::Classifier;
+use motionwarp::model::Scoring;
+use motionwarp::motion::Motion;
+use motionwarp::train::{fit, TrainConfig};
+use std::path::PathBuf;
+
+fn data() -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/bandai-2");
+    if p.join("labels.csv").exists() {
+        Some(p)
+    } else {
+        eprintln!(
+            "skipped: {} is absent (real data lives outside the repository)",
+            p.display()
+        );
+        None
+    }
+}
+
+/// (motion, content, style) for takes `takes` of every class and style.
+fn load(dir: &std::path::Path, takes: &[&str]) -> Vec<(Motion, String, String)> {
+    let csv = std::fs::read_to_string(dir.join("labels.csv")).unwrap();
+    csv.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            takes.contains(&f[3]).then(|| {
+                let m = bvh::load(&dir.join(f[0]), &Selection::rotations()).unwrap();
+                (m, f[1].to_string(), f[2].to_string())
+            })
+        })
+        .collect()
+}
+
+#[test]
+fn real_data_pruning_is_exact_and_unseen_style_is_labelled() {
+    let Some(dir) = data() else { return };
+    let clips = load(&dir, &["001", "002", "003"]);
+    let held = "elderly";
+    let (train, test): (Vec<_>, Vec<_>) = clips.into_iter().partition(|c| c.2 != held);
+    let motions: Vec<Motion> = train.iter().map(|c| c.0.clone()).collect();
+    let labels: Vec<String> = train.iter().map(|c| c.1.clone()).collect();
+    for scoring in [Scoring::Cost, Scoring::Likelihood] {
+        let cfg = TrainConfig {
+            scoring,
+            ..TrainConfig::default()
+        };
+        check(&motions, &labels, &test, &cfg, held);
+    }
+}
+
+fn check(
+    motions: &[Motion],
+    labels: &[String],
+    test: &[(Motion, String, String)],
+    cfg: &TrainConfig,
+    held: &str,
+) {
+    let model = fit(motions, Some(labels), cfg, &|_, _| {}).unwrap();
+    let mut fast = Classifier::new(&model);
+    let mut slow = Classifier::new(&model);
+    slow.set_pruning(false);
+    let mut closed = Classifier::new(&model);
+    closed.set_open_set(false);
+    let mut right = 0;
+    for (m, label, _) in test {
+        let (a, b) = (
+            fast.classify_motion(m).unwrap(),
+            slow.classify_motion(m).unwrap(),
+        );
+        assert_eq!(a, b, "{}", m.source);
+        assert_eq!(a.score.to_bits(), b.score.to_bits(), "{}", m.source);
+        if closed.classify_motion(m).unwrap().label.as_deref() == Some(label) {
+            right += 1;
+        }
+    }
+    eprintln!(
+        "{:?}: held-out style {held}: {right}/{} right (closed set); pruned {} of {} cluster evaluations",
+        cfg.scoring,
+        test.len(),
+        fast.pruned(),
+        test.len() * model.clusters.len()
+    );
+    // Ten classes: chance is 10 %. Only the default (cost) scoring is held to more
+    // than chance here: the paper's likelihood measured 23/60 on unseen styles.
+    let need = if cfg.scoring == Scoring::Cost { 2 } else { 5 };
+    assert!(
+        right * need >= test.len(),
+        "{:?}: {right}/{} right",
+        cfg.scoring,
+        test.len()
+    );
+}

@@ -1,0 +1,168 @@
+//! `motionwarp train` and `motionwarp classify` as users run them.
+
+use assert_cmd::Command;
+use motionwarp::model::Model;
+use motionwarp::synth::{self, SynthConfig};
+use std::path::Path;
+
+fn mw() -> Command {
+    Command::cargo_bin("motionwarp").unwrap()
+}
+
+fn dataset(dir: &Path, seed: u64, classes: &[&str]) {
+    let cfg = SynthConfig {
+        per_class: 4,
+        seed,
+        classes: classes.iter().map(|s| s.to_string()).collect(),
+        ..SynthConfig::default()
+    };
+    synth::write_dataset(dir, &cfg).unwrap();
+}
+
+#[test]
+fn train_then_classify_json_with_a_bad_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let train_dir = tmp.path().join("train");
+    dataset(&train_dir, 7, &["wave", "squat", "bow"]);
+    let model = tmp.path().join("out/model.json");
+    let out = mw()
+        .args(["train", train_dir.to_str().unwrap(), "--labels"])
+        .arg(train_dir.join("labels.csv"))
+        .args(["--label-column", "label", "--out"])
+        .arg(&model)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // The dendrogram summary names every label and D_max.
+    for l in ["wave", "squat", "bow"] {
+        assert!(stdout.contains(&format!("{l}: 4 clips")), "{stdout}");
+    }
+    assert!(stdout.contains("D_max"), "{stdout}");
+    // Not a terminal: no progress bar on stderr.
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("pairs"));
+    let m = Model::load(&model).unwrap();
+    assert_eq!(m.training.clips, 12);
+    assert!(!m.training.created.is_empty());
+
+    let test_dir = tmp.path().join("test");
+    dataset(&test_dir, 8, &["wave", "squat"]);
+    let bad = tmp.path().join("broken.bvh");
+    std::fs::write(&bad, "HIERARCHY\nROOT Hips\n{\n").unwrap();
+    let out = mw()
+        .args(["classify", "--model"])
+        .arg(&model)
+        .arg(&bad)
+        .arg(&test_dir)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(
+        !out.status.success(),
+        "a bad file must give a non-zero exit"
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("broken.bvh"), "{stderr}");
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    // Every good file still gets its line after the bad one.
+    assert_eq!(lines.len(), 8);
+    let mut right = 0;
+    for v in &lines {
+        let file = v["file"].as_str().unwrap();
+        for key in ["label", "cluster", "score", "rejected"] {
+            assert!(v.get(key).is_some(), "{v}");
+        }
+        if v["rejected"].as_bool().unwrap() {
+            assert!(v["label"].is_null(), "{v}");
+        }
+        let truth = Path::new(file).file_name().unwrap().to_str().unwrap();
+        if v["label"]
+            .as_str()
+            .is_some_and(|l| truth.starts_with(&format!("{l}_")))
+        {
+            right += 1;
+        }
+    }
+    assert!(right >= 7, "{right}/8 right: {lines:#?}");
+}
+
+#[test]
+fn labels_csv_problems_are_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    dataset(&dir, 9, &["wave", "bow"]);
+    // A CSV one folder up with paths relative to it, extra columns, and a missing file.
+    let csv = tmp.path().join("labels.csv");
+    let mut text = String::from("take,file,style,kind\n");
+    for (i, e) in std::fs::read_dir(&dir).unwrap().enumerate() {
+        let p = e.unwrap().path();
+        let name = p.file_name().unwrap().to_str().unwrap().to_string();
+        if name.ends_with(".bvh") && !name.starts_with("bow_004") {
+            let kind = name.split('_').next().unwrap();
+            text.push_str(&format!("{i},d/{name},x,{kind}\n"));
+        }
+    }
+    std::fs::write(&csv, &text).unwrap();
+    let model = tmp.path().join("m.json");
+    let run = |col: &str| {
+        mw().args(["train", dir.to_str().unwrap(), "--labels"])
+            .arg(&csv)
+            .args(["--label-column", col, "--out"])
+            .arg(&model)
+            .output()
+            .unwrap()
+    };
+    let out = run("kind");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("bow_004.bvh") && err.contains("not listed"),
+        "{err}"
+    );
+    let out = run("nope");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("no `nope` column") && err.contains("kind"),
+        "{err}"
+    );
+    // With the missing row added, training works and labels come from `kind`.
+    std::fs::write(&csv, format!("{text}99,d/bow_004.bvh,x,bow\n")).unwrap();
+    let out = run("kind");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let m = Model::load(&model).unwrap();
+    let mut labels: Vec<&str> = m.labels().collect();
+    labels.dedup();
+    assert_eq!(labels, ["bow", "wave"]);
+}
+
+#[test]
+fn unlabelled_training_names_clusters() {
+    let tmp = tempfile::tempdir().unwrap();
+    dataset(tmp.path(), 10, &["squat", "clap"]);
+    let model = tmp.path().join("m.json");
+    let out = mw()
+        .args(["train", tmp.path().to_str().unwrap(), "--out"])
+        .arg(&model)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let m = Model::load(&model).unwrap();
+    assert!(m.labels().all(|l| l.starts_with("cluster-")));
+    assert_eq!(m.clusters.len(), 2, "{:?}", m.training.dmax);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("(all clips): 8 clips → 2 clusters"));
+}
