@@ -45,7 +45,9 @@ fn intact_model_loads() {
 
 #[test]
 fn bad_version() {
-    let j = model_json().replacen("\"schema_version\": 1", "\"schema_version\": 99", 1);
+    let mut v: serde_json::Value = serde_json::from_str(&model_json()).unwrap();
+    v["schema_version"] = serde_json::json!(99);
+    let j = serde_json::to_string(&v).unwrap();
     let e = err(&j);
     assert!(
         e.contains("schema_version 99") && e.contains("version 1"),
