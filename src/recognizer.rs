@@ -111,6 +111,11 @@ pub struct RecognizerConfig {
     /// Candidate lengths closer than this relative step are merged (0.06: lengths at least 6 %
     /// apart), which bounds the windows per round whatever the number of prototypes.
     pub length_step: f32,
+    /// Spread each round's windows over the pushes of one hop (a round ending at frame `r`
+    /// completes by frame `r + hop − 1`), so the cost of a push is bounded by
+    /// `⌈windows / hop⌉` classifications instead of a whole round every `hop` pushes. Costs up
+    /// to `hop − 1` frames of latency; what a game's frame budget wants.
+    pub spread: bool,
     /// Gaps in the frame index up to this many frames (UDP loss) are bridged by linear
     /// interpolation; longer gaps restart the stream (default 0.25 s).
     pub max_gap: Option<usize>,
@@ -125,6 +130,7 @@ impl Default for RecognizerConfig {
             max_delay: None,
             overlap: 0.3,
             length_step: 0.06,
+            spread: true,
             max_gap: None,
         }
     }
@@ -210,6 +216,23 @@ pub struct Recognizer<C: WindowClassifier> {
     last_round_us: u32,
     last_round_windows: u32,
     rounds: u64,
+    /// The round in progress, spread over the pushes of one hop.
+    job: Option<Job>,
+    /// Windows classified per push while a round is in progress.
+    per_push: usize,
+    /// Frame the last completed round ended at.
+    last_round_end: Option<i64>,
+}
+
+/// A classification round in progress: candidate windows ending at `end`, lengths from
+/// `next` on still to do.
+#[derive(Clone, Copy, Debug)]
+struct Job {
+    end: i64,
+    next: usize,
+    best: Option<Candidate>,
+    us: u32,
+    windows: u32,
 }
 
 impl<C: WindowClassifier> Recognizer<C> {
@@ -250,13 +273,19 @@ impl<C: WindowClassifier> Recognizer<C> {
         let lengths = kept;
         let timing = config.timing(frame_time);
         let longest = *lengths.last().expect("at least one cluster");
+        let per_push = if config.spread {
+            lengths.len().div_ceil(timing.hop)
+        } else {
+            usize::MAX
+        };
         let mut r = Recognizer {
             classifier,
             labels,
             lengths,
             timing,
             overlap: config.overlap.clamp(0.0, 1.0),
-            ring: FrameRing::new(ch, longest),
+            // A spread round reads windows ending up to a hop back.
+            ring: FrameRing::new(ch, longest + timing.hop),
             prev: vec![0.0; ch],
             interp: vec![0.0; ch],
             newest: None,
@@ -266,6 +295,9 @@ impl<C: WindowClassifier> Recognizer<C> {
             last_round_us: 0,
             last_round_windows: 0,
             rounds: 0,
+            job: None,
+            per_push,
+            last_round_end: None,
         };
         r.warm_up();
         r
@@ -323,6 +355,8 @@ impl<C: WindowClassifier> Recognizer<C> {
         self.since_hop = 0;
         self.pending = None;
         self.emitted = None;
+        self.job = None;
+        self.last_round_end = None;
     }
 
     /// Pushes the next frame (numbered one after the previous). See [`Recognizer::push_indexed`].
@@ -381,9 +415,21 @@ impl<C: WindowClassifier> Recognizer<C> {
     /// returns `None` — the last round can emit one event and leave another pending.
     pub fn flush(&mut self) -> Option<Event> {
         let now = self.newest?;
-        if self.since_hop > 0 {
+        if let Some(c) = self.work(usize::MAX) {
+            if let Some(e) = self.consider(c, now) {
+                return Some(e);
+            }
+        }
+        if self.last_round_end != Some(now) {
             self.since_hop = 0;
-            if let Some(c) = self.round(now) {
+            self.job = Some(Job {
+                end: now,
+                next: 0,
+                best: None,
+                us: 0,
+                windows: 0,
+            });
+            if let Some(c) = self.work(usize::MAX) {
                 if let Some(e) = self.consider(c, now) {
                     return Some(e);
                 }
@@ -396,6 +442,12 @@ impl<C: WindowClassifier> Recognizer<C> {
     /// Merges a round's best window into the pending one (non-maximum suppression); emits the
     /// pending one when the new window is a different occurrence.
     fn consider(&mut self, c: Candidate, now: i64) -> Option<Event> {
+        // A spread round may have found this window before an event it overlaps was emitted.
+        if let Some((s, e)) = self.emitted {
+            if overlap(s, e, c.start, c.end) > self.overlap {
+                return None;
+            }
+        }
         match self.pending {
             None => self.pending = Some(c),
             Some(p) if overlap(p.start, p.end, c.start, c.end) > self.overlap => {
@@ -433,8 +485,23 @@ impl<C: WindowClassifier> Recognizer<C> {
         let mut out = None;
         if self.since_hop >= self.timing.hop {
             self.since_hop = 0;
-            if let Some(c) = self.round(now) {
+            // A round still running (only when spreading is off-schedule) is finished first.
+            if let Some(c) = self.work(usize::MAX) {
                 out = self.consider(c, now);
+            }
+            self.job = Some(Job {
+                end: now,
+                next: 0,
+                best: None,
+                us: 0,
+                windows: 0,
+            });
+        }
+        if self.job.is_some() {
+            if let Some(c) = self.work(self.per_push) {
+                if let Some(e) = self.consider(c, now) {
+                    out.get_or_insert(e);
+                }
             }
         }
         if out.is_none() {
@@ -450,44 +517,63 @@ impl<C: WindowClassifier> Recognizer<C> {
         out
     }
 
-    /// One classification round: the best accepted window ending at `now`.
-    fn round(&mut self, now: i64) -> Option<Candidate> {
+    /// Classifies up to `budget` more candidate windows of the running round (all windows end
+    /// at the round's frame, which may by now be a few frames back in the ring). Returns the
+    /// round's best accepted window once the round is complete.
+    fn work(&mut self, budget: usize) -> Option<Candidate> {
+        let mut job = self.job.take()?;
+        let newest = self.newest.expect("a round runs on pushed frames");
+        let back = (newest - job.end) as usize;
         let t0 = Instant::now();
-        let mut best: Option<Candidate> = None;
-        let mut windows = 0u32;
-        for i in 0..self.lengths.len() {
-            let n = self.lengths[i];
-            if n > self.ring.len() {
+        let mut done = 0;
+        let mut finished = false;
+        while done < budget {
+            let Some(&n) = self.lengths.get(job.next) else {
+                finished = true;
+                break;
+            };
+            if n + back > self.ring.len() {
+                finished = true;
                 break;
             }
-            let start = self.ring.index_back(n - 1).expect("n <= len");
+            let start = self.ring.index_back(back + n - 1).expect("n + back <= len");
             if let Some((s, e)) = self.emitted {
-                if overlap(s, e, start, now) > self.overlap {
+                if overlap(s, e, start, job.end) > self.overlap {
                     // Longer windows start earlier and overlap at least as much.
+                    finished = true;
                     break;
                 }
             }
-            windows += 1;
-            if let Some((cluster, score)) = self.classifier.classify_window(self.ring.last(n), n) {
-                if best.map_or(true, |b| score > b.score) {
-                    best = Some(Candidate {
+            job.next += 1;
+            job.windows += 1;
+            done += 1;
+            let w = self.ring.window(n, back);
+            if let Some((cluster, score)) = self.classifier.classify_window(w, n) {
+                if job.best.map_or(true, |b| score > b.score) {
+                    job.best = Some(Candidate {
                         cluster,
                         score,
                         start,
-                        end: now,
-                        found_at: now,
-                        first_found_at: now,
+                        end: job.end,
+                        found_at: job.end,
+                        first_found_at: job.end,
                         compute_us: 0,
                     });
                 }
             }
         }
         let us = t0.elapsed().as_micros().min(u32::MAX as u128) as u32;
-        self.last_round_us = us;
-        self.last_round_windows = windows;
+        job.us = job.us.saturating_add(us);
+        if !finished && job.next < self.lengths.len() {
+            self.job = Some(job);
+            return None;
+        }
+        self.last_round_us = job.us;
+        self.last_round_windows = job.windows;
         self.rounds += 1;
-        best.map(|b| Candidate {
-            compute_us: us,
+        self.last_round_end = Some(job.end);
+        job.best.map(|b| Candidate {
+            compute_us: job.us,
             ..b
         })
     }
@@ -730,6 +816,72 @@ mod tests {
         let rec = Recognizer::with_classifier(levels(), 1.0 / 120.0, &Default::default());
         assert_eq!(rec.lengths(), &[14, 17, 20, 23, 26]);
         assert_eq!(rec.timing().hop, 12);
+    }
+
+    /// Counts classifications, to check the per-push bound.
+    struct Counting(Levels, std::rc::Rc<std::cell::Cell<usize>>);
+
+    impl WindowClassifier for Counting {
+        fn channels(&self) -> usize {
+            1
+        }
+        fn clusters(&self) -> usize {
+            self.0.clusters()
+        }
+        fn label(&self, c: usize) -> &str {
+            self.0.label(c)
+        }
+        fn prototype_frames(&self, c: usize) -> usize {
+            self.0.prototype_frames(c)
+        }
+        fn classify_window(&mut self, raw: &[f32], frames: usize) -> Option<(usize, f32)> {
+            self.1.set(self.1.get() + 1);
+            self.0.classify_window(raw, frames)
+        }
+    }
+
+    #[test]
+    fn spread_rounds_bound_the_work_per_push_and_find_the_same_gestures() {
+        let (v, truth) = stream(&[(0.0, 40), (1.0, 20), (0.0, 30), (2.0, 20), (0.0, 30)]);
+        let mut results = Vec::new();
+        for spread in [false, true] {
+            let calls = std::rc::Rc::new(std::cell::Cell::new(0));
+            let cfg = RecognizerConfig {
+                spread,
+                ..Default::default()
+            };
+            let mut rec =
+                Recognizer::with_classifier(Counting(levels(), calls.clone()), 1.0 / 30.0, &cfg);
+            let (windows, hop) = (rec.lengths().len(), rec.timing().hop);
+            let mut most = 0;
+            let mut ev = Vec::new();
+            for x in &v {
+                calls.set(0);
+                ev.extend(rec.push(&[*x]));
+                most = most.max(calls.get());
+            }
+            let bound = if spread {
+                windows.div_ceil(hop)
+            } else {
+                windows
+            };
+            assert_eq!(most, bound, "spread {spread}");
+            while let Some(e) = rec.flush() {
+                ev.push(e);
+            }
+            let s = score(&spotted(&ev), &truth, 0.5);
+            assert_eq!(
+                (s.precision, s.recall),
+                (1.0, 1.0),
+                "spread {spread}: {ev:?}"
+            );
+            results.push(
+                ev.iter()
+                    .map(|e| (e.label.clone(), e.start_frame, e.end_frame))
+                    .collect::<Vec<_>>(),
+            );
+        }
+        assert_eq!(results[0], results[1], "spreading changes when, not what");
     }
 
     #[test]

@@ -97,6 +97,20 @@ impl FrameRing {
         &self.data[(end - n) * self.channels..end * self.channels]
     }
 
+    /// The `n` frames ending `back` frames before the newest (`back = 0`: [`FrameRing::last`]).
+    ///
+    /// # Panics
+    /// When `n + back > self.len()`.
+    pub fn window(&self, n: usize, back: usize) -> &[f32] {
+        assert!(
+            n + back <= self.len,
+            "asked for {n}+{back} frames of {}",
+            self.len
+        );
+        let end = self.head + self.capacity + 1 - back;
+        &self.data[(end - n) * self.channels..end * self.channels]
+    }
+
     /// The newest frame.
     pub fn newest(&self) -> Option<&[f32]> {
         (self.len > 0).then(|| self.last(1))
@@ -351,6 +365,7 @@ mod tests {
         assert_eq!(r.len(), 3);
         assert_eq!(r.last(3), &[2.0, -2.0, 3.0, -3.0, 4.0, -4.0]);
         assert_eq!(r.last(1), &[4.0, -4.0]);
+        assert_eq!(r.window(2, 1), &[2.0, -2.0, 3.0, -3.0]);
         assert_eq!(r.index_back(0), Some(104));
         assert_eq!(r.index_back(2), Some(102));
         assert_eq!(r.index_back(3), None);

@@ -116,9 +116,11 @@ fn drive(lanes: &mut [Lane], streams: &[(Vec<f32>, usize)], frames: usize) -> Sa
             s.frame_ns.push(ns);
             if l.rec.rounds() != l.rounds {
                 l.rounds = l.rec.rounds();
-                s.round_ns.push(ns);
+                // A round may be spread over the pushes of a hop: its own clock sums the parts.
+                let round = l.rec.last_round_us().saturating_mul(1000);
+                s.round_ns.push(round);
                 let w = l.rec.last_round_windows().max(1);
-                s.window_ns.push(ns / w);
+                s.window_ns.push(round / w);
             }
             s.events += ev.is_some() as u64;
         }

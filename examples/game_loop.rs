@@ -1,0 +1,95 @@
+//! A game embedding the recogniser: one `Recognizer` per tracked player, fed one frame per tick
+//! from the game loop, triggering on gestures. No sockets, no threads, no allocation per frame.
+//!
+//! ```text
+//! cargo run --release --example game_loop [-- models/default.json]
+//! ```
+//!
+//! Without a model file argument it trains a small model on synthetic gestures first (a few
+//! seconds), so it runs on a fresh clone. The "player" is a generated take of gestures with rest
+//! between them, standing in for the engine's skeleton pose each tick.
+
+use motionwarp::model::Model;
+use motionwarp::recognizer::{Recognizer, RecognizerConfig};
+use motionwarp::stream::Feed;
+use motionwarp::synth::{self, StreamConfig, SynthConfig};
+use motionwarp::train::{self, TrainConfig};
+use std::time::Instant;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let model = match std::env::args().nth(1) {
+        Some(path) => Model::load(&path)?,
+        None => {
+            eprintln!("training a small model on synthetic gestures…");
+            let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
+                per_class: 6,
+                ..SynthConfig::default()
+            })
+            .into_iter()
+            .unzip();
+            train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {})?
+        }
+    };
+
+    // Construction allocates (ring, classifier scratch); `push` never does.
+    let mut player = Recognizer::new(&model, &RecognizerConfig::default())?;
+    // The game's skeleton may name and order its channels differently: map by name once.
+    let pose_source = synth::skeleton();
+    let mut feed = Feed::new(&model.channels);
+    feed.skeleton(&pose_source.channel_names());
+
+    let fps = 1.0 / model.frame_time;
+    let (take, truth) = synth::stream_data(&StreamConfig {
+        gestures: 8,
+        fps,
+        ..StreamConfig::default()
+    });
+    let width = take.skeleton.channel_count();
+    println!(
+        "game loop at {fps:.0} Hz, {} frames; gestures performed: {}",
+        take.frames,
+        truth
+            .iter()
+            .map(|t| t.label.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+
+    let mut tick_us = Vec::with_capacity(take.frames);
+    for tick in 0..take.frames {
+        // --- the game's frame: read the player's pose, then spot ---
+        let pose = &take.values[tick * width..(tick + 1) * width];
+        let t0 = Instant::now();
+        let event = match feed.frame(Some(tick as i64), pose) {
+            Ok(frame) => player.push_indexed(frame.values, frame.index),
+            Err(_) => None,
+        };
+        tick_us.push(t0.elapsed().as_secs_f64() * 1e6);
+        if let Some(e) = event {
+            // Trigger the move; the event says which frames it spanned.
+            println!(
+                "tick {tick:>5}: {:<11} (frames {}–{}, score {:.2}) → trigger",
+                e.label, e.start_frame, e.end_frame, e.score
+            );
+        }
+    }
+    while let Some(e) = player.flush() {
+        println!(
+            "end of take: {:<11} (frames {}–{})",
+            e.label, e.start_frame, e.end_frame
+        );
+    }
+
+    tick_us.sort_by(f64::total_cmp);
+    let q = |p: f64| tick_us[((p * tick_us.len() as f64) as usize).min(tick_us.len() - 1)];
+    println!(
+        "recogniser cost per tick: p50 {:.1} µs, p99 {:.0} µs, max {:.0} µs \
+         (a round of {} candidate windows runs every {} ticks)",
+        q(0.5),
+        q(0.99),
+        tick_us[tick_us.len() - 1],
+        player.lengths().len(),
+        player.timing().hop
+    );
+    Ok(())
+}
