@@ -16,6 +16,21 @@ for path in sys.argv[1:]:
     with open(path) as f:
         rows += [json.loads(l) for l in f if l.strip().startswith("{")]
 
+models = [r for r in rows if r.get("method") == "model"]
+rows = [r for r in rows if r.get("method") != "model"]
+if models:
+    print("\n**model-based** (generic models, θ), leave-one-style-out; bands in 30 fps frames\n")
+    print("| rotation | mode | measure | band | D_max | variance floor | clusters/fold | accuracy (open set) | rejected | closed-set accuracy | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in models:
+        ts = dict(t.split("=", 1) for t in r.get("train_set", []))
+        cl = sorted(r["clusters"].values())
+        print(f"| {r['rotation']} | {r['mode']} | {r['measure']} | {r['band']} | {ts.get('dmax', 'auto')} | "
+              f"{ts.get('variance_floor', 'default')} | {cl[0]}–{cl[-1]} | {r['accuracy']:.3f} | {r['rejected']} | "
+              f"{r['closed_set_accuracy']:.3f} | {r['seconds']:.0f} |")
+if not rows:
+    sys.exit(0)
+
 GRID = dict(norm="Length", heading="Absolute", root_position=False, weights="None", downsample=2)
 
 

@@ -387,6 +387,45 @@ fn decide_all(classifier: &mut Classifier, motions: &[&Motion]) -> Result<(Decis
     Ok((open, closed))
 }
 
+/// The label of the prototype each motion warps onto most cheaply (cost per frame,
+/// no Gaussians, no gates): a diagnostic that separates what the prototypes know from
+/// what the per-parameter Gaussians add.
+fn nearest_prototype(model: &Model, motions: &[&Motion]) -> Result<Decisions> {
+    let map = FeatureMap::new(&model.features, &model.channels)?;
+    let curves = model.feature_names.len();
+    let protos: Vec<Sequence> = model
+        .clusters
+        .iter()
+        .map(|c| Sequence::from_values(&c.prototype, curves))
+        .collect();
+    let refs: Vec<&Sequence> = protos.iter().collect();
+    let layout =
+        motionwarp::warp::Layout::new(&model.feature_names, model.warp.mode, Some(&model.weights));
+    let mut w = Warper::new(model.warp, layout);
+    let mut out = Vec::new();
+    for m in motions {
+        let idx: Vec<usize> = model
+            .channels
+            .iter()
+            .map(|c| {
+                m.index_of(c)
+                    .with_context(|| format!("{}: no channel {c}", m.source))
+            })
+            .collect::<Result<_>>()?;
+        let raw: Vec<f32> = (0..m.frames())
+            .flat_map(|t| idx.iter().map(move |&k| m.values[t * m.curves() + k]))
+            .collect();
+        let mut feat = Vec::new();
+        map.apply_frames(&raw, m.frames(), &mut feat);
+        let q = Sequence::from_values(&feat, curves);
+        out.push(
+            eval::nearest_neighbour(&mut w, CostNorm::Length, &refs, &q)
+                .map(|(k, _)| model.clusters[k].label.clone()),
+        );
+    }
+    Ok(out)
+}
+
 /// `--model`: classify with the model, or retrain it per held-out group with its own
 /// settings (`--hold-out-column`). Reports the open-set classifier (rejections count
 /// as errors) and the closed-set argmax next to it.
@@ -414,9 +453,10 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
     if !args.train_set.is_empty() && data.groups.is_none() {
         bail!("--train-set only applies to retraining, with --hold-out-column");
     }
-    let (open, closed, clusters) = match &data.groups {
+    let (open, closed, clusters, proto) = match &data.groups {
         Some(groups) => {
             let mut closed_pred = vec![None; data.motions.len()];
+            let mut proto_pred = vec![None; data.motions.len()];
             let mut clusters = Vec::new();
             let open =
                 eval::leave_one_group_out::<_, _, _, anyhow::Error>(&data.labels, groups, |f| {
@@ -433,6 +473,9 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
                     for (&i, p) in f.test.iter().zip(cl) {
                         closed_pred[i] = p;
                     }
+                    for (&i, p) in f.test.iter().zip(nearest_prototype(&m, &test)?) {
+                        proto_pred[i] = p;
+                    }
                     if !args.json {
                         eprintln!(
                             "held out {}: {} clusters, {:.0} s",
@@ -447,7 +490,8 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
                 eval::leave_one_group_out::<_, _, _, anyhow::Error>(&data.labels, groups, |f| {
                     Ok(f.test.iter().map(|&i| closed_pred[i].clone()).collect())
                 })?;
-            (open, closed, clusters)
+            let proto = Confusion::from_pairs(&data.labels, &proto_pred);
+            (open, closed, clusters, proto)
         }
         None => {
             let mut c = Classifier::new(&model);
@@ -463,10 +507,12 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
                     pooled,
                 }
             };
+            let proto = Confusion::from_pairs(&data.labels, &nearest_prototype(&model, &all)?);
             (
                 one(&o),
                 one(&cl),
                 vec![("all".to_string(), model.clusters.len())],
+                proto,
             )
         }
     };
@@ -497,6 +543,7 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
             "rejected": open.pooled.rejected(),
             "closed_set_accuracy": closed.pooled.accuracy(),
             "train_set": args.train_set,
+            "nearest_prototype_accuracy": proto.accuracy(),
             "mean_fold_accuracy": open.mean_accuracy(),
             "folds": per_fold(&open),
             "closed_set_folds": per_fold(&closed),
