@@ -20,14 +20,16 @@ models = [r for r in rows if r.get("method") == "model"]
 rows = [r for r in rows if r.get("method") != "model"]
 if models:
     print("\n**model-based** (generic models, θ), leave-one-style-out; bands in 30 fps frames\n")
-    print("| rotation | mode | measure | band | D_max | variance floor | clusters/fold | accuracy (open set) | rejected | closed-set accuracy | s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| rotation | mode | measure | band | D_max | variance floor | clusters/fold | accuracy (open set) | rejected | closed-set accuracy | nearest prototype | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in models:
         ts = dict(t.split("=", 1) for t in r.get("train_set", []))
         cl = sorted(r["clusters"].values())
         print(f"| {r['rotation']} | {r['mode']} | {r['measure']} | {r['band']} | {ts.get('dmax', 'auto')} | "
               f"{ts.get('variance_floor', 'default')} | {cl[0]}–{cl[-1]} | {r['accuracy']:.3f} | {r['rejected']} | "
-              f"{r['closed_set_accuracy']:.3f} | {r['seconds']:.0f} |")
+              f"{r['closed_set_accuracy']:.3f} | "
+              + (f"{r['nearest_prototype_accuracy']:.3f}" if "nearest_prototype_accuracy" in r else "")
+              + f" | {r['seconds']:.0f} |")
 if not rows:
     sys.exit(0)
 
