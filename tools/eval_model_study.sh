@@ -39,3 +39,14 @@ for c in "${configs[@]}"; do
         done
     done
 done
+
+# Larger floors and looser gates on the first configuration.
+model="$MODELS/quaternion-dependent-vddtw-sum-4.json"
+for extra in "variance_floor=1000" "variance_floor=10000" "dmax=1e9 variance_floor=1000" \
+    "variance_floor=1000 cost_margin=3 score_margin=4" "dmax=1e9 variance_floor=100 cost_margin=3 score_margin=4"; do
+    set --
+    for o in $extra; do set -- "$@" --train-set "$o"; done
+    nice -n 5 "$BIN" eval --model "$model" --labels "$DATA/labels.csv" --hold-out-column style \
+        --json "$@" "$DATA" >>"$OUT"
+    tail -n 1 "$OUT" | cut -c1-160
+done

@@ -25,8 +25,9 @@ if models:
     for r in models:
         ts = dict(t.split("=", 1) for t in r.get("train_set", []))
         cl = sorted(r["clusters"].values())
+        gates = " (cost_margin 3, score_margin 4)" if "cost_margin" in ts else ""
         print(f"| {r['rotation']} | {r['mode']} | {r['measure']} | {r['band']} | {ts.get('dmax', 'auto')} | "
-              f"{ts.get('variance_floor', 'default')} | {cl[0]}–{cl[-1]} | {r['accuracy']:.3f} | {r['rejected']} | "
+              f"{ts.get('variance_floor', 'default')}{gates} | {cl[0]}–{cl[-1]} | {r['accuracy']:.3f} | {r['rejected']} | "
               f"{r['closed_set_accuracy']:.3f} | "
               + (f"{r['nearest_prototype_accuracy']:.3f}" if "nearest_prototype_accuracy" in r else "")
               + f" | {r['seconds']:.0f} |")
