@@ -328,13 +328,25 @@ impl Dendrogram {
     /// between the largest merge distance applied and the refused one, so replaying
     /// eq. (6) with it stops exactly there. Without such a merge the motions are
     /// taken as one group (`D_max` = the last merge distance). Single outliers never
-    /// trigger a cut: they join the nearest group.
+    /// trigger a cut: they join the nearest group; and the cut waits until at most a
+    /// tenth of the motions (at least one) are still alone, because one `D_max` serves
+    /// dense and sparse classes alike, and the densest groups separate long before
+    /// the sparse ones have formed.
     pub fn auto_dmax(&self, min_ratio: f32) -> AutoDmax {
         let d: Vec<f32> = self.merges.iter().map(|m| m.distance).collect();
         let top = d.iter().copied().fold(0.0, f32::max);
         let mut running = f32::NEG_INFINITY;
+        // Motions still alone before merge k; a cut with many of them left would only
+        // have found the densest groups (dense and sparse classes share one D_max).
+        let mut alone = self.n;
+        let allowed_alone = (self.n / 10).max(1);
         for (k, m) in self.merges.iter().enumerate() {
-            if k > 0 && m.smaller >= 2 && m.separation >= min_ratio && m.distance > running {
+            if k > 0
+                && m.smaller >= 2
+                && m.separation >= min_ratio
+                && m.distance > running
+                && alone <= allowed_alone
+            {
                 return AutoDmax {
                     dmax: running + 0.5 * (m.distance - running),
                     merges: k,
@@ -344,6 +356,9 @@ impl Dendrogram {
                 };
             }
             running = running.max(m.distance);
+            if m.smaller == 1 {
+                alone -= if m.size == 2 { 2 } else { 1 };
+            }
         }
         AutoDmax {
             dmax: top,
