@@ -193,16 +193,15 @@ fn pack(src: &[f32], c: usize, idx: &[u32], f: usize, dst: &mut Vec<f32>) {
 /// (the padding is zero).
 fn transpose(src: &[f32], c: usize, stride: usize, dst: &mut Vec<f32>) {
     let frames = src.len() / c;
+    assert!(frames <= stride && src.len() == frames * c);
     dst.clear();
     dst.resize(c * stride, 0.0);
-    // Blocks of frames: the reads stay in L1 and every curve gets a contiguous run.
-    const BLOCK: usize = 16;
-    for t0 in (0..frames).step_by(BLOCK) {
-        let t1 = (t0 + BLOCK).min(frames);
-        for (k, d) in dst.chunks_exact_mut(stride).enumerate() {
-            for t in t0..t1 {
-                d[t] = src[t * c + k];
-            }
+    // Curve by curve: the strided reads stay in L1 (a motion window is a few tens of
+    // KiB) and the writes are contiguous.
+    for (k, d) in dst.chunks_exact_mut(stride).enumerate() {
+        for (t, x) in d[..frames].iter_mut().enumerate() {
+            // SAFETY: `t < frames` and `k < c`, so `t·c + k < frames·c = src.len()`.
+            *x = unsafe { *src.get_unchecked(t * c + k) };
         }
     }
 }
