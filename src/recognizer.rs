@@ -222,6 +222,8 @@ pub struct Recognizer<C: WindowClassifier> {
     per_push: usize,
     /// Frame the last completed round ended at.
     last_round_end: Option<i64>,
+    /// Smallest and largest of the configured scales.
+    scale_range: (f32, f32),
 }
 
 /// A classification round in progress: candidate windows ending at `end`, lengths from
@@ -298,6 +300,12 @@ impl<C: WindowClassifier> Recognizer<C> {
             job: None,
             per_push,
             last_round_end: None,
+            scale_range: config
+                .scales
+                .iter()
+                .fold((f32::INFINITY, 0.0f32), |(lo, hi), &x| {
+                    (lo.min(x), hi.max(x))
+                }),
         };
         r.warm_up();
         r
@@ -549,7 +557,12 @@ impl<C: WindowClassifier> Recognizer<C> {
             done += 1;
             let w = self.ring.window(n, back);
             if let Some((cluster, score)) = self.classifier.classify_window(w, n) {
-                if job.best.map_or(true, |b| score > b.score) {
+                // A window far shorter or longer than the prototype it matched is a part of a
+                // gesture, or a gesture plus rest, that the warp absorbed: not an occurrence.
+                let p = self.classifier.prototype_frames(cluster) as f32;
+                let fits = (n as f32) >= p * self.scale_range.0 - 0.5
+                    && (n as f32) <= p * self.scale_range.1 + 0.5;
+                if fits && job.best.map_or(true, |b| score > b.score) {
                     job.best = Some(Candidate {
                         cluster,
                         score,
