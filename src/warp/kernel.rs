@@ -37,8 +37,8 @@
 //! vector instructions. The same generic body is compiled three times on x86-64 —
 //! inside `#[target_feature]` wrappers for AVX-512 (W = 16) and AVX2+FMA (W = 8),
 //! and for the baseline SSE2 target (W = 8) — and the best one the CPU supports is
-//! picked once at run time. `MOTIONWARP_ISA=base|avx2|avx512` forces a lower level
-//! (for benchmarks and tests).
+//! picked once at run time: AVX2 by default (see `detect`), `MOTIONWARP_ISA=avx512`
+//! opts in to AVX-512 and `MOTIONWARP_ISA=base` forces the portable body.
 
 use super::band::Band;
 use super::{Layout, Sequence};
@@ -134,10 +134,13 @@ fn isa() -> Isa {
 }
 
 fn detect() -> u8 {
+    // AVX2 is the default even where AVX-512 exists: measured on a Xeon, 512-bit
+    // square roots made vddtw-sum (the default measure) 15–35 % slower and dtw gained
+    // nothing clear. `MOTIONWARP_ISA=avx512` opts in.
     let cap = match std::env::var("MOTIONWARP_ISA").as_deref() {
         Ok("base") => 1,
-        Ok("avx2") => 2,
-        _ => 3,
+        Ok("avx512") => 3,
+        _ => 2,
     };
     #[cfg(target_arch = "x86_64")]
     let best = if std::arch::is_x86_feature_detected!("avx512f") {
