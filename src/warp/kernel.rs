@@ -656,12 +656,12 @@ fn columns_row<M: Measure, const W: usize>(
     for (k, &(s, e)) in spans.iter().enumerate() {
         let (s, e) = (s as usize, e as usize);
         let cg = &mut cost[k * cols.cost_stride..(k + 1) * cols.cost_stride];
-        // Up to four column vectors stay in registers over the group's curves.
+        // Up to three column vectors stay in registers over the group's curves (with
+        // four, LLVM kept the sums in memory: measured 3× slower).
         match blocks {
             1 => column_costs::<M, W, 1>(row, s, e, blocks, cols, cg),
             2 => column_costs::<M, W, 2>(row, s, e, blocks, cols, cg),
             3 => column_costs::<M, W, 3>(row, s, e, blocks, cols, cg),
-            4 => column_costs::<M, W, 4>(row, s, e, blocks, cols, cg),
             _ => column_costs::<M, W, 0>(row, s, e, blocks, cols, cg),
         }
     }
