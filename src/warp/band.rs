@@ -6,9 +6,12 @@
 //! path can only step right, down or diagonally), which matters when `m` is much
 //! larger than `n` and the diagonal is steeper than the band is wide. Each row is
 //! the union of the row-wise band `|j − i·s| ≤ K` and the column-wise band
-//! `|i − j/s| ≤ K` (`s = (m−1)/(n−1)`), so the band of (A, B) is the transpose of
-//! the band of (B, A), and a wider radius always gives a superset. A radius of at
-//! least `max(n, m)` covers the whole matrix: that is plain unbanded DTW.
+//! `|i − j/s| ≤ K` (`s = (m−1)/(n−1)`), so a wider radius always gives a superset.
+//! Row edges are rounded outwards, so for unequal lengths the band of (B, A) is
+//! close to, but not exactly, the transpose of the band of (A, B) (a cell at some
+//! edges): warping B onto A and A onto B may differ slightly, which is why training
+//! symmetrises δ explicitly. A radius of at least `max(n, m)` covers the whole
+//! matrix: that is plain unbanded DTW.
 
 /// The columns `lo[i]..=hi[i]` of every row of a banded warping matrix.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
