@@ -315,7 +315,7 @@ pub fn nearest_neighbour(
         let limit = best.map_or(f32::INFINITY, |(_, d)| d / f);
         if let Some(c) = warper.cost_below(cand, query, limit) {
             let d = c * f;
-            if best.map_or(true, |(_, b)| d < b) {
+            if best.is_none_or(|(_, b)| d < b) {
                 best = Some((i, d));
             }
         }

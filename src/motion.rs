@@ -40,7 +40,7 @@ impl Motion {
     pub fn new(names: Vec<String>, frame_time: f32, source: String, values: Vec<f32>) -> Self {
         assert!(
             (names.is_empty() && values.is_empty())
-                || (!names.is_empty() && values.len() % names.len() == 0),
+                || (!names.is_empty() && values.len().is_multiple_of(names.len())),
             "motion values ({}) are not a whole number of frames of {} curves",
             values.len(),
             names.len()

@@ -622,11 +622,11 @@ mod tests {
         assert_eq!(decode(&deep)[0].as_ref().unwrap_err().reason(), "too_deep");
 
         let mut tags = String::from(",");
-        tags.extend(std::iter::repeat('[').take(5000));
-        tags.extend(std::iter::repeat(']').take(5000));
+        tags.extend(std::iter::repeat_n('[', 5000));
+        tags.extend(std::iter::repeat_n(']', 5000));
         let mut m = b"/x\0\0".to_vec();
         m.extend(tags.as_bytes());
-        m.extend(std::iter::repeat(0).take(4 - tags.len() % 4));
+        m.extend(std::iter::repeat_n(0, 4 - tags.len() % 4));
         assert_eq!(decode(&m)[0].as_ref().unwrap_err().reason(), "too_deep");
     }
 

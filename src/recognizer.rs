@@ -267,7 +267,7 @@ impl<C: WindowClassifier> Recognizer<C> {
         for l in lengths {
             if kept
                 .last()
-                .map_or(true, |&k| l as f32 >= k as f32 * step && l > k)
+                .is_none_or(|&k| l as f32 >= k as f32 * step && l > k)
             {
                 kept.push(l);
             }
@@ -562,7 +562,7 @@ impl<C: WindowClassifier> Recognizer<C> {
                 let p = self.classifier.prototype_frames(cluster) as f32;
                 let fits = (n as f32) >= p * self.scale_range.0 - 0.5
                     && (n as f32) <= p * self.scale_range.1 + 0.5;
-                if fits && job.best.map_or(true, |b| score > b.score) {
+                if fits && job.best.is_none_or(|b| score > b.score) {
                     job.best = Some(Candidate {
                         cluster,
                         score,
@@ -729,7 +729,7 @@ mod tests {
         let mut truth = Vec::new();
         for &(level, n) in plan {
             let start = v.len() as i64;
-            v.extend(std::iter::repeat(level).take(n));
+            v.extend(std::iter::repeat_n(level, n));
             if level != 0.0 {
                 let label = if level == 1.0 { "low" } else { "high" };
                 truth.push(Truth {

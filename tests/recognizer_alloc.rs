@@ -64,7 +64,7 @@ impl WindowClassifier for Templates {
                     (mean - m[k]).abs()
                 })
                 .sum();
-            if d < 0.3 && best.map_or(true, |(_, s)| -d > s) {
+            if d < 0.3 && best.is_none_or(|(_, s)| -d > s) {
                 best = Some((c, -d));
             }
         }

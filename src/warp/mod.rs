@@ -108,7 +108,7 @@ impl Sequence {
     /// Replaces the contents, reusing the buffers (no allocation once they are large enough).
     pub fn set_values(&mut self, values: &[f32], curves: usize) {
         assert!(
-            curves > 0 && values.len() % curves == 0,
+            curves > 0 && values.len().is_multiple_of(curves),
             "values are not whole frames"
         );
         self.curves = curves;
