@@ -12,7 +12,6 @@ use motionwarp::model::Model;
 use motionwarp::motion::Motion;
 use motionwarp::train::{self, TrainConfig};
 use motionwarp::warp::{Mode, Sequence, WarpConfig, Warper};
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -98,54 +97,8 @@ struct Dataset {
     groups: Option<Vec<String>>,
 }
 
-/// Reads `file`, `label_column` and optionally `group_column` of a labels CSV, keyed
-/// by the file's path (resolved against the CSV's folder) and by its bare name.
-fn read_labels(
-    csv_path: &Path,
-    label_column: &str,
-    group_column: Option<&str>,
-) -> Result<HashMap<String, (String, Option<String>)>> {
-    let mut rdr = csv::Reader::from_path(csv_path)
-        .with_context(|| format!("opening labels {}", csv_path.display()))?;
-    let headers = rdr
-        .headers()
-        .with_context(|| format!("{}: reading the header", csv_path.display()))?
-        .clone();
-    let col = |name: &str| -> Result<usize> {
-        headers.iter().position(|h| h == name).with_context(|| {
-            format!(
-                "{}: no column `{name}` (columns: {})",
-                csv_path.display(),
-                headers.iter().collect::<Vec<_>>().join(", ")
-            )
-        })
-    };
-    let (fc, lc) = (col("file")?, col(label_column)?);
-    let gc = group_column.map(col).transpose()?;
-    let base = csv_path.parent().unwrap_or(Path::new("."));
-    let mut map = HashMap::new();
-    for (i, rec) in rdr.records().enumerate() {
-        let rec = rec.with_context(|| format!("{}: line {}", csv_path.display(), i + 2))?;
-        let get = |c: usize| {
-            rec.get(c)
-                .map(str::to_string)
-                .with_context(|| format!("{}: line {}: missing field", csv_path.display(), i + 2))
-        };
-        let file = get(fc)?;
-        let entry = (get(lc)?, gc.map(get).transpose()?);
-        let full = base.join(&file);
-        let key = full.canonicalize().unwrap_or(full);
-        map.insert(key.display().to_string(), entry.clone());
-        if let Some(name) = Path::new(&file).file_name() {
-            map.entry(name.to_string_lossy().to_string())
-                .or_insert(entry);
-        }
-    }
-    Ok(map)
-}
-
 fn load_dataset(args: &Args, sel: &bvh::Selection) -> Result<Dataset> {
-    let labels = read_labels(
+    let labels = super::labels::Labels::read(
         &args.labels,
         &args.label_column,
         args.hold_out_column.as_deref(),
@@ -158,18 +111,7 @@ fn load_dataset(args: &Args, sel: &bvh::Selection) -> Result<Dataset> {
     let loaded: Vec<(Motion, String, Option<String>)> = files
         .par_iter()
         .map(|f| -> Result<_> {
-            let key = f
-                .canonicalize()
-                .map(|p| p.display().to_string())
-                .unwrap_or_default();
-            let name = f.file_name().map(|n| n.to_string_lossy().to_string());
-            let (label, group) = labels
-                .get(&key)
-                .or_else(|| name.as_ref().and_then(|n| labels.get(n)))
-                .with_context(|| {
-                    format!("{}: not listed in {}", f.display(), args.labels.display())
-                })?
-                .clone();
+            let (label, group) = labels.get(f)?;
             let m = bvh::load(f, sel)?;
             Ok((m, label, group))
         })

@@ -8,6 +8,7 @@ pub mod classify;
 pub mod demo;
 pub mod eval;
 pub mod inspect;
+mod labels;
 pub mod replay;
 pub mod serve;
 pub mod synth;

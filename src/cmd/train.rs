@@ -9,7 +9,6 @@ use motionwarp::motion::Motion;
 use motionwarp::train::{self, Priors, TrainConfig};
 use motionwarp::warp::{Mode, WarpConfig};
 use rayon::prelude::*;
-use std::collections::HashMap;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
@@ -141,96 +140,6 @@ pub(crate) fn selection_for(channels: &[String]) -> Selection {
     }
 }
 
-/// Labels from a CSV: `file` column + `column`, matched to clip paths.
-struct Labels {
-    csv: PathBuf,
-    by_path: HashMap<PathBuf, String>,
-    by_name: HashMap<String, Option<String>>,
-}
-
-impl Labels {
-    fn read(csv_path: &Path, column: &str) -> anyhow::Result<Labels> {
-        let mut rdr = csv::Reader::from_path(csv_path)
-            .with_context(|| format!("{}: cannot open the labels CSV", csv_path.display()))?;
-        let headers = rdr
-            .headers()
-            .with_context(|| format!("{}: cannot read the header", csv_path.display()))?
-            .clone();
-        let find = |name: &str| headers.iter().position(|h| h.trim() == name);
-        let cols = || headers.iter().collect::<Vec<_>>().join(", ");
-        let fcol = find("file").with_context(|| {
-            format!(
-                "{}: no `file` column (columns: {})",
-                csv_path.display(),
-                cols()
-            )
-        })?;
-        let lcol = find(column).with_context(|| {
-            format!(
-                "{}: no `{column}` column for --label-column (columns: {})",
-                csv_path.display(),
-                cols()
-            )
-        })?;
-        let dir = csv_path.parent().unwrap_or(Path::new("."));
-        let mut by_path = HashMap::new();
-        let mut by_name: HashMap<String, Option<String>> = HashMap::new();
-        for (k, rec) in rdr.records().enumerate() {
-            let line = k + 2;
-            let rec = rec.with_context(|| format!("{}: line {line}", csv_path.display()))?;
-            let file = rec.get(fcol).unwrap_or("").trim();
-            let label = rec.get(lcol).unwrap_or("").trim();
-            if file.is_empty() || label.is_empty() {
-                bail!(
-                    "{}: line {line}: empty `file` or `{column}` field",
-                    csv_path.display()
-                );
-            }
-            let p = dir.join(file);
-            if let Ok(c) = p.canonicalize() {
-                by_path.insert(c, label.to_string());
-            }
-            if !file.contains(['/', '\\']) {
-                // The same bare name with two labels is ambiguous: remember that.
-                let e = by_name
-                    .entry(file.to_string())
-                    .or_insert_with(|| Some(label.to_string()));
-                if e.as_deref() != Some(label) {
-                    *e = None;
-                }
-            }
-        }
-        Ok(Labels {
-            csv: csv_path.to_owned(),
-            by_path,
-            by_name,
-        })
-    }
-
-    fn get(&self, file: &Path) -> anyhow::Result<String> {
-        if let Some(l) = file.canonicalize().ok().and_then(|c| self.by_path.get(&c)) {
-            return Ok(l.clone());
-        }
-        let name = file
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        match self.by_name.get(&name) {
-            Some(Some(l)) => Ok(l.clone()),
-            Some(None) => bail!(
-                "{}: `{name}` has several labels in {}; give its path relative to the CSV",
-                file.display(),
-                self.csv.display()
-            ),
-            None => bail!(
-                "{}: not listed in {} (add a row, or leave the file out)",
-                file.display(),
-                self.csv.display()
-            ),
-        }
-    }
-}
-
 /// Picks the channels named by `--channels` from the first clip.
 fn resolve_channels(wanted: &[String], first: &Motion) -> anyhow::Result<Vec<String>> {
     let mut out = Vec::new();
@@ -327,11 +236,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let labels = match &args.labels {
         Some(csv) => {
-            let l = Labels::read(csv, &args.label_column)?;
+            let l = super::labels::Labels::read(csv, &args.label_column, None)?;
             Some(
                 files
                     .iter()
-                    .map(|f| l.get(f))
+                    .map(|f| l.get(f).map(|(label, _)| label))
                     .collect::<anyhow::Result<Vec<_>>>()?,
             )
         }
