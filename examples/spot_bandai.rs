@@ -189,15 +189,7 @@ fn main() -> anyhow::Result<()> {
             ev.start_frame, ev.end_frame, &*ev.label, ev.emitted_frame, ev.score
         );
     }
-    let spotted: Vec<Spotted> = events
-        .iter()
-        .map(|r| Spotted {
-            label: r.event.label.to_string(),
-            start: r.event.start_frame,
-            end: r.event.end_frame,
-            emitted: r.event.emitted_frame,
-        })
-        .collect();
+    let spotted: Vec<Spotted> = events.iter().map(|r| Spotted::from(&r.event)).collect();
     let s = score(&spotted, &truth, 0.5);
     println!(
         "{}",

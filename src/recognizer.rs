@@ -625,6 +625,17 @@ pub mod score {
         pub emitted: i64,
     }
 
+    impl From<&super::Event> for Spotted {
+        fn from(e: &super::Event) -> Self {
+            Spotted {
+                label: e.label.to_string(),
+                start: e.start_frame,
+                end: e.end_frame,
+                emitted: e.emitted_frame,
+            }
+        }
+    }
+
     /// Event precision, recall and delay.
     #[derive(Clone, Debug, PartialEq, serde::Serialize)]
     pub struct SpotScore {
@@ -751,14 +762,7 @@ mod tests {
     }
 
     fn spotted(ev: &[Event]) -> Vec<Spotted> {
-        ev.iter()
-            .map(|e| Spotted {
-                label: e.label.to_string(),
-                start: e.start_frame,
-                end: e.end_frame,
-                emitted: e.emitted_frame,
-            })
-            .collect()
+        ev.iter().map(Spotted::from).collect()
     }
 
     fn levels() -> Levels {

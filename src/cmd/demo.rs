@@ -144,15 +144,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         print(&r);
         got.push(r);
     }
-    let spotted: Vec<Spotted> = got
-        .iter()
-        .map(|r| Spotted {
-            label: r.event.label.to_string(),
-            start: r.event.start_frame,
-            end: r.event.end_frame,
-            emitted: r.event.emitted_frame,
-        })
-        .collect();
+    let spotted: Vec<Spotted> = got.iter().map(|r| Spotted::from(&r.event)).collect();
     let s = score(&spotted, &truth, 0.5);
     println!(
         "\n{} events for {} gestures: precision {:.2}, recall {:.2}, mean delay {:.0} ms after \
