@@ -31,13 +31,16 @@
 //!   argmax is the paper's; thresholds learned on one prototype length mean the same
 //!   on another.
 //!
-//! **Decision rule** (kept so lower bounds stay exact): cluster `i` is a candidate only
-//! when the normalised warp cost of the input onto `T_i`,
-//! `c(T_i←x) / (n_i + m)` (see [`crate::train::normalised_cost`]), is at most its cost gate
-//! `τ_i`; the candidate with the largest score wins; the result is rejected when no
-//! cluster is a candidate or (likelihood scoring) the winner scores below its threshold. A cluster whose
-//! cost is certain to exceed `τ_i` (lower bound, or early abandoning of the dynamic
-//! program) can therefore be skipped without ever changing a decision, and
+//! **Decision rule**: the winner is the argmax over *all* clusters (for cost scoring the
+//! nearest prototype); only then is it checked: the result is rejected when the
+//! winner's normalised warp cost `c(T_i←x) / (n_i + m)` (see
+//! [`crate::train::normalised_cost`]) exceeds its cost gate `τ_i`, or (likelihood
+//! scoring) its score is below its threshold. Deciding first and gating after means a
+//! tight gate can only turn a right answer into a rejection, never into a wrong class
+//! (filtering by gates first let a near cluster with a tight gate hand the motion to a
+//! farther one with a loose gate). For cost scoring, clusters are visited in the order
+//! of their lower bounds and one that cannot beat the best so far (lower bound, or
+//! early abandoning of the dynamic program) is skipped, which never changes a decision;
 //! [`Classifier::set_pruning`] switches that off to check it.
 
 use crate::features::FeatureMap;
@@ -46,7 +49,8 @@ use crate::motion::Motion;
 use crate::warp::bounds::{lb_keogh, lb_kim, Envelope};
 use crate::warp::{Layout, Sequence, Warp, Warper};
 
-/// `cluster` of a [`Decision`] when no cluster passed its cost gate.
+/// `cluster` of a [`Decision`] when there was nothing to decide (no clusters, an empty
+/// or non-finite input).
 pub const NO_CLUSTER: usize = usize::MAX;
 
 /// The result of classifying one motion.
@@ -54,10 +58,10 @@ pub const NO_CLUSTER: usize = usize::MAX;
 pub struct Decision {
     /// The winning cluster's class label; `None` when rejected.
     pub label: Option<String>,
-    /// The best candidate cluster (also when its score was below threshold, so callers
-    /// can see what it was nearly taken for); [`NO_CLUSTER`] when none passed its gate.
+    /// The winning cluster (also when rejected, so callers can see what it was nearly
+    /// taken for); [`NO_CLUSTER`] when there was nothing to decide.
     pub cluster: usize,
-    /// The winner's score (`log θ / W`, see the module docs); `-inf` without candidates.
+    /// The winner's score (see the module docs); `-inf` when there was nothing to decide.
     pub score: f32,
     /// Whether the motion was rejected as unlike every model.
     pub rejected: bool,
@@ -66,9 +70,9 @@ pub struct Decision {
 /// A [`Decision`] without the label string: what the allocation-free path returns.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Verdict {
-    /// Best candidate cluster, or [`NO_CLUSTER`].
+    /// The winning cluster, or [`NO_CLUSTER`].
     pub cluster: usize,
-    /// Its score, `-inf` without candidates.
+    /// Its score, `-inf` when there was nothing to decide.
     pub score: f32,
     /// Whether the motion was rejected.
     pub rejected: bool,
@@ -145,6 +149,8 @@ pub struct Classifier {
     open_set: bool,
     pruning: bool,
     pruned: u64,
+    /// (lower bound, cluster) of the current candidate, visited nearest first.
+    order: Vec<(f32, usize)>,
 }
 
 impl std::fmt::Debug for Classifier {
@@ -213,6 +219,7 @@ impl Classifier {
             open_set: true,
             pruning: true,
             pruned: 0,
+            order: Vec::with_capacity(model.clusters.len()),
         })
     }
 
@@ -222,7 +229,8 @@ impl Classifier {
         self.open_set = on;
     }
 
-    /// Skipping clusters that cannot pass their gate (early abandoning; lower bounds)
+    /// Skipping clusters that cannot be nearer than the best so far (early abandoning;
+    /// lower bounds)
     /// on (the default) or off. Never changes a decision; off is for checking that.
     pub fn set_pruning(&mut self, on: bool) {
         self.pruning = on;
@@ -266,65 +274,113 @@ impl Classifier {
             score: f32::NEG_INFINITY,
             rejected: true,
         };
-        if frames == 0 || raw.iter().any(|v| !v.is_finite()) {
+        if frames == 0 || self.clusters.is_empty() || raw.iter().any(|v| !v.is_finite()) {
             return none;
         }
         self.map.apply_frames(raw, frames, &mut self.feat);
         self.seq.set_values(&self.feat, self.weights.len());
-        let m = frames;
-        let mut best = none;
-        for (i, c) in self.clusters.iter().enumerate() {
-            let n = c.proto.frames();
-            let limit = if self.open_set {
-                c.gate * (n + m) as f32
+        let (best, cost) = match self.scoring {
+            Scoring::Cost => self.nearest(frames),
+            Scoring::Likelihood => self.most_likely(frames),
+        };
+        if best.cluster == NO_CLUSTER {
+            return none;
+        }
+        let mut best = best;
+        if self.open_set {
+            let c = &self.clusters[best.cluster];
+            best.rejected =
+                cost > c.gate || (self.scoring == Scoring::Likelihood && best.score < c.threshold);
+        }
+        best
+    }
+
+    /// Refreshes cluster `i`'s envelope for candidates of `m` frames when it is stale.
+    fn refresh_envelope(&mut self, i: usize, m: usize) {
+        let band = self.warper.config().band;
+        let (env, proto) = (&mut self.envelopes[i], &self.clusters[i].proto);
+        if env.candidate_len() != m || env.prototype_len() != proto.frames() || env.radius() != band
+        {
+            env.recompute(proto, m, band);
+        }
+    }
+
+    /// The nearest prototype by normalised cost, and that cost. Clusters are visited
+    /// in the order of their lower bounds, and a cluster whose bound (or early-abandoned
+    /// dynamic program) exceeds the best normalised cost so far is skipped: it cannot
+    /// be nearer, so pruning never changes the result.
+    fn nearest(&mut self, m: usize) -> (Verdict, f32) {
+        let measure = self.warper.config().measure;
+        self.order.clear();
+        for i in 0..self.clusters.len() {
+            let n = self.clusters[i].proto.frames();
+            let lb = if self.pruning {
+                self.refresh_envelope(i, m);
+                let (env, layout) = (&self.envelopes[i], self.warper.layout());
+                let kim = lb_kim(env, &self.seq, layout, measure);
+                kim.max(lb_keogh(env, &self.seq, layout, measure))
+            } else {
+                0.0
+            };
+            self.order
+                .push((crate::train::normalised_cost(lb, n, m), i));
+        }
+        // Nearest-first makes the best-so-far tight early; ties keep the index order.
+        self.order
+            .sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let mut best = (NO_CLUSTER, f32::INFINITY);
+        for k in 0..self.order.len() {
+            let (lb, i) = self.order[k];
+            let n = self.clusters[i].proto.frames();
+            if self.pruning && lb > best.1 {
+                // Sorted: no later cluster can be nearer either.
+                self.pruned += (self.order.len() - k) as u64;
+                break;
+            }
+            // The raw-cost limit, widened by a few ulps so f32 rounding of the
+            // division can never make a skipped cluster the nearer one.
+            let limit = if self.pruning && best.1.is_finite() {
+                best.1 * (n + m) as f32 * (1.0 + 4.0 * f32::EPSILON)
             } else {
                 f32::INFINITY
             };
-            let mut known = None;
-            if self.pruning && limit.is_finite() {
-                // Exact: cost ≥ bound, so bound > limit means cost > limit.
-                let env = &mut self.envelopes[i];
-                let (band, measure) = (self.warper.config().band, self.warper.config().measure);
-                if env.candidate_len() != m || env.prototype_len() != n || env.radius() != band {
-                    env.recompute(&c.proto, m, band);
-                }
-                let layout = self.warper.layout();
-                if lb_kim(env, &self.seq, layout, measure) > limit
-                    || lb_keogh(env, &self.seq, layout, measure) > limit
-                {
-                    self.pruned += 1;
-                    continue;
-                }
-                // Exact: Some(cost) only when cost ≤ limit.
-                match self.warper.cost_below(&c.proto, &self.seq, limit) {
-                    Some(cost) => known = Some(cost),
-                    None => {
-                        self.pruned += 1;
-                        continue;
-                    }
-                }
-            }
-            if self.scoring == Scoring::Cost {
-                // No warped sequence needed: the (exact) cost is the score.
-                let cost = known.unwrap_or_else(|| self.warper.cost(&c.proto, &self.seq));
-                if cost <= limit {
-                    let score = -crate::train::normalised_cost(cost, n, m);
-                    if best.cluster == NO_CLUSTER || score > best.score {
-                        best = Verdict {
-                            cluster: i,
-                            score,
-                            rejected: false,
-                        };
-                    }
-                }
+            let Some(cost) = self
+                .warper
+                .cost_below(&self.clusters[i].proto, &self.seq, limit)
+            else {
+                self.pruned += 1;
                 continue;
+            };
+            let norm = crate::train::normalised_cost(cost, n, m);
+            if norm < best.1 || (norm == best.1 && i < best.0) {
+                best = (i, norm);
             }
+        }
+        (
+            Verdict {
+                cluster: best.0,
+                score: -best.1,
+                rejected: false,
+            },
+            best.1,
+        )
+    }
+
+    /// The cluster of largest likelihood score (every cluster is warped: a score has no
+    /// lower bound to prune with), and the winner's normalised cost.
+    fn most_likely(&mut self, m: usize) -> (Verdict, f32) {
+        let mut best = (
+            Verdict {
+                cluster: NO_CLUSTER,
+                score: f32::NEG_INFINITY,
+                rejected: false,
+            },
+            f32::INFINITY,
+        );
+        let curves = self.weights.len();
+        for (i, c) in self.clusters.iter().enumerate() {
             self.warper.warp_into(&c.proto, &self.seq, &mut self.warp);
-            if self.warp.cost > limit {
-                continue;
-            }
             let mut z = 0.0f64;
-            let curves = self.weights.len();
             for ((x, mu), iv) in self
                 .warp
                 .warped
@@ -340,16 +396,17 @@ impl Classifier {
                 z += zf as f64;
             }
             let score = (c.offset - 0.5 * z * c.inv_w) as f32;
-            if best.cluster == NO_CLUSTER || score > best.score {
-                best = Verdict {
-                    cluster: i,
-                    score,
-                    rejected: false,
-                };
+            if best.0.cluster == NO_CLUSTER || score > best.0.score {
+                let cost = crate::train::normalised_cost(self.warp.cost, c.proto.frames(), m);
+                best = (
+                    Verdict {
+                        cluster: i,
+                        score,
+                        rejected: false,
+                    },
+                    cost,
+                );
             }
-        }
-        if best.cluster != NO_CLUSTER && self.open_set && self.scoring == Scoring::Likelihood {
-            best.rejected = best.score < self.clusters[best.cluster].threshold;
         }
         best
     }

@@ -378,6 +378,7 @@ pub fn fit(
     }
 
     let mut built = build_generic_models(&cuts, &seqs, cfg, &layout, names.len());
+    cross_cluster_bases(&mut built, &seqs, cfg, &layout);
     finish_thresholds(&mut built, cfg);
 
     let k = built.len();
@@ -631,6 +632,57 @@ fn build_generic_models(
         b.warped = Vec::new();
     }
     built
+}
+
+/// Widens the gate base of the clusters of every label that owns several: a label's
+/// clusters are mostly its styles, and a motion in a style none of them saw is only as
+/// near to the label's models as a clip of one style is to the *other* styles'
+/// prototypes. So for each clip of the label, the least normalised cost onto a
+/// prototype of the label's clusters that do not hold it; the largest of these is a
+/// floor under every base of that label. Without labels the clusters are the classes
+/// themselves and nothing is widened (the costs between them are what must be rejected).
+fn cross_cluster_bases(built: &mut [Built], seqs: &[Sequence], cfg: &TrainConfig, layout: &Layout) {
+    let mut by_label: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+    for (i, b) in built.iter().enumerate() {
+        if let Some(l) = &b.label {
+            by_label.entry(l.clone()).or_default().push(i);
+        }
+    }
+    let groups: Vec<Vec<usize>> = by_label.into_values().filter(|g| g.len() > 1).collect();
+    // (group, clip, cluster holding it)
+    let mut jobs: Vec<(usize, usize, usize)> = Vec::new();
+    for (g, cl) in groups.iter().enumerate() {
+        for &k in cl {
+            jobs.extend(built[k].members.iter().map(|&x| (g, x, k)));
+        }
+    }
+    let shared: &[Built] = built;
+    let nearest: Vec<f32> = jobs
+        .par_iter()
+        .map_init(
+            || Warper::new(cfg.warp, layout.clone()),
+            |w, &(g, x, own)| {
+                groups[g]
+                    .iter()
+                    .filter(|&&k| k != own)
+                    .map(|&k| {
+                        let p = &seqs[shared[k].proto];
+                        normalised_cost(w.cost(p, &seqs[x]), p.frames(), seqs[x].frames())
+                    })
+                    .fold(f32::INFINITY, f32::min)
+            },
+        )
+        .collect();
+    let mut floor = vec![0.0f32; groups.len()];
+    for (&(g, _, _), &c) in jobs.iter().zip(&nearest) {
+        floor[g] = floor[g].max(c);
+    }
+    for (cl, &f) in groups.iter().zip(&floor) {
+        for &k in cl {
+            let b = &mut built[k];
+            b.cost_base = Some(b.cost_base.map_or(f, |c| c.max(f)));
+        }
+    }
 }
 
 fn median(mut v: Vec<f64>) -> Option<f64> {

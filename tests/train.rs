@@ -231,10 +231,13 @@ fn pruning_never_changes_a_decision_with(scoring: Scoring) {
         assert_eq!(a, b, "{}", m.source);
         assert_eq!(a.score.to_bits(), b.score.to_bits(), "{}", m.source);
     }
-    assert!(
-        fast.pruned() > 0,
-        "pruning never skipped anything: the test proves nothing"
-    );
+    // The likelihood has no lower bound: every cluster is scored, nothing to prune.
+    if scoring == Scoring::Cost {
+        assert!(
+            fast.pruned() > 0,
+            "pruning never skipped anything: the test proves nothing"
+        );
+    }
     assert_eq!(slow.pruned(), 0);
 }
 
