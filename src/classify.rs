@@ -46,7 +46,7 @@
 use crate::features::FeatureMap;
 use crate::model::{Model, Scoring};
 use crate::motion::Motion;
-use crate::warp::bounds::{lb_keogh, lb_kim, Envelope};
+use crate::warp::bounds::{lb_keogh_rows, CandidateEnvelope};
 use crate::warp::{Layout, Sequence, Warp, Warper};
 
 /// `cluster` of a [`Decision`] when there was nothing to decide (no clusters, an empty
@@ -138,8 +138,12 @@ pub struct Classifier {
     frame_time: f32,
     weights: Vec<f32>,
     clusters: Vec<Cluster>,
-    /// LB envelope of each prototype, for the last candidate length seen.
-    envelopes: Vec<Envelope>,
+    /// Envelopes of the current candidate, for the lower bounds against every
+    /// prototype (built once per candidate, whatever the prototypes' lengths).
+    envelope: CandidateEnvelope,
+    /// Per cluster, the bound of the rows after each row of its prototype
+    /// ([`CandidateEnvelope::rest`]) for the current candidate: earlier abandoning.
+    rest: Vec<Vec<f32>>,
     warper: Warper,
     feat: Vec<f32>,
     seq: Sequence,
@@ -208,7 +212,8 @@ impl Classifier {
             labels: model.clusters.iter().map(|g| g.label.clone()).collect(),
             frame_time: model.frame_time,
             weights: model.weights.clone(),
-            envelopes: vec![Envelope::default(); model.clusters.len()],
+            envelope: CandidateEnvelope::new(),
+            rest: vec![Vec::new(); model.clusters.len()],
             clusters,
             warper: Warper::new(model.warp, layout),
             feat: Vec::new(),
@@ -295,30 +300,24 @@ impl Classifier {
         best
     }
 
-    /// Refreshes cluster `i`'s envelope for candidates of `m` frames when it is stale.
-    fn refresh_envelope(&mut self, i: usize, m: usize) {
-        let band = self.warper.config().band;
-        let (env, proto) = (&mut self.envelopes[i], &self.clusters[i].proto);
-        if env.candidate_len() != m || env.prototype_len() != proto.frames() || env.radius() != band
-        {
-            env.recompute(proto, m, band);
-        }
-    }
-
     /// The nearest prototype by normalised cost, and that cost. Clusters are visited
     /// in the order of their lower bounds, and a cluster whose bound (or early-abandoned
     /// dynamic program) exceeds the best normalised cost so far is skipped: it cannot
     /// be nearer, so pruning never changes the result.
     fn nearest(&mut self, m: usize) -> (Verdict, f32) {
-        let measure = self.warper.config().measure;
+        let (measure, band) = (self.warper.config().measure, self.warper.config().band);
         self.order.clear();
+        if self.pruning {
+            self.envelope.reset(&self.seq);
+        }
         for i in 0..self.clusters.len() {
             let n = self.clusters[i].proto.frames();
             let lb = if self.pruning {
-                self.refresh_envelope(i, m);
-                let (env, layout) = (&self.envelopes[i], self.warper.layout());
-                let kim = lb_kim(env, &self.seq, layout, measure);
-                kim.max(lb_keogh(env, &self.seq, layout, measure))
+                let (proto, layout) = (&self.clusters[i].proto, self.warper.layout());
+                let lb = lb_keogh_rows(&mut self.envelope, proto, &self.seq, layout, band, measure);
+                self.rest[i].clear();
+                self.rest[i].extend_from_slice(self.envelope.rest());
+                lb
             } else {
                 0.0
             };
@@ -344,9 +343,10 @@ impl Classifier {
             } else {
                 f32::INFINITY
             };
-            let Some(cost) = self
-                .warper
-                .cost_below(&self.clusters[i].proto, &self.seq, limit)
+            let rest: &[f32] = if self.pruning { &self.rest[i] } else { &[] };
+            let Some(cost) =
+                self.warper
+                    .cost_below_rest(&self.clusters[i].proto, &self.seq, limit, rest)
             else {
                 self.pruned += 1;
                 continue;

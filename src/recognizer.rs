@@ -59,6 +59,11 @@ impl ModelClassifier {
     pub fn classifier(&mut self) -> &mut Classifier {
         &mut self.classifier
     }
+
+    /// The wrapped classifier, read-only (e.g. for [`Classifier::pruned`]).
+    pub fn inner(&self) -> &Classifier {
+        &self.classifier
+    }
 }
 
 impl WindowClassifier for ModelClassifier {

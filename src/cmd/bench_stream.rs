@@ -93,6 +93,7 @@ struct Samples {
     frame_ns: Vec<u32>,
     round_ns: Vec<u32>,
     window_ns: Vec<u32>,
+    windows: u64,
     events: u64,
 }
 
@@ -119,6 +120,7 @@ fn drive(lanes: &mut [Lane], streams: &[(Vec<f32>, usize)], frames: usize) -> Sa
                 // A round may be spread over the pushes of a hop: its own clock sums the parts.
                 let round = l.rec.last_round_us().saturating_mul(1000);
                 s.round_ns.push(round);
+                s.windows += l.rec.last_round_windows() as u64;
                 let w = l.rec.last_round_windows().max(1);
                 s.window_ns.push(round / w);
             }
@@ -199,8 +201,18 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
         all.round_ns.extend(p.round_ns);
         all.window_ns.extend(p.window_ns);
         all.events += p.events;
+        all.windows += p.windows;
     }
     let total = (frames * a.performers) as f64;
+    // Cluster evaluations the lower bounds and early abandoning skipped, as a fraction
+    // of all window × cluster pairs (the construction's warm-up windows included).
+    let warm = (lengths.len() * a.performers) as u64;
+    let pruned: u64 = lanes
+        .iter()
+        .map(|l| l.rec.classifier().inner().pruned())
+        .sum();
+    let pairs = (all.windows + warm) * model.clusters.len() as u64;
+    let pruned_fraction = pruned as f64 / pairs.max(1) as f64;
     let fps_done = total / wall;
     let rt = fps_done / (a.performers as f64 * a.fps as f64);
     let proto_mean =
@@ -222,6 +234,8 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
         "candidate_lengths": lengths,
         "hop": timing.hop,
         "rounds": all.round_ns.len(),
+        "windows": all.windows,
+        "pruned_fraction": pruned_fraction,
         "events": all.events,
         "frames": total as u64,
         "seconds": wall,

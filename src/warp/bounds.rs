@@ -52,6 +52,7 @@
 //! sums; the returned f32 never exceeds the cost the kernel returns.
 
 use super::band::Band;
+pub use super::candidate::{lb_keogh_rows, CandidateEnvelope};
 use super::{Layout, Sequence};
 use crate::measure::{Measure, MeasureKind};
 
@@ -199,16 +200,22 @@ impl Envelope {
 
     /// Lowers an f64 bound by the rounding margin of the kernel's f32 sums.
     fn lower_bound(&self, lb: f64) -> f32 {
-        let u = f32::EPSILON as f64 / 2.0;
-        let margin = 2.0 * (self.n_a + self.n_b + self.curves + 4) as f64 * u;
-        let x = lb * (1.0 - margin);
-        let f = x as f32;
-        // `as` rounds to nearest; step down when that went up.
-        if f as f64 > x {
-            next_down(f)
-        } else {
-            f
-        }
+        lower_by_margin(lb, self.n_a, self.n_b, self.curves)
+    }
+}
+
+/// Lowers an f64 bound of an `n × m` warp of `curves` curves by the rounding margin of
+/// the kernel's f32 sums, so that the f32 result never exceeds the kernel's cost.
+pub(super) fn lower_by_margin(lb: f64, n: usize, m: usize, curves: usize) -> f32 {
+    let u = f32::EPSILON as f64 / 2.0;
+    let margin = 2.0 * (n + m + curves + 4) as f64 * u;
+    let x = lb * (1.0 - margin);
+    let f = x as f32;
+    // `as` rounds to nearest; step down when that went up.
+    if f as f64 > x {
+        next_down(f)
+    } else {
+        f
     }
 }
 

@@ -105,7 +105,7 @@ fn min2(a: f32, b: f32) -> f32 {
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
-enum Isa {
+pub(super) enum Isa {
     Base,
     #[cfg(target_arch = "x86_64")]
     Avx2,
@@ -114,7 +114,7 @@ enum Isa {
 }
 
 /// The best instruction set this CPU runs (capped by `MOTIONWARP_ISA`), detected once.
-fn isa() -> Isa {
+pub(super) fn isa() -> Isa {
     static CACHE: AtomicU8 = AtomicU8::new(0);
     let code = match CACHE.load(Ordering::Relaxed) {
         0 => {
@@ -210,7 +210,7 @@ fn transpose(src: &[f32], c: usize, stride: usize, dst: &mut Vec<f32>) {
 }
 
 /// Whether measure `M` reads (values, derivatives).
-fn uses<M: Measure>() -> (bool, bool) {
+pub(super) fn uses<M: Measure>() -> (bool, bool) {
     match M::KIND {
         MeasureKind::Dtw => (true, false),
         MeasureKind::Ddtw => (false, true),
@@ -322,7 +322,11 @@ fn prepare(
 /// Returns the summed cost over groups, or `None` as soon as the cheapest partial
 /// path of every group together already exceeds `abandon_above` (each group's final
 /// cost is at least its row minimum, because element costs are non-negative).
+/// `rest`, when not empty, holds per row `i` a lower bound of the cost the rows after
+/// `i` add to any path ([`super::bounds::lb_keogh_rows`] keeps one): the partial cost
+/// plus that bound abandons earlier, exactly as safely.
 /// With `trace`, every row is kept for [`backtrack`].
+#[allow(clippy::too_many_arguments)] // inputs, scratch and the two abandoning limits
 pub(crate) fn run<M: Measure>(
     a: &Sequence,
     b: &Sequence,
@@ -331,6 +335,7 @@ pub(crate) fn run<M: Measure>(
     scratch: &mut Scratch,
     trace: bool,
     abandon_above: f32,
+    rest: &[f32],
 ) -> Option<f32> {
     let (n, m) = (a.frames(), b.frames());
     scratch.band.compute(n, m, radius);
@@ -344,31 +349,43 @@ pub(crate) fn run<M: Measure>(
         Isa::Avx512 => {
             prepare(a, b, layout, scratch, trace, 16, uses::<M>());
             // SAFETY: `isa()` saw AVX-512F on this CPU.
-            unsafe { dp_avx512::<M>(scratch, g, trace, abandon_above) }
+            unsafe { dp_avx512::<M>(scratch, g, trace, abandon_above, rest) }
         }
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2 => {
             prepare(a, b, layout, scratch, trace, 8, uses::<M>());
             // SAFETY: `isa()` saw AVX2 and FMA on this CPU.
-            unsafe { dp_avx2::<M>(scratch, g, trace, abandon_above) }
+            unsafe { dp_avx2::<M>(scratch, g, trace, abandon_above, rest) }
         }
         Isa::Base => {
             prepare(a, b, layout, scratch, trace, 8, uses::<M>());
-            dp::<M, 8, 4>(scratch, g, trace, abandon_above)
+            dp::<M, 8, 4>(scratch, g, trace, abandon_above, rest)
         }
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn dp_avx512<M: Measure>(s: &mut Scratch, g: usize, trace: bool, limit: f32) -> Option<f32> {
-    dp::<M, 16, 4>(s, g, trace, limit)
+unsafe fn dp_avx512<M: Measure>(
+    s: &mut Scratch,
+    g: usize,
+    trace: bool,
+    limit: f32,
+    rest: &[f32],
+) -> Option<f32> {
+    dp::<M, 16, 4>(s, g, trace, limit, rest)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn dp_avx2<M: Measure>(s: &mut Scratch, g: usize, trace: bool, limit: f32) -> Option<f32> {
-    dp::<M, 8, 3>(s, g, trace, limit)
+unsafe fn dp_avx2<M: Measure>(
+    s: &mut Scratch,
+    g: usize,
+    trace: bool,
+    limit: f32,
+    rest: &[f32],
+) -> Option<f32> {
+    dp::<M, 8, 3>(s, g, trace, limit, rest)
 }
 
 /// One row's read-only inputs.
@@ -390,6 +407,7 @@ fn dp<M: Measure, const W: usize, const B: usize>(
     g: usize,
     trace: bool,
     limit: f32,
+    rest: &[f32],
 ) -> Option<f32> {
     let Scratch {
         band,
@@ -420,6 +438,10 @@ fn dp<M: Measure, const W: usize, const B: usize>(
     let n = band.rows();
     let row_len = slots * lanes;
     let check = limit.is_finite();
+    let rest = if rest.len() == n { rest } else { &[] };
+    // The row sums below are f32 additions of non-negative costs: the path's final sum
+    // is at least (partial + rest)·(1 − u)^(n+g), so compare against a limit raised by that.
+    let raised = limit as f64 / (1.0 - 2.0 * (n + g + 2) as f64 * f32::EPSILON as f64);
     for i in 0..n {
         let cur_idx = if trace { i } else { i & 1 };
         let (prev, cur): (&[f32], &mut [f32]) = if i == 0 {
@@ -467,8 +489,16 @@ fn dp<M: Measure, const W: usize, const B: usize>(
         // Keep the +∞ frame around the row's columns (see the module docs).
         cur[..lanes].fill(INF);
         cur[(hi - lo + 2) * lanes..].fill(INF);
-        if check && row_bound(cur, g, lanes, hi - lo + 1) > limit {
-            return None;
+        if check {
+            let partial = row_bound(cur, g, lanes, hi - lo + 1);
+            if partial > limit {
+                return None;
+            }
+            if let Some(&r) = rest.get(i) {
+                if partial as f64 + r as f64 > raised {
+                    return None;
+                }
+            }
         }
     }
     let last = final_slot(band, slots, lanes, trace, band.hi[n - 1] as usize);
@@ -886,7 +916,7 @@ mod tests {
                 let mut s = Scratch::default();
                 s.band.compute(a.frames(), b.frames(), 6);
                 prepare(&a, &b, &layout, &mut s, false, 8, (true, true));
-                let got = crate::with_measure!(kind, M => dp::<M, 8, 4>(&mut s, layout.groups(), false, INF))
+                let got = crate::with_measure!(kind, M => dp::<M, 8, 4>(&mut s, layout.groups(), false, INF, &[]))
                     .unwrap();
                 assert!(
                     (got - want).abs() <= 1e-4 * want.max(1.0),

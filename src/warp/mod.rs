@@ -15,6 +15,7 @@
 
 mod band;
 pub mod bounds;
+mod candidate;
 mod kernel;
 pub mod naive;
 mod pairwise;
@@ -274,7 +275,25 @@ impl Warper {
     pub fn cost_below(&mut self, a: &Sequence, b: &Sequence, limit: f32) -> Option<f32> {
         self.check(a, b);
         let (layout, scratch, band) = (&self.layout, &mut self.scratch, self.config.band);
-        let c = crate::with_measure!(self.config.measure, M => kernel::run::<M>(a, b, layout, band, scratch, false, limit));
+        let c = crate::with_measure!(self.config.measure, M => kernel::run::<M>(a, b, layout, band, scratch, false, limit, &[]));
+        c.filter(|&c| c <= limit)
+    }
+
+    /// Like [`Warper::cost_below`], abandoning earlier with `rest[i]`, a lower bound of
+    /// what rows `i+1..n` of A add to any path's cost (from
+    /// [`bounds::lb_keogh_rows`], which fills one). A result `Some(c)` is exact, and the
+    /// result is the same as `cost_below`'s whenever `rest` is a valid bound; a `rest`
+    /// of the wrong length is ignored.
+    pub fn cost_below_rest(
+        &mut self,
+        a: &Sequence,
+        b: &Sequence,
+        limit: f32,
+        rest: &[f32],
+    ) -> Option<f32> {
+        self.check(a, b);
+        let (layout, scratch, band) = (&self.layout, &mut self.scratch, self.config.band);
+        let c = crate::with_measure!(self.config.measure, M => kernel::run::<M>(a, b, layout, band, scratch, false, limit, rest));
         c.filter(|&c| c <= limit)
     }
 
@@ -282,7 +301,7 @@ impl Warper {
     pub fn warp_into(&mut self, a: &Sequence, b: &Sequence, out: &mut Warp) {
         self.check(a, b);
         let (layout, scratch, band) = (&self.layout, &mut self.scratch, self.config.band);
-        let cost = crate::with_measure!(self.config.measure, M => kernel::run::<M>(a, b, layout, band, scratch, true, f32::INFINITY));
+        let cost = crate::with_measure!(self.config.measure, M => kernel::run::<M>(a, b, layout, band, scratch, true, f32::INFINITY, &[]));
         let (n, m, g, c) = (a.frames(), b.frames(), layout.groups(), a.curves);
         out.cost = cost.unwrap_or(f32::INFINITY);
         out.frames = n;

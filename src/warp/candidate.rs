@@ -1,0 +1,548 @@
+//! LB_Keogh from the candidate's side: one set of envelopes of the candidate B serves
+//! the bounds of B against every prototype.
+//!
+//! [`lb_keogh`](super::bounds::lb_keogh) envelopes the prototype A per candidate length,
+//! which a classifier must rebuild (or store) for every prototype and every window
+//! length a recogniser tries. This bound swaps the roles: every warping path visits
+//! every row `i` of A at least once, in a column of the band's row range
+//! `[lo_i, hi_i]`, so the row costs at least the measure at the gaps of A's frame `i`
+//! to B's envelope over those columns. Summed over rows (and over curves with the
+//! layout's weights) this bounds the independent cost, hence every mode, exactly like
+//! the column form.
+//!
+//! B's envelope is kept as sliding windows of a fixed radius `r` (van Herk / Gil-Werman:
+//! three passes over B, vectorised across curves, independent of any prototype). Each
+//! row's range is covered by one window `[t − r, t + r]` (clipped to B), a superset of
+//! `[lo_i, hi_i]` of at most one extra column either side in the band's interior, so
+//! the bound stays valid and nearly as tight. A classifier builds the few radii its
+//! prototypes need once per candidate ([`CandidateEnvelope::reset`]), then each bound is
+//! one pass over the prototype's frames.
+
+use super::band::Band;
+use super::bounds::lower_by_margin;
+use super::kernel::{isa, uses, Isa};
+use super::{Layout, Sequence};
+use crate::measure::{Measure, MeasureKind};
+
+/// Radii kept at once; a model's prototypes of very different lengths may need more,
+/// which then evict the oldest.
+const SLOTS: usize = 8;
+
+/// Sliding-window envelopes of one candidate B, built on demand per radius. Reuses its
+/// storage: no allocation once warmed up on the longest candidate.
+#[derive(Clone, Debug, Default)]
+pub struct CandidateEnvelope {
+    m: usize,
+    curves: usize,
+    /// Radius of each slot's table for the current candidate (`usize::MAX`: none).
+    radii: Vec<usize>,
+    /// Per slot: value min, value max, derivative min, derivative max, each
+    /// `m × curves` time-major.
+    tables: Vec<Vec<f32>>,
+    /// The slot to overwrite next when all are taken.
+    victim: usize,
+    /// Van Herk / Gil-Werman block prefix and suffix scratch.
+    g: Vec<f32>,
+    h: Vec<f32>,
+    band: Band,
+    /// Window centre `t` of every row of the current prototype.
+    centre: Vec<u32>,
+    /// One row's element bounds.
+    elems: Vec<f32>,
+    /// Per row of the last prototype: its bound, then (in place) the bound of the rows
+    /// after it.
+    rest: Vec<f32>,
+}
+
+impl CandidateEnvelope {
+    /// An empty envelope; [`CandidateEnvelope::reset`] binds it to a candidate.
+    pub fn new() -> Self {
+        CandidateEnvelope::default()
+    }
+
+    /// Binds to candidate `b`, dropping the tables of the previous one. Call it whenever
+    /// the candidate changes: [`lb_keogh_rows`] must then be given this same `b`.
+    pub fn reset(&mut self, b: &Sequence) {
+        self.m = b.frames();
+        self.curves = b.curves;
+        if self.radii.len() < SLOTS {
+            self.radii.resize(SLOTS, usize::MAX);
+            self.tables.resize(SLOTS, Vec::new());
+        }
+        self.radii.fill(usize::MAX);
+        self.victim = 0;
+    }
+
+    /// Per row `i` of the prototype of the last [`lb_keogh_rows`] call, a lower bound of
+    /// what rows `i+1..n` add to the cost of any path: for
+    /// [`Warper::cost_below_rest`](super::Warper::cost_below_rest).
+    pub fn rest(&self) -> &[f32] {
+        &self.rest
+    }
+
+    /// The slot holding B's table of radius `r`, built when missing.
+    fn slot<M: Measure>(&mut self, b: &Sequence, r: usize) -> usize {
+        if let Some(s) = self.radii.iter().position(|&x| x == r) {
+            return s;
+        }
+        let s = match self.radii.iter().position(|&x| x == usize::MAX) {
+            Some(s) => s,
+            None => {
+                let s = self.victim;
+                self.victim = (s + 1) % SLOTS;
+                s
+            }
+        };
+        let (m, c) = (self.m, self.curves);
+        let (uv, ud) = uses::<M>();
+        let tab = &mut self.tables[s];
+        tab.resize(4 * m * c, 0.0);
+        let (v, d) = tab.split_at_mut(2 * m * c);
+        if uv {
+            envelope(&b.values, m, c, r, &mut self.g, &mut self.h, v);
+        }
+        if ud {
+            envelope(&b.derivs, m, c, r, &mut self.g, &mut self.h, d);
+        }
+        self.radii[s] = r;
+        s
+    }
+}
+
+#[inline(always)]
+fn lesser(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+#[inline(always)]
+fn greater(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// `out[..m·c]` = min and `out[m·c..]` = max of `x` over columns `[t − r, t + r] ∩ [0, m)`
+/// for every `t`, per curve. Exact (no wider than the clipped window).
+fn envelope(
+    x: &[f32],
+    m: usize,
+    c: usize,
+    r: usize,
+    g: &mut Vec<f32>,
+    h: &mut Vec<f32>,
+    out: &mut [f32],
+) {
+    let (lo, hi) = out.split_at_mut(m * c);
+    match isa() {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 | Isa::Avx512 => {
+            // SAFETY: `isa()` returns Avx2/Avx512 only when the CPU has AVX2 and FMA.
+            unsafe {
+                sweep_avx2::<false>(x, m, c, r, g, h, lo);
+                sweep_avx2::<true>(x, m, c, r, g, h, hi);
+            }
+        }
+        _ => {
+            sweep::<false>(x, m, c, r, g, h, lo);
+            sweep::<true>(x, m, c, r, g, h, hi);
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn sweep_avx2<const MAX: bool>(
+    x: &[f32],
+    m: usize,
+    c: usize,
+    r: usize,
+    g: &mut Vec<f32>,
+    h: &mut Vec<f32>,
+    out: &mut [f32],
+) {
+    sweep::<MAX>(x, m, c, r, g, h, out)
+}
+
+/// One van Herk / Gil-Werman sliding min (or max) over blocks of `w = 2r + 1` columns.
+#[inline(always)]
+fn sweep<const MAX: bool>(
+    x: &[f32],
+    m: usize,
+    c: usize,
+    r: usize,
+    g: &mut Vec<f32>,
+    h: &mut Vec<f32>,
+    out: &mut [f32],
+) {
+    let op = |a: f32, b: f32| if MAX { greater(a, b) } else { lesser(a, b) };
+    let w = 2 * r + 1;
+    g.clear();
+    g.resize(m * c, 0.0);
+    h.clear();
+    h.resize(m * c, 0.0);
+    // g: running extreme from each block's start; h: from each block's end.
+    for t in 0..m {
+        let row = &x[t * c..(t + 1) * c];
+        if t % w == 0 {
+            g[t * c..(t + 1) * c].copy_from_slice(row);
+        } else {
+            let (before, here) = g.split_at_mut(t * c);
+            let prev = &before[(t - 1) * c..];
+            for ((o, &p), &v) in here[..c].iter_mut().zip(prev).zip(row) {
+                *o = op(p, v);
+            }
+        }
+    }
+    for t in (0..m).rev() {
+        let row = &x[t * c..(t + 1) * c];
+        if t % w == w - 1 || t == m - 1 {
+            h[t * c..(t + 1) * c].copy_from_slice(row);
+        } else {
+            let (here, after) = h.split_at_mut((t + 1) * c);
+            let next = &after[..c];
+            for ((o, &n), &v) in here[t * c..].iter_mut().zip(next).zip(row) {
+                *o = op(n, v);
+            }
+        }
+    }
+    let last_block = (m - 1) / w;
+    for t in 0..m {
+        let a = t.saturating_sub(r);
+        let b = (t + r).min(m - 1);
+        let o = &mut out[t * c..(t + 1) * c];
+        if a == 0 {
+            // b ≤ 2r: the window lies in block 0.
+            o.copy_from_slice(&g[b * c..(b + 1) * c]);
+        } else if a / w == last_block {
+            o.copy_from_slice(&h[a * c..(a + 1) * c]);
+        } else {
+            // [a, b] spans two neighbouring blocks (b = m − 1 or b − a = w − 1).
+            let (ha, gb) = (&h[a * c..(a + 1) * c], &g[b * c..(b + 1) * c]);
+            for ((o, &p), &q) in o.iter_mut().zip(ha).zip(gb) {
+                *o = op(p, q);
+            }
+        }
+    }
+}
+
+/// LB_Keogh of warping candidate `b` onto prototype `a` with Sakoe-Chiba radius `radius`,
+/// from `env`'s envelopes of `b` (see the module docs): never above
+/// [`Warper::cost`](super::Warper::cost) for any mode with `layout`'s weights and the
+/// same radius and measure. One pass over `a`'s frames; B's envelope for the radius
+/// `a`'s band needs is built on first use after [`CandidateEnvelope::reset`].
+///
+/// # Panics
+/// When `b` is not the shape `env` was reset with, or curves disagree.
+pub fn lb_keogh_rows(
+    env: &mut CandidateEnvelope,
+    a: &Sequence,
+    b: &Sequence,
+    layout: &Layout,
+    radius: usize,
+    measure: MeasureKind,
+) -> f32 {
+    assert!(
+        b.frames() == env.m && b.curves == env.curves,
+        "the candidate envelope was reset with another candidate"
+    );
+    assert_eq!(a.curves, env.curves, "A has the wrong number of curves");
+    assert_eq!(
+        layout.curves(),
+        env.curves,
+        "the layout has the wrong number of curves"
+    );
+    let (n, m) = (a.frames(), env.m);
+    if n == 0 || m == 0 {
+        return 0.0;
+    }
+    crate::with_measure!(measure, M => rows::<M>(env, a, b, layout, radius, n, m))
+}
+
+fn rows<M: Measure>(
+    env: &mut CandidateEnvelope,
+    a: &Sequence,
+    b: &Sequence,
+    layout: &Layout,
+    radius: usize,
+    n: usize,
+    m: usize,
+) -> f32 {
+    env.band.compute(n, m, radius);
+    // The smallest radius whose window covers every row's range, and each row's centre.
+    let r = env
+        .band
+        .lo
+        .iter()
+        .zip(&env.band.hi)
+        .map(|(&lo, &hi)| (hi - lo).div_ceil(2) as usize)
+        .max()
+        .unwrap_or(0);
+    env.centre.clear();
+    for (&lo, &hi) in env.band.lo.iter().zip(&env.band.hi) {
+        let (lo, hi) = (lo as usize, hi as usize);
+        // Against the left edge the window clips to [0, hi]; elsewhere it starts at lo.
+        let t = if lo == 0 {
+            hi.saturating_sub(r)
+        } else {
+            (lo + r).min(m - 1)
+        };
+        env.centre.push(t as u32);
+    }
+    let s = env.slot::<M>(b, r);
+    let c = env.curves;
+    env.rest.clear();
+    let total = match isa() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `isa()` returns Avx2/Avx512 only when the CPU has AVX2 and FMA.
+        Isa::Avx2 | Isa::Avx512 => unsafe {
+            sum_avx2::<M>(
+                &env.tables[s],
+                m,
+                c,
+                a,
+                &env.centre,
+                &layout.weights,
+                &mut env.elems,
+                &mut env.rest,
+            )
+        },
+        _ => sum::<M>(
+            &env.tables[s],
+            m,
+            c,
+            a,
+            &env.centre,
+            &layout.weights,
+            &mut env.elems,
+            &mut env.rest,
+        ),
+    };
+    // Suffix sums, shifted by one row: rest[i] bounds rows i+1..n.
+    let mut after = 0.0f64;
+    for x in env.rest.iter_mut().rev() {
+        let row = *x as f64;
+        *x = lower_by_margin(after, n, m, c);
+        after += row;
+    }
+    lower_by_margin(total, n, m, c)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)] // the flat inputs of one hot loop
+unsafe fn sum_avx2<M: Measure>(
+    tab: &[f32],
+    m: usize,
+    c: usize,
+    a: &Sequence,
+    centre: &[u32],
+    w: &[f32],
+    e: &mut Vec<f32>,
+    rows: &mut Vec<f32>,
+) -> f64 {
+    sum::<M>(tab, m, c, a, centre, w, e, rows)
+}
+
+/// Distance of `x` to `[lo, hi]` (0 inside), branch-free.
+#[inline(always)]
+fn gap(x: f32, lo: f32, hi: f32) -> f32 {
+    greater(greater(x - hi, lo - x), 0.0)
+}
+
+const LANES: usize = 8;
+
+/// Σ over rows `i` of A and curves `k` of `w_k · M(gaps of A[i,k] to B's envelope at
+/// centre[i])`: rows summed in f32 across 8 lanes (each pushed onto `rows`), then in f64.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // the flat inputs of one hot loop
+fn sum<M: Measure>(
+    tab: &[f32],
+    m: usize,
+    c: usize,
+    a: &Sequence,
+    centre: &[u32],
+    w: &[f32],
+    e: &mut Vec<f32>,
+    rows: &mut Vec<f32>,
+) -> f64 {
+    let (uv, ud) = uses::<M>();
+    let mc = m * c;
+    let (vlo, rest) = tab.split_at(mc);
+    let (vhi, rest) = rest.split_at(mc);
+    let (dlo, dhi) = rest.split_at(mc);
+    // Element bounds go through a buffer padded to whole lanes: a plain map over curves
+    // vectorises, where a reduction in the same loop does not.
+    let padded = c.div_ceil(LANES) * LANES;
+    e.clear();
+    e.resize(padded, 0.0);
+    let w = &w[..c];
+    let mut total = 0.0f64;
+    for (i, &t) in centre.iter().enumerate() {
+        let (at, ai) = (t as usize * c, i * c);
+        let (vl, vh) = (&vlo[at..at + c], &vhi[at..at + c]);
+        let (dl, dh) = (&dlo[at..at + c], &dhi[at..at + c]);
+        let (av, ad) = (&a.values[ai..ai + c], &a.derivs[ai..ai + c]);
+        let e = &mut e[..c];
+        for k in 0..c {
+            let dv = if uv { gap(av[k], vl[k], vh[k]) } else { 0.0 };
+            let dd = if ud { gap(ad[k], dl[k], dh[k]) } else { 0.0 };
+            e[k] = w[k] * M::elem(0.0, 0.0, dv, dd);
+        }
+        let row = lanes_sum(e);
+        rows.push(row);
+        total += row as f64;
+    }
+    total
+}
+
+/// Sum of `x` in 8 lanes, the padding past `x.len()` to a whole lane being zero.
+#[inline(always)]
+fn lanes_sum(x: &[f32]) -> f32 {
+    let mut acc = [0.0f32; LANES];
+    let mut chunks = x.chunks_exact(LANES);
+    for ch in &mut chunks {
+        for (s, &v) in acc.iter_mut().zip(ch) {
+            *s += v;
+        }
+    }
+    for (s, &v) in acc.iter_mut().zip(chunks.remainder()) {
+        *s += v;
+    }
+    acc.iter().sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::warp::{Mode, WarpConfig, Warper};
+    use proptest::prelude::*;
+
+    fn names(c: usize) -> Vec<String> {
+        (0..c).map(|k| format!("J{}.C{}", k / 3, k % 3)).collect()
+    }
+
+    fn seq(frames: usize, c: usize, v: &[f32]) -> Sequence {
+        Sequence::from_values(&v[..frames * c], c)
+    }
+
+    fn values(max_len: usize, c: usize) -> impl Strategy<Value = (usize, Vec<f32>)> {
+        (1..max_len).prop_flat_map(move |n| (Just(n), prop::collection::vec(-10.0f32..10.0, n * c)))
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        /// The sliding tables equal the brute-force min and max over the clipped window.
+        #[test]
+        fn envelope_is_the_window_min_and_max((m, v) in values(40, 3), r in 0usize..25) {
+            let c = 3;
+            let mut out = vec![0.0; 2 * m * c];
+            envelope(&v, m, c, r, &mut Vec::new(), &mut Vec::new(), &mut out);
+            for t in 0..m {
+                for k in 0..c {
+                    let win = t.saturating_sub(r)..=(t + r).min(m - 1);
+                    let lo = win.clone().map(|j| v[j * c + k]).fold(f32::INFINITY, f32::min);
+                    let hi = win.map(|j| v[j * c + k]).fold(f32::NEG_INFINITY, f32::max);
+                    prop_assert_eq!((out[t * c + k], out[m * c + t * c + k]), (lo, hi), "t={} k={}", t, k);
+                }
+            }
+        }
+
+        /// Never above the kernel's cost, for every measure and mode, unequal lengths and
+        /// curve counts that are not a multiple of the lane count (the remainder path).
+        #[test]
+        fn never_exceeds_the_cost((n, va) in values(40, 11), (m, vb) in values(40, 11),
+                                  k in 0usize..30,
+                                  kind in prop::sample::select(MeasureKind::ALL.to_vec()),
+                                  w in prop::collection::vec(0.05f32..3.0, 11),
+                                  shift in -30.0f32..30.0) {
+            let c = 11;
+            let a = seq(n, c, &va);
+            let vb: Vec<f32> = vb.iter().map(|x| x * 0.3 + shift).collect();
+            let b = seq(m, c, &vb);
+            let mut env = CandidateEnvelope::new();
+            env.reset(&b);
+            for mode in Mode::ALL {
+                let layout = Layout::new(&names(c), mode, Some(&w));
+                let cfg = WarpConfig { measure: kind, band: k, mode };
+                let cost = Warper::new(cfg, layout.clone()).cost(&a, &b);
+                let lb = lb_keogh_rows(&mut env, &a, &b, &layout, k, kind);
+                prop_assert!(lb <= cost, "{} {}: lb {} > cost {}", kind, mode, lb, cost);
+                prop_assert!(lb >= 0.0);
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+
+        /// Abandoning with the rows' bound gives exactly `cost_below`'s answer, at limits
+        /// just below, at and above the cost.
+        #[test]
+        fn rest_abandons_exactly((n, va) in values(30, 5), (m, vb) in values(30, 5),
+                                 k in 0usize..12,
+                                 kind in prop::sample::select(MeasureKind::ALL.to_vec()),
+                                 shift in -5.0f32..5.0, f in 0.5f32..1.5) {
+            let c = 5;
+            let a = seq(n, c, &va);
+            let vb: Vec<f32> = vb.iter().map(|x| x * 0.5 + shift).collect();
+            let b = seq(m, c, &vb);
+            let mut env = CandidateEnvelope::new();
+            env.reset(&b);
+            for mode in Mode::ALL {
+                let layout = Layout::new(&names(c), mode, None);
+                let cfg = WarpConfig { measure: kind, band: k, mode };
+                let mut w = Warper::new(cfg, layout.clone());
+                let cost = w.cost(&a, &b);
+                lb_keogh_rows(&mut env, &a, &b, &layout, k, kind);
+                let rest = env.rest().to_vec();
+                prop_assert_eq!(rest.len(), n);
+                for limit in [cost * f, cost, cost * (1.0 - 1e-6), cost * (1.0 + 1e-6)] {
+                    let plain = w.cost_below(&a, &b, limit).map(f32::to_bits);
+                    let early = w.cost_below_rest(&a, &b, limit, &rest).map(f32::to_bits);
+                    prop_assert_eq!(plain, early, "{} {} limit {} cost {}", kind, mode, limit, cost);
+                }
+            }
+        }
+    }
+
+    /// Constant curves 10 apart: every row costs 10 per curve, and the bound says so.
+    #[test]
+    fn tight_for_constant_offsets() {
+        let a = Sequence::from_values(&[0.0; 8], 1);
+        let b = Sequence::from_values(&[10.0; 12], 1);
+        let layout = Layout::new(&names(1), Mode::Dependent, None);
+        let mut env = CandidateEnvelope::new();
+        env.reset(&b);
+        let lb = lb_keogh_rows(&mut env, &a, &b, &layout, 2, MeasureKind::Dtw);
+        assert!((lb - 80.0).abs() < 1e-3, "{lb}");
+    }
+
+    /// Reusing one envelope across prototypes of several lengths (several radii, more
+    /// than the slots) gives the same bounds as a fresh one each time.
+    #[test]
+    fn slots_are_reused_correctly() {
+        let c = 4;
+        let v: Vec<f32> = (0..400).map(|i| ((i * 37) % 17) as f32 * 0.5).collect();
+        let b = seq(50, c, &v);
+        let layout = Layout::new(&names(c), Mode::Independent, None);
+        let mut shared = CandidateEnvelope::new();
+        shared.reset(&b);
+        for round in 0..2 {
+            for n in (5..100).step_by(7) {
+                let a = seq(n, c, &v.iter().rev().copied().collect::<Vec<_>>());
+                let mut fresh = CandidateEnvelope::new();
+                fresh.reset(&b);
+                let x = lb_keogh_rows(&mut shared, &a, &b, &layout, 3, MeasureKind::VddtwSum);
+                let y = lb_keogh_rows(&mut fresh, &a, &b, &layout, 3, MeasureKind::VddtwSum);
+                assert_eq!(x.to_bits(), y.to_bits(), "round {round} n {n}");
+            }
+        }
+    }
+}
