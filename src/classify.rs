@@ -35,7 +35,10 @@
 //! nearest prototype); only then is it checked: the result is rejected when the
 //! winner's normalised warp cost `c(T_i←x) / (n_i + m)` (see
 //! [`crate::train::normalised_cost`]) exceeds its cost gate `τ_i`, or (likelihood
-//! scoring) its score is below its threshold. Deciding first and gating after means a
+//! scoring) its score is below its threshold, or its motion energy (path length in
+//! feature space, [`crate::features::path_length`]) over the prototype's is outside the
+//! cluster's learned range: a window of rest or of half a gesture can warp cheaply
+//! onto a prototype that starts and ends at rest, but it moves far less. Deciding first and gating after means a
 //! tight gate can only turn a right answer into a rejection, never into a wrong class
 //! (filtering by gates first let a near cluster with a tight gate hand the motion to a
 //! farther one with a loose gate). For cost scoring, clusters are visited in the order
@@ -125,6 +128,9 @@ struct Cluster {
     inv_w: f64,
     gate: f32,
     threshold: f32,
+    /// Prototype energy and the accepted ratio range (see [`crate::model::GenericModel`]).
+    energy: f32,
+    energy_range: [f32; 2],
 }
 
 /// Classifies motions with one model. Owns its warper and buffers: after the first
@@ -203,6 +209,8 @@ impl Classifier {
                     inv_w: 1.0 / w_total,
                     gate: g.cost_gate,
                     threshold: g.score_threshold,
+                    energy: g.energy,
+                    energy_range: g.energy_range,
                 }
             })
             .collect();
@@ -294,10 +302,22 @@ impl Classifier {
         let mut best = best;
         if self.open_set {
             let c = &self.clusters[best.cluster];
-            best.rejected =
-                cost > c.gate || (self.scoring == Scoring::Likelihood && best.score < c.threshold);
+            best.rejected = cost > c.gate
+                || (self.scoring == Scoring::Likelihood && best.score < c.threshold)
+                || !self.energy_fits(c);
         }
         best
+    }
+
+    /// Whether the candidate (in `self.feat`) moves about as much as the cluster's
+    /// prototype: its energy ratio inside the cluster's learned range.
+    fn energy_fits(&self, c: &Cluster) -> bool {
+        let [lo, hi] = c.energy_range;
+        if c.energy <= 0.0 || (lo <= 0.0 && hi >= f32::MAX) {
+            return true;
+        }
+        let r = crate::features::path_length(&self.feat, &self.weights) / c.energy;
+        (lo..=hi).contains(&r)
     }
 
     /// The nearest prototype by normalised cost, and that cost. Clusters are visited

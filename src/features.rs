@@ -100,6 +100,12 @@ pub struct FeatureConfig {
     /// Joints left out (for example joints whose channels never move, see
     /// [`constant_joints`]).
     pub exclude_joints: Vec<String>,
+    /// Subtract each feature curve's mean over the block (clip or window), so a motion
+    /// is compared by how it moves, not by the posture it moves from: a performer's
+    /// stance (stooped, upright) no longer dominates the cost, and a window of rest
+    /// becomes flat zeros, far from any gesture. Relative to the block, like
+    /// [`Heading::FirstFrame`].
+    pub center: bool,
 }
 
 impl Default for FeatureConfig {
@@ -110,6 +116,7 @@ impl Default for FeatureConfig {
             heading_joint: None,
             positions: false,
             exclude_joints: Vec::new(),
+            center: false,
         }
     }
 }
@@ -456,11 +463,40 @@ impl FeatureMap {
                 }
             }
         }
+        if self.config.center && frames > 0 {
+            for c in 0..f {
+                let mean = (0..frames).map(|t| out[t * f + c] as f64).sum::<f64>() / frames as f64;
+                for t in 0..frames {
+                    out[t * f + c] -= mean as f32;
+                }
+            }
+        }
     }
 
     fn heading_is_noop(&self) -> bool {
         self.config.heading == Heading::Absolute
     }
+}
+
+/// The weighted path length of time-major feature frames (`weights.len()` curves):
+/// `Σ_{t≥1} Σ_c w_c·|x[t,c] − x[t−1,c]|`, how much a motion moves in feature space.
+/// It does not depend on tempo (a gesture performed slower covers the same path over
+/// more frames), and a window of rest, or of half a gesture, covers much less of it
+/// than a whole gesture: what the classifier's energy gate compares.
+pub fn path_length(values: &[f32], weights: &[f32]) -> f32 {
+    let c = weights.len();
+    if c == 0 || values.len() < 2 * c {
+        return 0.0;
+    }
+    let mut total = 0.0f64;
+    for (prev, cur) in values.chunks_exact(c).zip(values.chunks_exact(c).skip(1)) {
+        let mut f = 0.0f32;
+        for k in 0..c {
+            f += weights[k] * (cur[k] - prev[k]).abs();
+        }
+        total += f as f64;
+    }
+    total as f32
 }
 
 /// Wraps degrees into (−180, 180].

@@ -82,12 +82,25 @@ pub struct GenericModel {
     pub cost_gate: f32,
     /// Score threshold: a winning candidate with a lower score is rejected.
     pub score_threshold: f32,
+    /// The prototype's motion energy, its weighted path length in feature space
+    /// ([`crate::features::path_length`]); 0 in models from before the energy gate.
+    #[serde(default)]
+    pub energy: f32,
+    /// Energy gate: a winning candidate whose energy over [`GenericModel::energy`] lies
+    /// outside `[lo, hi]` is rejected (rest, or half a gesture, moves far less than a
+    /// whole one). `[0, f32::MAX]` (the default for older models) is no gate.
+    #[serde(default = "no_energy_gate")]
+    pub energy_range: [f32; 2],
     /// Number of training clips in the cluster.
     pub members: usize,
     /// The prototype's source clip.
     pub prototype_source: String,
     /// The members' source clips.
     pub member_sources: Vec<String>,
+}
+
+fn no_energy_gate() -> [f32; 2] {
+    [0.0, f32::MAX]
 }
 
 /// How the model was trained.
@@ -314,6 +327,16 @@ impl Model {
             }
             if g.score_threshold.is_nan() {
                 return Err(format!("{} is NaN", at("score_threshold")));
+            }
+            if !(g.energy.is_finite() && g.energy >= 0.0) {
+                return Err(format!("{} is {} (must be ≥ 0)", at("energy"), g.energy));
+            }
+            let [lo, hi] = g.energy_range;
+            if !(lo >= 0.0 && lo <= hi) || hi.is_nan() {
+                return Err(format!(
+                    "{} is [{lo}, {hi}] (must be 0 ≤ lo ≤ hi)",
+                    at("energy_range")
+                ));
             }
         }
         Ok(())

@@ -168,3 +168,27 @@ fn first_frame_heading_makes_turned_copies_equal() {
     // The second frame keeps the 30° of turning.
     assert!((o1[9 + 3] - o1[3]).abs() > 1.0);
 }
+
+#[test]
+fn path_length_ignores_tempo_and_is_zero_at_rest() {
+    use motionwarp::features::path_length;
+    let w = [1.0f32, 2.0];
+    // One curve rising 0→90, the other 0→−45, at two tempi.
+    let ramp = |n: usize| -> Vec<f32> {
+        (0..n)
+            .flat_map(|t| {
+                let s = t as f32 / (n - 1) as f32;
+                [90.0 * s, -45.0 * s]
+            })
+            .collect()
+    };
+    let (slow, fast) = (path_length(&ramp(100), &w), path_length(&ramp(25), &w));
+    assert!(
+        (slow - 180.0).abs() < 1e-2 && (fast - 180.0).abs() < 1e-2,
+        "{slow} {fast}"
+    );
+    assert_eq!(path_length(&[3.0, 4.0, 3.0, 4.0, 3.0, 4.0], &w), 0.0);
+    assert_eq!(path_length(&[3.0, 4.0], &w), 0.0);
+    // Back and forth counts both ways.
+    assert_eq!(path_length(&[0.0, 0.0, 10.0, 0.0, 0.0, 0.0], &w), 20.0);
+}

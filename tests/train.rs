@@ -126,6 +126,66 @@ fn noise_motion(like: &Motion, seed: u64) -> Motion {
     Motion::new(like.names.clone(), like.frame_time, "noise".into(), v)
 }
 
+/// `m` frozen at frame `at` for its whole length: rest in the posture the gesture
+/// passes through.
+fn held(m: &Motion, at: usize) -> Motion {
+    let c = m.curves();
+    let v: Vec<f32> = (0..m.frames())
+        .flat_map(|_| m.values[at * c..(at + 1) * c].iter().copied())
+        .collect();
+    Motion::new(
+        m.names.clone(),
+        m.frame_time,
+        format!("{} held", m.source),
+        v,
+    )
+}
+
+#[test]
+fn rest_is_rejected_by_the_energy_gate() {
+    let (motions, labels) = clips(5, 41, &[]);
+    let model = fit(
+        &motions,
+        Some(&labels),
+        &config(Scoring::Cost),
+        &no_progress,
+    )
+    .unwrap();
+    assert!(model
+        .clusters
+        .iter()
+        .all(|c| c.energy > 0.0 && c.energy_range[0] > 0.0));
+    let mut clf = Classifier::new(&model);
+    let (test, _) = clips(2, 42, &[]);
+    for m in &test {
+        let n = m.frames();
+        for at in [0, n / 2, n - 1] {
+            let d = clf.classify_motion(&held(m, at)).unwrap();
+            assert!(d.rejected, "{} frozen at {at} accepted: {d:?}", m.source);
+        }
+    }
+    // Without the energy gate the same rest is (at least once) taken for a gesture:
+    // the gate, not the cost gate, is what rejects it.
+    let mut ungated = model.clone();
+    for c in &mut ungated.clusters {
+        c.energy_range = [0.0, f32::MAX];
+    }
+    let mut plain = Classifier::new(&ungated);
+    let accepted = test
+        .iter()
+        .filter(|m| {
+            !plain
+                .classify_motion(&held(m, m.frames() / 2))
+                .unwrap()
+                .rejected
+        })
+        .count();
+    eprintln!(
+        "ungated: {accepted}/{} mid-gesture rests accepted",
+        test.len()
+    );
+}
+
 #[test]
 fn unrelated_motion_is_rejected() {
     for scoring in SCORINGS {

@@ -87,6 +87,31 @@ fn nan_and_out_of_range_values() {
 }
 
 #[test]
+fn energy_gate_fields() {
+    let v: serde_json::Value = serde_json::from_str(&model_json()).unwrap();
+    let mut bad = v.clone();
+    bad["clusters"][0]["energy_range"] = serde_json::json!([2.0, 1.0]);
+    let e = err(&serde_json::to_string(&bad).unwrap());
+    assert!(e.contains("clusters[0].energy_range"), "{e}");
+    let mut neg = v.clone();
+    neg["clusters"][1]["energy"] = serde_json::json!(-1.0);
+    let e = err(&serde_json::to_string(&neg).unwrap());
+    assert!(e.contains("clusters[1].energy"), "{e}");
+    // A model written before the energy gate has neither field: it loads, ungated.
+    let mut old = v;
+    for c in old["clusters"].as_array_mut().unwrap() {
+        let c = c.as_object_mut().unwrap();
+        c.remove("energy");
+        c.remove("energy_range");
+    }
+    let m = load_text(&serde_json::to_string(&old).unwrap()).unwrap();
+    assert!(m
+        .clusters
+        .iter()
+        .all(|c| c.energy == 0.0 && c.energy_range == [0.0, f32::MAX]));
+}
+
+#[test]
 fn missing_field() {
     let mut v: serde_json::Value = serde_json::from_str(&model_json()).unwrap();
     v["clusters"][0].as_object_mut().unwrap().remove("mean");

@@ -53,6 +53,10 @@ pub struct Args {
     /// Facing-direction treatment for `--knn`.
     #[arg(long, value_enum)]
     pub heading: Option<Heading>,
+    /// Subtract each feature curve's mean over the clip or window (compare how motions
+    /// move, not the posture they move from).
+    #[arg(long)]
+    pub center: bool,
     /// Keep joints whose channels never move (by default they are dropped: they cost
     /// time and carry nothing).
     #[arg(long)]
@@ -180,6 +184,7 @@ pub fn run(args: Args) -> Result<()> {
         rotation: args.rotation.unwrap_or(fdef.rotation),
         heading: args.heading.unwrap_or(fdef.heading),
         positions: args.root_position,
+        center: args.center,
         ..fdef
     };
     if !args.keep_constant {

@@ -48,6 +48,10 @@ pub struct Args {
     /// Treatment of the facing direction.
     #[arg(long, value_enum)]
     pub heading: Option<Heading>,
+    /// Subtract each feature curve's mean over the clip or window (compare how motions
+    /// move, not the posture they move from).
+    #[arg(long)]
+    pub center: bool,
     /// Train on these channels only, comma-separated: `Joint.Channel` names or joint
     /// names (all rotation channels of the joint).
     #[arg(long, value_delimiter = ',')]
@@ -72,6 +76,14 @@ pub struct Args {
     /// Cost gate = this × the largest member cost onto the prototype.
     #[arg(long)]
     pub cost_margin: Option<f32>,
+    /// With labels, the cost gate is at least this × the label's largest cost onto its
+    /// other clusters' prototypes (the stand-in for a style never seen).
+    #[arg(long)]
+    pub cross_margin: Option<f32>,
+    /// Energy gate: the accepted range of a candidate's path length over its prototype's
+    /// is the range seen in training ÷ and × this (≥ 1).
+    #[arg(long)]
+    pub energy_margin: Option<f32>,
     /// Allowed mean squared z-score = this × the worst leave-one-out member + slack.
     #[arg(long)]
     pub score_margin: Option<f32>,
@@ -259,6 +271,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         rotation: args.rotation.unwrap_or(fd.rotation),
         heading: args.heading.unwrap_or(fd.heading),
         positions: args.root_position.is_some() || fd.positions,
+        center: args.center || fd.center,
         ..fd
     };
     if !args.channels.is_empty() {
@@ -278,6 +291,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     cfg.priors = args.priors;
     if let Some(v) = args.cost_margin {
         cfg.cost_margin = v;
+    }
+    if let Some(v) = args.cross_margin {
+        cfg.cross_margin = v;
+    }
+    if let Some(v) = args.energy_margin {
+        cfg.energy_margin = v;
     }
     if let Some(v) = args.score_margin {
         cfg.score_margin = v;
