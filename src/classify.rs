@@ -325,6 +325,14 @@ impl Classifier {
     /// dynamic program) exceeds the best normalised cost so far is skipped: it cannot
     /// be nearer, so pruning never changes the result.
     fn nearest(&mut self, m: usize) -> (Verdict, f32) {
+        self.bounds(m);
+        self.search(m, f32::INFINITY)
+    }
+
+    /// Fills `order` with every cluster's normalised lower bound (0 without pruning)
+    /// and `rest` with the bounds of the rows still to come, for the candidate `seq` of
+    /// `m` frames.
+    fn bounds(&mut self, m: usize) {
         let (measure, band) = (self.warper.config().measure, self.warper.config().band);
         self.order.clear();
         if self.pruning {
@@ -344,10 +352,15 @@ impl Classifier {
             self.order
                 .push((crate::train::normalised_cost(lb, n, m), i));
         }
+    }
+
+    /// The nearest prototype among those of normalised cost below `cap` (all of them
+    /// for `cap = ∞`), visiting `order` nearest bound first; [`NO_CLUSTER`] when none is.
+    fn search(&mut self, m: usize, cap: f32) -> (Verdict, f32) {
         // Nearest-first makes the best-so-far tight early; ties keep the index order.
         self.order
             .sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        let mut best = (NO_CLUSTER, f32::INFINITY);
+        let mut best = (NO_CLUSTER, cap);
         for k in 0..self.order.len() {
             let (lb, i) = self.order[k];
             let n = self.clusters[i].proto.frames();
@@ -372,7 +385,9 @@ impl Classifier {
                 continue;
             };
             let norm = crate::train::normalised_cost(cost, n, m);
-            if norm < best.1 || (norm == best.1 && i < best.0) {
+            // Below a finite cap only a strictly nearer cluster qualifies.
+            let tie = norm == best.1 && i < best.0 && (best.0 != NO_CLUSTER || cap.is_infinite());
+            if norm < best.1 || tie {
                 best = (i, norm);
             }
         }
@@ -384,6 +399,52 @@ impl Classifier {
             },
             best.1,
         )
+    }
+
+    /// `Some((cluster, score))` exactly when [`Classifier::decide`] would accept the
+    /// motion with a score above `floor`, `None` otherwise: what a spotter needs, which
+    /// drops rejected windows and keeps the best-scoring one. Knowing that lets the
+    /// search skip more, still exactly: an accepted winner `w` has
+    /// `lb_w ≤ c_w ≤ τ_w`, so only clusters whose bound passes their own gate can be
+    /// accepted (none: no dynamic program at all), and nothing at or above
+    /// `max τ` of those, or at or below the floor, needs to be found.
+    pub(crate) fn accepted_above(
+        &mut self,
+        raw: &[f32],
+        frames: usize,
+        floor: f32,
+    ) -> Option<(usize, f32)> {
+        if !self.pruning || self.scoring != Scoring::Cost {
+            let v = self.decide(raw, frames);
+            return (!v.rejected && v.score > floor).then_some((v.cluster, v.score));
+        }
+        if frames == 0 || self.clusters.is_empty() || raw.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
+        self.map.apply_frames(raw, frames, &mut self.feat);
+        self.seq.set_values(&self.feat, self.weights.len());
+        self.bounds(frames);
+        // score = −norm > floor ⇔ norm < −floor.
+        let mut cap = -floor;
+        if self.open_set {
+            let gate = self
+                .order
+                .iter()
+                .filter(|&&(lb, i)| lb <= self.clusters[i].gate)
+                .map(|&(_, i)| self.clusters[i].gate)
+                .fold(f32::NEG_INFINITY, f32::max);
+            if gate == f32::NEG_INFINITY {
+                self.pruned += self.clusters.len() as u64;
+                return None;
+            }
+            // norm ≤ gate ⇔ norm < next_up(gate).
+            cap = cap.min(gate.next_up());
+        }
+        let (v, cost) = self.search(frames, cap);
+        if v.cluster == NO_CLUSTER || (self.open_set && cost > self.clusters[v.cluster].gate) {
+            return None;
+        }
+        (v.score > floor).then_some((v.cluster, v.score))
     }
 
     /// The cluster of largest likelihood score (every cluster is warped: a score has no

@@ -37,6 +37,19 @@ pub trait WindowClassifier {
     /// score, or `None` when it is rejected. Must not allocate once warmed up on the longest
     /// window the recogniser hands it ([`Recognizer::lengths`]).
     fn classify_window(&mut self, raw: &[f32], frames: usize) -> Option<(usize, f32)>;
+    /// [`WindowClassifier::classify_window`] when its answer scores above `floor`, else
+    /// `None`: the recogniser keeps only the best window of a round, so a classifier
+    /// that can bound scores may skip work for windows that cannot beat it. Must return
+    /// exactly what the default does.
+    fn classify_window_above(
+        &mut self,
+        raw: &[f32],
+        frames: usize,
+        floor: f32,
+    ) -> Option<(usize, f32)> {
+        self.classify_window(raw, frames)
+            .filter(|&(_, s)| s > floor)
+    }
 }
 
 /// The model's [`Classifier`] as a [`WindowClassifier`]: the allocation-free
@@ -82,6 +95,14 @@ impl WindowClassifier for ModelClassifier {
     fn classify_window(&mut self, raw: &[f32], frames: usize) -> Option<(usize, f32)> {
         let v = self.classifier.decide(raw, frames);
         (!v.rejected).then_some((v.cluster, v.score))
+    }
+    fn classify_window_above(
+        &mut self,
+        raw: &[f32],
+        frames: usize,
+        floor: f32,
+    ) -> Option<(usize, f32)> {
+        self.classifier.accepted_above(raw, frames, floor)
     }
 }
 
@@ -561,7 +582,9 @@ impl<C: WindowClassifier> Recognizer<C> {
             job.windows += 1;
             done += 1;
             let w = self.ring.window(n, back);
-            if let Some((cluster, score)) = self.classifier.classify_window(w, n) {
+            // Only a window beating the round's best so far can matter.
+            let floor = job.best.map_or(f32::NEG_INFINITY, |b| b.score);
+            if let Some((cluster, score)) = self.classifier.classify_window_above(w, n, floor) {
                 // A window far shorter or longer than the prototype it matched is a part of a
                 // gesture, or a gesture plus rest, that the warp absorbed: not an occurrence.
                 let p = self.classifier.prototype_frames(cluster) as f32;

@@ -38,15 +38,19 @@ pub struct CandidateEnvelope {
     radii: Vec<usize>,
     /// Per slot: value min, value max, derivative min, derivative max, each
     /// `m × curves` time-major.
-    tables: Vec<Vec<f32>>,
+    /// `SLOTS` tables side by side, each `4 × m × curves`: one buffer, grown only when
+    /// a longer candidate arrives, so nothing allocates after the longest.
+    tables: Vec<f32>,
     /// The slot to overwrite next when all are taken.
     victim: usize,
     /// Van Herk / Gil-Werman block prefix and suffix scratch.
     g: Vec<f32>,
     h: Vec<f32>,
     band: Band,
-    /// Window centre `t` of every row of the current prototype.
-    centre: Vec<u32>,
+    /// Per (prototype frames, candidate frames, band radius): the covering radius and
+    /// the window centre of every row. Kept across candidates: a recogniser's few
+    /// window lengths meet the same prototypes every round.
+    geometry: std::collections::HashMap<(usize, usize, usize), (usize, Vec<u32>)>,
     /// One row's element bounds.
     elems: Vec<f32>,
     /// Per row of the last prototype: its bound, then (in place) the bound of the rows
@@ -65,9 +69,11 @@ impl CandidateEnvelope {
     pub fn reset(&mut self, b: &Sequence) {
         self.m = b.frames();
         self.curves = b.curves;
-        if self.radii.len() < SLOTS {
-            self.radii.resize(SLOTS, usize::MAX);
-            self.tables.resize(SLOTS, Vec::new());
+        self.radii.resize(SLOTS, usize::MAX);
+        // Grown, never shrunk: every cell a bound reads is written by `slot` first.
+        let need = SLOTS * 4 * self.m * self.curves;
+        if self.tables.len() < need {
+            self.tables.resize(need, 0.0);
         }
         self.radii.fill(usize::MAX);
         self.victim = 0;
@@ -95,8 +101,7 @@ impl CandidateEnvelope {
         };
         let (m, c) = (self.m, self.curves);
         let (uv, ud) = uses::<M>();
-        let tab = &mut self.tables[s];
-        tab.resize(4 * m * c, 0.0);
+        let tab = &mut self.tables[s * 4 * m * c..(s + 1) * 4 * m * c];
         let (v, d) = tab.split_at_mut(2 * m * c);
         if uv {
             envelope(&b.values, m, c, r, &mut self.g, &mut self.h, v);
@@ -182,10 +187,12 @@ fn sweep<const MAX: bool>(
 ) {
     let op = |a: f32, b: f32| if MAX { greater(a, b) } else { lesser(a, b) };
     let w = 2 * r + 1;
-    g.clear();
-    g.resize(m * c, 0.0);
-    h.clear();
-    h.resize(m * c, 0.0);
+    // Every cell below is written before it is read: grow only.
+    for buf in [&mut *g, &mut *h] {
+        if buf.len() < m * c {
+            buf.resize(m * c, 0.0);
+        }
+    }
     // g: running extreme from each block's start; h: from each block's end.
     for t in 0..m {
         let row = &x[t * c..(t + 1) * c];
@@ -273,51 +280,60 @@ fn rows<M: Measure>(
     n: usize,
     m: usize,
 ) -> f32 {
-    env.band.compute(n, m, radius);
-    // The smallest radius whose window covers every row's range, and each row's centre.
-    let r = env
-        .band
-        .lo
-        .iter()
-        .zip(&env.band.hi)
-        .map(|(&lo, &hi)| (hi - lo).div_ceil(2) as usize)
-        .max()
-        .unwrap_or(0);
-    env.centre.clear();
-    for (&lo, &hi) in env.band.lo.iter().zip(&env.band.hi) {
-        let (lo, hi) = (lo as usize, hi as usize);
-        // Against the left edge the window clips to [0, hi]; elsewhere it starts at lo.
-        let t = if lo == 0 {
-            hi.saturating_sub(r)
-        } else {
-            (lo + r).min(m - 1)
-        };
-        env.centre.push(t as u32);
-    }
+    let band = &mut env.band;
+    let (r, _) = env.geometry.entry((n, m, radius)).or_insert_with(|| {
+        band.compute(n, m, radius);
+        // The smallest radius whose window covers every row's range, and each row's centre.
+        let r = band
+            .lo
+            .iter()
+            .zip(&band.hi)
+            .map(|(&lo, &hi)| (hi - lo).div_ceil(2) as usize)
+            .max()
+            .unwrap_or(0);
+        let centre = band
+            .lo
+            .iter()
+            .zip(&band.hi)
+            .map(|(&lo, &hi)| {
+                let (lo, hi) = (lo as usize, hi as usize);
+                // Against the left edge the window clips to [0, hi]; elsewhere it starts at lo.
+                let t = if lo == 0 {
+                    hi.saturating_sub(r)
+                } else {
+                    (lo + r).min(m - 1)
+                };
+                t as u32
+            })
+            .collect();
+        (r, centre)
+    });
+    let r = *r;
     let s = env.slot::<M>(b, r);
     let c = env.curves;
     env.rest.clear();
+    let centre = &env.geometry[&(n, m, radius)].1;
     let total = match isa() {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `isa()` returns Avx2/Avx512 only when the CPU has AVX2 and FMA.
         Isa::Avx2 | Isa::Avx512 => unsafe {
             sum_avx2::<M>(
-                &env.tables[s],
+                &env.tables[s * 4 * m * c..(s + 1) * 4 * m * c],
                 m,
                 c,
                 a,
-                &env.centre,
+                centre,
                 &layout.weights,
                 &mut env.elems,
                 &mut env.rest,
             )
         },
         _ => sum::<M>(
-            &env.tables[s],
+            &env.tables[s * 4 * m * c..(s + 1) * 4 * m * c],
             m,
             c,
             a,
-            &env.centre,
+            centre,
             &layout.weights,
             &mut env.elems,
             &mut env.rest,

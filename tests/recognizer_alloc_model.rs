@@ -1,0 +1,74 @@
+//! The recogniser over a real trained model (`Classifier` with its lower bounds, envelope
+//! tables and band geometry cache) allocates nothing after construction. One test per
+//! binary, so no other test thread allocates while counting.
+
+use motionwarp::recognizer::{Recognizer, RecognizerConfig};
+use motionwarp::stream::Feed;
+use motionwarp::synth::{self, StreamConfig, SynthConfig};
+use motionwarp::train::{self, TrainConfig};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+struct Counting;
+static ARMED: AtomicBool = AtomicBool::new(false);
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        if ARMED.load(Ordering::Relaxed) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        System.alloc(l)
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        System.dealloc(p, l)
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        if ARMED.load(Ordering::Relaxed) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        System.realloc(p, l, n)
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn push_with_a_trained_model_allocates_nothing_after_construction() {
+    let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
+        per_class: 4,
+        seed: 2,
+        ..SynthConfig::default()
+    })
+    .into_iter()
+    .unzip();
+    let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
+    let (take, _) = synth::stream_data(&StreamConfig {
+        gestures: 5,
+        seed: 9,
+        fps: 1.0 / model.frame_time,
+        ..StreamConfig::default()
+    });
+    let mut feed = Feed::new(&model.channels);
+    feed.skeleton(&synth::skeleton().channel_names());
+    let w = take.skeleton.channel_count();
+    let mut rec = Recognizer::new(&model, &RecognizerConfig::default()).unwrap();
+    let mut events = Vec::with_capacity(64);
+    ARMED.store(true, Ordering::SeqCst);
+    for t in 0..take.frames {
+        if let Ok(f) = feed.frame(Some(t as i64), &take.values[t * w..(t + 1) * w]) {
+            if let Some(e) = rec.push_indexed(f.values, f.index) {
+                events.push(e);
+            }
+        }
+    }
+    ARMED.store(false, Ordering::SeqCst);
+    assert_eq!(
+        ALLOCS.load(Ordering::SeqCst),
+        0,
+        "allocations on the push path"
+    );
+    // The loop did real work: rounds ran and gestures were spotted.
+    assert!(rec.rounds() > 10 && !events.is_empty(), "{events:?}");
+}

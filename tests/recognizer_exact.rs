@@ -1,0 +1,112 @@
+//! The recogniser's bounded search (`classify_window_above`: skip what cannot beat the
+//! round's best or pass a gate) spots exactly what a recogniser classifying every window
+//! in full does: same events, spans, clusters and score bits.
+
+use motionwarp::classify::Classifier;
+use motionwarp::model::Model;
+use motionwarp::recognizer::{Event, Recognizer, RecognizerConfig, WindowClassifier};
+use motionwarp::stream::Feed;
+use motionwarp::synth::{self, StreamConfig, SynthConfig};
+use motionwarp::train::{self, TrainConfig};
+
+/// Every window through `Classifier::decide`, no floor, pruning as configured.
+struct Plain {
+    clf: Classifier,
+    frames: Vec<usize>,
+}
+
+impl WindowClassifier for Plain {
+    fn channels(&self) -> usize {
+        self.clf.channels().len()
+    }
+    fn clusters(&self) -> usize {
+        self.frames.len()
+    }
+    fn label(&self, c: usize) -> &str {
+        &self.clf.labels()[c]
+    }
+    fn prototype_frames(&self, c: usize) -> usize {
+        self.frames[c]
+    }
+    fn classify_window(&mut self, raw: &[f32], frames: usize) -> Option<(usize, f32)> {
+        let v = self.clf.decide(raw, frames);
+        (!v.rejected).then_some((v.cluster, v.score))
+    }
+}
+
+fn model() -> Model {
+    let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
+        per_class: 4,
+        seed: 11,
+        ..SynthConfig::default()
+    })
+    .into_iter()
+    .unzip();
+    train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).expect("training")
+}
+
+fn run<C: WindowClassifier>(mut rec: Recognizer<C>, model: &Model, seed: u64) -> Vec<Event> {
+    let (take, _) = synth::stream_data(&StreamConfig {
+        gestures: 6,
+        seed,
+        fps: 1.0 / model.frame_time,
+        ..StreamConfig::default()
+    });
+    let mut feed = Feed::new(&model.channels);
+    feed.skeleton(&synth::skeleton().channel_names());
+    let w = take.skeleton.channel_count();
+    let mut ev = Vec::new();
+    for t in 0..take.frames {
+        if let Ok(f) = feed.frame(Some(t as i64), &take.values[t * w..(t + 1) * w]) {
+            ev.extend(rec.push_indexed(f.values, f.index));
+        }
+    }
+    while let Some(e) = rec.flush() {
+        ev.push(e);
+    }
+    ev
+}
+
+fn key(ev: &[Event]) -> Vec<(String, usize, i64, i64, u32, i64)> {
+    ev.iter()
+        .map(|e| {
+            (
+                e.label.to_string(),
+                e.cluster,
+                e.start_frame,
+                e.end_frame,
+                e.score.to_bits(),
+                e.emitted_frame,
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn bounded_search_spots_exactly_what_full_classification_does() {
+    let model = model();
+    let frames: Vec<usize> = model.clusters.iter().map(|g| g.frames).collect();
+    for (seed, spread) in [(5, true), (6, false)] {
+        let cfg = RecognizerConfig {
+            spread,
+            ..RecognizerConfig::default()
+        };
+        let fast = run(Recognizer::new(&model, &cfg).unwrap(), &model, seed);
+        for pruning in [true, false] {
+            let mut clf = Classifier::new(&model);
+            clf.set_pruning(pruning);
+            let plain = Plain {
+                clf,
+                frames: frames.clone(),
+            };
+            let full = run(
+                Recognizer::with_classifier(plain, model.frame_time, &cfg),
+                &model,
+                seed,
+            );
+            assert_eq!(key(&fast), key(&full), "seed {seed}, pruning {pruning}");
+        }
+        // The comparison must be able to fail: the take holds gestures that are spotted.
+        assert!(fast.len() >= 3, "seed {seed}: {fast:?}");
+    }
+}
