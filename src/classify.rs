@@ -118,6 +118,18 @@ pub enum ClassifyError {
     },
 }
 
+/// [`Classifier::energy_fits`] with the candidate's path length from `path_length`
+/// (called only when the cluster has an energy range), so a caller checking many
+/// clusters computes it once.
+fn energy_fits_with(c: &Cluster, path_length: impl FnOnce() -> f32) -> bool {
+    let [lo, hi] = c.energy_range;
+    if c.energy <= 0.0 || (lo <= 0.0 && hi >= f32::MAX) {
+        return true;
+    }
+    let r = path_length() / c.energy;
+    (lo..=hi).contains(&r)
+}
+
 struct Cluster {
     proto: Sequence,
     mean: Vec<f32>,
@@ -312,12 +324,9 @@ impl Classifier {
     /// Whether the candidate (in `self.feat`) moves about as much as the cluster's
     /// prototype: its energy ratio inside the cluster's learned range.
     fn energy_fits(&self, c: &Cluster) -> bool {
-        let [lo, hi] = c.energy_range;
-        if c.energy <= 0.0 || (lo <= 0.0 && hi >= f32::MAX) {
-            return true;
-        }
-        let r = crate::features::path_length(&self.feat, &self.weights) / c.energy;
-        (lo..=hi).contains(&r)
+        energy_fits_with(c, || {
+            crate::features::path_length(&self.feat, &self.weights)
+        })
     }
 
     /// The nearest prototype by normalised cost, and that cost. Clusters are visited
@@ -405,9 +414,10 @@ impl Classifier {
     /// motion with a score above `floor`, `None` otherwise: what a spotter needs, which
     /// drops rejected windows and keeps the best-scoring one. Knowing that lets the
     /// search skip more, still exactly: an accepted winner `w` has
-    /// `lb_w ≤ c_w ≤ τ_w`, so only clusters whose bound passes their own gate can be
-    /// accepted (none: no dynamic program at all), and nothing at or above
-    /// `max τ` of those, or at or below the floor, needs to be found.
+    /// `lb_w ≤ c_w ≤ τ_w` and passes its energy gate, so only clusters whose bound
+    /// passes their own gates can be accepted (none: no dynamic program at all), and
+    /// nothing at or above `max τ` of those, or at or below the floor, needs to be found.
+    /// Keep the gates here in step with [`Classifier::decide`]'s.
     pub(crate) fn accepted_above(
         &mut self,
         raw: &[f32],
@@ -427,10 +437,14 @@ impl Classifier {
         // score = −norm > floor ⇔ norm < −floor.
         let mut cap = -floor;
         if self.open_set {
+            let pl = crate::features::path_length(&self.feat, &self.weights);
             let gate = self
                 .order
                 .iter()
-                .filter(|&&(lb, i)| lb <= self.clusters[i].gate)
+                .filter(|&&(lb, i)| {
+                    let c = &self.clusters[i];
+                    lb <= c.gate && energy_fits_with(c, || pl)
+                })
                 .map(|&(_, i)| self.clusters[i].gate)
                 .fold(f32::NEG_INFINITY, f32::max);
             if gate == f32::NEG_INFINITY {
@@ -441,7 +455,8 @@ impl Classifier {
             cap = cap.min(gate.next_up());
         }
         let (v, cost) = self.search(frames, cap);
-        if v.cluster == NO_CLUSTER || (self.open_set && cost > self.clusters[v.cluster].gate) {
+        let gated = |c: &Cluster| cost > c.gate || !self.energy_fits(c);
+        if v.cluster == NO_CLUSTER || (self.open_set && gated(&self.clusters[v.cluster])) {
             return None;
         }
         (v.score > floor).then_some((v.cluster, v.score))
@@ -535,5 +550,83 @@ impl Classifier {
         let d = self.classify(&raw, m.frames());
         self.raw = raw;
         Ok(d)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{self, StreamConfig, SynthConfig};
+    use crate::train::{self, TrainConfig};
+
+    /// `accepted_above` is `decide` filtered to accepted answers above the floor, on
+    /// stream windows of many lengths and on held poses (which the energy gate rejects).
+    #[test]
+    fn accepted_above_is_decide_filtered() {
+        let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
+            per_class: 4,
+            seed: 4,
+            ..SynthConfig::default()
+        })
+        .into_iter()
+        .unzip();
+        let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {})
+            .expect("training");
+        let (take, _) = synth::stream_data(&StreamConfig {
+            gestures: 4,
+            seed: 8,
+            fps: 1.0 / model.frame_time,
+            ..StreamConfig::default()
+        });
+        // The model's channels in the take's order.
+        let names = synth::skeleton().channel_names();
+        let idx: Vec<usize> = model
+            .channels
+            .iter()
+            .map(|c| {
+                names
+                    .iter()
+                    .position(|n| n == c)
+                    .expect("synthetic channel")
+            })
+            .collect();
+        let w = take.skeleton.channel_count();
+        let values = &take.values;
+        let raw: Vec<f32> = (0..take.frames)
+            .flat_map(|t| idx.iter().map(move |&k| values[t * w + k]))
+            .collect();
+        let ch = idx.len();
+        let mut windows: Vec<Vec<f32>> = Vec::new();
+        for len in [30, 45, 60, 75, 90] {
+            for end in (len..take.frames).step_by(17) {
+                windows.push(raw[(end - len) * ch..end * ch].to_vec());
+            }
+            // A held pose: cheap to warp onto a prototype at rest, but it does not move.
+            let pose = &raw[take.frames / 2 * ch..(take.frames / 2 + 1) * ch];
+            windows.push(pose.repeat(len));
+        }
+        let mut full = Classifier::new(&model);
+        let mut fast = Classifier::new(&model);
+        let (mut accepted, mut energy_rejected) = (0, 0);
+        for win in &windows {
+            let frames = win.len() / ch;
+            let v = full.decide(win, frames);
+            accepted += !v.rejected as usize;
+            if v.rejected && v.cluster != NO_CLUSTER {
+                energy_rejected += !full.energy_fits(&full.clusters[v.cluster]) as usize;
+            }
+            for floor in [f32::NEG_INFINITY, v.score - 0.5, v.score, v.score + 0.5] {
+                let want = (!v.rejected && v.score > floor).then_some((v.cluster, v.score));
+                let got = fast.accepted_above(win, frames, floor);
+                assert_eq!(
+                    got.map(|(c, s)| (c, s.to_bits())),
+                    want.map(|(c, s)| (c, s.to_bits())),
+                    "{frames} frames, floor {floor}"
+                );
+            }
+        }
+        // The comparison must be able to fail both ways.
+        assert!(accepted > 5 && accepted < windows.len(), "{accepted}");
+        assert!(energy_rejected > 0, "no window met the energy gate");
     }
 }
