@@ -5,11 +5,16 @@
 //! textbook scalar kernel ([`motionwarp::warp::naive`]) on the same pairs, so results
 //! read as ratios measured under the same machine load.
 //!
+//! `classify_window_…` classifies one 1 s window at 120 fps against 60 prototypes with
+//! and without pruning.
+//!
 //! Run: `cargo bench --bench warp` (add `-- kernel` to filter).
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
+use motionwarp::classify::Classifier;
 use motionwarp::measure::MeasureKind;
-use motionwarp::warp::bounds::{lb_keogh, lb_kim, Envelope};
+use motionwarp::recognizer::{ModelClassifier, WindowClassifier};
+use motionwarp::warp::bounds::{lb_keogh, lb_keogh_rows, lb_kim, CandidateEnvelope, Envelope};
 use motionwarp::warp::{
     naive, pairwise_mirrored, Layout, Mode, Sequence, Warp, WarpConfig, Warper,
 };
@@ -115,8 +120,99 @@ fn bounds(c: &mut Criterion) {
     g.bench_function("lb_keogh", |bch| {
         bch.iter(|| lb_keogh(&env, black_box(&b), &layout, m))
     });
+    // The candidate-side bound the classifier uses: B's envelope once, then per prototype.
+    let mut cand = CandidateEnvelope::new();
+    cand.reset(&b);
+    g.bench_function("lb_keogh_rows", |bch| {
+        bch.iter(|| lb_keogh_rows(&mut cand, black_box(&a), &b, &layout, RADIUS, m))
+    });
+    g.bench_function("candidate_envelope", |bch| {
+        bch.iter(|| {
+            cand.reset(black_box(&b));
+            lb_keogh_rows(&mut cand, &a, &b, &layout, RADIUS, m)
+        })
+    });
     let mut w = Warper::new(cfg(m, Mode::Dependent), layout.clone());
     g.bench_function("cost", |bch| bch.iter(|| w.cost(&a, black_box(&b))));
+    g.finish();
+}
+
+/// One 1 s window at 120 fps against 20 classes × 3 prototypes (the target
+/// workload), with the lower bounds and early abandoning (`decide`) and without them
+/// (`decide-unpruned`, every prototype warped in full): the same decision, the ratio is
+/// what pruning buys. The model is the one `motionwarp bench stream` uses: trained on the
+/// synthetic gestures (1 s long), its clusters repeated with small shifts up to 60.
+fn classify_window(c: &mut Criterion) {
+    use motionwarp::stream::Feed;
+    use motionwarp::synth::{self, StreamConfig, SynthConfig};
+    use motionwarp::train::{self, TrainConfig};
+    // Synthetic gestures last 2 s at their nominal rate: generated at 60 fps they are
+    // 120 frames, one second of a 120 fps stream.
+    let fps = 60.0;
+    let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
+        per_class: 4,
+        seed: 3,
+        fps,
+        ..SynthConfig::default()
+    })
+    .into_iter()
+    .unzip();
+    let mut model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {})
+        .expect("training the synthetic model");
+    let base = model.clusters.clone();
+    model.clusters = (0..60)
+        .map(|j| {
+            let mut g = base[j % base.len()].clone();
+            let shift = 0.01 * (j / base.len()) as f32;
+            for v in g.prototype.iter_mut().chain(g.mean.iter_mut()) {
+                *v += shift;
+            }
+            g.label = format!("class{:02}", j / 3);
+            g.prior = 1.0 / 60.0;
+            g
+        })
+        .collect();
+    model.frame_time = 1.0 / 120.0;
+    let (take, truth) = synth::stream_data(&StreamConfig {
+        gestures: 4,
+        seed: 7,
+        fps,
+        ..StreamConfig::default()
+    });
+    let mut feed = Feed::new(&model.channels);
+    feed.skeleton(&synth::skeleton().channel_names());
+    let w = take.skeleton.channel_count();
+    let raw: Vec<f32> = (0..take.frames)
+        .flat_map(|t| {
+            feed.frame(Some(t as i64), &take.values[t * w..(t + 1) * w])
+                .expect("a synthetic frame")
+                .values
+                .to_vec()
+        })
+        .collect();
+    let ch = model.channels.len();
+    let len = 120;
+    let gesture_end = truth[1].end_frame;
+    let windows = [
+        ("gesture", &raw[(gesture_end - len) * ch..gesture_end * ch]),
+        ("rest", &raw[..len * ch]),
+    ];
+    let mut g = c.benchmark_group("classify_window_120f_60protos");
+    for (name, win) in windows {
+        for pruning in [true, false] {
+            let mut clf = Classifier::new(&model);
+            clf.set_pruning(pruning);
+            let id = if pruning { "decide" } else { "decide-unpruned" };
+            g.bench_function(BenchmarkId::new(id, name), |bch| {
+                bch.iter(|| clf.decide(black_box(win), len))
+            });
+        }
+        // What the recogniser asks: the answer only if accepted (gates known up front).
+        let mut mc = ModelClassifier::new(&model).expect("a valid model");
+        g.bench_function(BenchmarkId::new("accepted-only", name), |bch| {
+            bch.iter(|| mc.classify_window_above(black_box(win), len, f32::NEG_INFINITY))
+        });
+    }
     g.finish();
 }
 
@@ -158,6 +254,6 @@ fn config() -> Criterion {
 criterion_group! {
     name = benches;
     config = config();
-    targets = kernel, full_warp, bounds, delta_matrix
+    targets = kernel, full_warp, bounds, classify_window, delta_matrix
 }
 criterion_main!(benches);
