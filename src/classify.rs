@@ -49,7 +49,7 @@
 use crate::features::FeatureMap;
 use crate::model::{Model, Scoring};
 use crate::motion::Motion;
-use crate::warp::bounds::{lb_keogh_rows, CandidateEnvelope};
+use crate::warp::bounds::{lb_keogh_rows_below, CandidateEnvelope};
 use crate::warp::{Layout, Sequence, Warp, Warper};
 
 /// `cluster` of a [`Decision`] when there was nothing to decide (no clusters, an empty
@@ -334,14 +334,15 @@ impl Classifier {
     /// dynamic program) exceeds the best normalised cost so far is skipped: it cannot
     /// be nearer, so pruning never changes the result.
     fn nearest(&mut self, m: usize) -> (Verdict, f32) {
-        self.bounds(m);
+        self.bounds(m, f32::INFINITY);
         self.search(m, f32::INFINITY)
     }
 
     /// Fills `order` with every cluster's normalised lower bound (0 without pruning)
     /// and `rest` with the bounds of the rows still to come, for the candidate `seq` of
-    /// `m` frames.
-    fn bounds(&mut self, m: usize) {
+    /// `m` frames. A bound is summed only until it exceeds `beyond` (normalised): a
+    /// caller that discards clusters beyond it needs no more (`∞`: every bound in full).
+    fn bounds(&mut self, m: usize, beyond: f32) {
         let (measure, band) = (self.warper.config().measure, self.warper.config().band);
         self.order.clear();
         if self.pruning {
@@ -351,7 +352,17 @@ impl Classifier {
             let n = self.clusters[i].proto.frames();
             let lb = if self.pruning {
                 let (proto, layout) = (&self.clusters[i].proto, self.warper.layout());
-                let lb = lb_keogh_rows(&mut self.envelope, proto, &self.seq, layout, band, measure);
+                // Stop clear of `beyond`, so the lowered partial bound still exceeds it.
+                let raw = beyond * (n + m) as f32 * 1.001;
+                let lb = lb_keogh_rows_below(
+                    &mut self.envelope,
+                    proto,
+                    &self.seq,
+                    layout,
+                    band,
+                    measure,
+                    raw,
+                );
                 self.rest[i].clear();
                 self.rest[i].extend_from_slice(self.envelope.rest());
                 lb
@@ -433,7 +444,17 @@ impl Classifier {
         }
         self.map.apply_frames(raw, frames, &mut self.feat);
         self.seq.set_values(&self.feat, self.weights.len());
-        self.bounds(frames);
+        // Nothing above the floor or every gate can be an accepted answer: bounds beyond
+        // that need not be summed in full.
+        let widest = if self.open_set {
+            self.clusters
+                .iter()
+                .map(|c| c.gate)
+                .fold(f32::NEG_INFINITY, f32::max)
+        } else {
+            f32::INFINITY
+        };
+        self.bounds(frames, widest.min(-floor));
         // score = −norm > floor ⇔ norm < −floor.
         let mut cap = -floor;
         if self.open_set {

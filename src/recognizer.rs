@@ -57,6 +57,7 @@ pub trait WindowClassifier {
 pub struct ModelClassifier {
     classifier: Classifier,
     frames: Vec<usize>,
+    windows: u64,
 }
 
 impl ModelClassifier {
@@ -65,6 +66,7 @@ impl ModelClassifier {
         Ok(ModelClassifier {
             classifier: Classifier::try_new(model)?,
             frames: model.clusters.iter().map(|g| g.frames).collect(),
+            windows: 0,
         })
     }
 
@@ -76,6 +78,11 @@ impl ModelClassifier {
     /// The wrapped classifier, read-only (e.g. for [`Classifier::pruned`]).
     pub fn inner(&self) -> &Classifier {
         &self.classifier
+    }
+
+    /// Windows classified so far (the recogniser's warm-up included).
+    pub fn windows(&self) -> u64 {
+        self.windows
     }
 }
 
@@ -93,6 +100,7 @@ impl WindowClassifier for ModelClassifier {
         self.frames[cluster]
     }
     fn classify_window(&mut self, raw: &[f32], frames: usize) -> Option<(usize, f32)> {
+        self.windows += 1;
         let v = self.classifier.decide(raw, frames);
         (!v.rejected).then_some((v.cluster, v.score))
     }
@@ -102,6 +110,7 @@ impl WindowClassifier for ModelClassifier {
         frames: usize,
         floor: f32,
     ) -> Option<(usize, f32)> {
+        self.windows += 1;
         self.classifier.accepted_above(raw, frames, floor)
     }
 }

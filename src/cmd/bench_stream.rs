@@ -205,13 +205,13 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
     }
     let total = (frames * a.performers) as f64;
     // Cluster evaluations the lower bounds and early abandoning skipped, as a fraction
-    // of all window × cluster pairs (the construction's warm-up windows included).
-    let warm = (lengths.len() * a.performers) as u64;
+    // of all window × cluster pairs classified (the construction's warm-up included).
     let pruned: u64 = lanes
         .iter()
         .map(|l| l.rec.classifier().inner().pruned())
         .sum();
-    let pairs = (all.windows + warm) * model.clusters.len() as u64;
+    let classified: u64 = lanes.iter().map(|l| l.rec.classifier().windows()).sum();
+    let pairs = classified * model.clusters.len() as u64;
     let pruned_fraction = pruned as f64 / pairs.max(1) as f64;
     let fps_done = total / wall;
     let rt = fps_done / (a.performers as f64 * a.fps as f64);

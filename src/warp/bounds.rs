@@ -52,7 +52,7 @@
 //! sums; the returned f32 never exceeds the cost the kernel returns.
 
 use super::band::Band;
-pub use super::candidate::{lb_keogh_rows, CandidateEnvelope};
+pub use super::candidate::{lb_keogh_rows, lb_keogh_rows_below, CandidateEnvelope};
 use super::{Layout, Sequence};
 use crate::measure::{Measure, MeasureKind};
 

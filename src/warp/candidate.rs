@@ -254,6 +254,26 @@ pub fn lb_keogh_rows(
     radius: usize,
     measure: MeasureKind,
 ) -> f32 {
+    lb_keogh_rows_below(env, a, b, layout, radius, measure, f32::INFINITY)
+}
+
+/// [`lb_keogh_rows`], stopping early once the rows summed so far exceed `abandon_above`:
+/// the partial sum is still a lower bound (every row's term is non-negative), and it is
+/// then above `abandon_above` up to the rounding margin, which is all a caller that
+/// discards such prototypes needs. After stopping early [`CandidateEnvelope::rest`] is
+/// empty.
+///
+/// # Panics
+/// As [`lb_keogh_rows`].
+pub fn lb_keogh_rows_below(
+    env: &mut CandidateEnvelope,
+    a: &Sequence,
+    b: &Sequence,
+    layout: &Layout,
+    radius: usize,
+    measure: MeasureKind,
+    abandon_above: f32,
+) -> f32 {
     assert!(
         b.frames() == env.m && b.curves == env.curves,
         "the candidate envelope was reset with another candidate"
@@ -268,9 +288,10 @@ pub fn lb_keogh_rows(
     if n == 0 || m == 0 {
         return 0.0;
     }
-    crate::with_measure!(measure, M => rows::<M>(env, a, b, layout, radius, n, m))
+    crate::with_measure!(measure, M => rows::<M>(env, a, b, layout, radius, n, m, abandon_above))
 }
 
+#[allow(clippy::too_many_arguments)]
 fn rows<M: Measure>(
     env: &mut CandidateEnvelope,
     a: &Sequence,
@@ -279,6 +300,7 @@ fn rows<M: Measure>(
     radius: usize,
     n: usize,
     m: usize,
+    abandon_above: f32,
 ) -> f32 {
     let band = &mut env.band;
     let (r, _) = env.geometry.entry((n, m, radius)).or_insert_with(|| {
@@ -326,6 +348,7 @@ fn rows<M: Measure>(
                 &layout.weights,
                 &mut env.elems,
                 &mut env.rest,
+                abandon_above as f64,
             )
         },
         _ => sum::<M>(
@@ -337,8 +360,13 @@ fn rows<M: Measure>(
             &layout.weights,
             &mut env.elems,
             &mut env.rest,
+            abandon_above as f64,
         ),
     };
+    if env.rest.len() < n {
+        // Stopped early: no bound for the rows after each row.
+        env.rest.clear();
+    }
     // Suffix sums, shifted by one row: rest[i] bounds rows i+1..n.
     let mut after = 0.0f64;
     for x in env.rest.iter_mut().rev() {
@@ -361,8 +389,9 @@ unsafe fn sum_avx2<M: Measure>(
     w: &[f32],
     e: &mut Vec<f32>,
     rows: &mut Vec<f32>,
+    abandon_above: f64,
 ) -> f64 {
-    sum::<M>(tab, m, c, a, centre, w, e, rows)
+    sum::<M>(tab, m, c, a, centre, w, e, rows, abandon_above)
 }
 
 /// Distance of `x` to `[lo, hi]` (0 inside), branch-free.
@@ -374,7 +403,8 @@ fn gap(x: f32, lo: f32, hi: f32) -> f32 {
 const LANES: usize = 8;
 
 /// Σ over rows `i` of A and curves `k` of `w_k · M(gaps of A[i,k] to B's envelope at
-/// centre[i])`: rows summed in f32 across 8 lanes (each pushed onto `rows`), then in f64.
+/// centre[i])`: rows summed in f32 across 8 lanes (each pushed onto `rows`), then in f64,
+/// until the total exceeds `abandon_above`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // the flat inputs of one hot loop
 fn sum<M: Measure>(
@@ -386,6 +416,7 @@ fn sum<M: Measure>(
     w: &[f32],
     e: &mut Vec<f32>,
     rows: &mut Vec<f32>,
+    abandon_above: f64,
 ) -> f64 {
     let (uv, ud) = uses::<M>();
     let mc = m * c;
@@ -413,6 +444,9 @@ fn sum<M: Measure>(
         let row = lanes_sum(e);
         rows.push(row);
         total += row as f64;
+        if total > abandon_above {
+            break;
+        }
     }
     total
 }
@@ -524,6 +558,32 @@ mod tests {
                     let early = w.cost_below_rest(&a, &b, limit, &rest).map(f32::to_bits);
                     prop_assert_eq!(plain, early, "{} {} limit {} cost {}", kind, mode, limit, cost);
                 }
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+
+        /// Stopping early returns either the full bound (bit for bit) or a smaller one that
+        /// is past the limit, with no rows' bound left behind.
+        #[test]
+        fn stopping_early_stays_a_bound((n, va) in values(30, 9), (m, vb) in values(30, 9),
+                                        k in 0usize..10, f in 0.0f32..1.2,
+                                        kind in prop::sample::select(MeasureKind::ALL.to_vec())) {
+            let c = 9;
+            let (a, b) = (seq(n, c, &va), seq(m, c, &vb));
+            let layout = Layout::new(&names(c), Mode::Dependent, None);
+            let mut env = CandidateEnvelope::new();
+            env.reset(&b);
+            let full = lb_keogh_rows(&mut env, &a, &b, &layout, k, kind);
+            let limit = full * f;
+            let part = lb_keogh_rows_below(&mut env, &a, &b, &layout, k, kind, limit);
+            if part.to_bits() != full.to_bits() {
+                prop_assert!(part <= full && env.rest().is_empty(), "{} {}", part, full);
+                prop_assert!(part as f64 >= limit as f64 * (1.0 - 1e-4), "{} {}", part, limit);
+            } else {
+                prop_assert!(env.rest().len() == n || part > limit);
             }
         }
     }
