@@ -28,6 +28,10 @@ use crate::measure::{Measure, MeasureKind};
 /// which then evict the oldest.
 const SLOTS: usize = 8;
 
+/// Band geometries kept: a recogniser needs (window lengths × prototypes) of them, 600 for
+/// 60 prototypes; more than this (offline runs over clips of many lengths) starts over.
+const GEOMETRIES: usize = 16384;
+
 /// Sliding-window envelopes of one candidate B, built on demand per radius. Reuses its
 /// storage: no allocation once warmed up on the longest candidate.
 #[derive(Clone, Debug, Default)]
@@ -302,6 +306,10 @@ fn rows<M: Measure>(
     m: usize,
     abandon_above: f32,
 ) -> f32 {
+    if env.geometry.len() >= GEOMETRIES && !env.geometry.contains_key(&(n, m, radius)) {
+        // Offline use meets many lengths: start over rather than grow without bound.
+        env.geometry.clear();
+    }
     let band = &mut env.band;
     let (r, _) = env.geometry.entry((n, m, radius)).or_insert_with(|| {
         band.compute(n, m, radius);
