@@ -7,7 +7,9 @@
 //! ```
 //!
 //! Defaults: `../shared/data/bandai-2`, `elderly`, 2 takes per class (20 clips); a fourth
-//! argument `likelihood` trains with the paper's likelihood scoring instead of the default. The stream is
+//! argument `likelihood` trains with the paper's likelihood scoring instead of the default,
+//! `--segments` spots whole movements between rests ([`motionwarp::segment`]) instead of
+//! sliding windows, and `--center` trains on curves centred per window ([`motionwarp::features::FeatureConfig::center`]). The stream is
 //! each clip as recorded (every raw channel, as a bridge sends it), in a shuffled order, with
 //! 2 s of rest between clips: 0.7 s holding the previous clip's last pose, 0.6 s blending (on the
 //! shortest way round for angles) to the next clip's first pose, 0.7 s holding it. An event is
@@ -16,9 +18,10 @@
 
 use motionwarp::bvh::{self, Selection};
 use motionwarp::daemon::replay::{replay, ReplayConfig, Track};
-use motionwarp::daemon::{self, EventRecord, EventsOut, ServeConfig};
+use motionwarp::daemon::{self, EventRecord, EventsOut, ServeConfig, Spotting};
 use motionwarp::recognizer::score::{score, Spotted, Truth};
 use motionwarp::recognizer::RecognizerConfig;
+use motionwarp::segment::SegmentConfig;
 use motionwarp::train::{self, TrainConfig};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -26,7 +29,10 @@ use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 
 fn main() -> anyhow::Result<()> {
-    let mut args = std::env::args().skip(1);
+    let all: Vec<String> = std::env::args().skip(1).collect();
+    let center = all.iter().any(|a| a == "--center");
+    let segments = all.iter().any(|a| a == "--segments");
+    let mut args = all.into_iter().filter(|a| !a.starts_with("--"));
     let dir = PathBuf::from(
         args.next()
             .unwrap_or_else(|| "../shared/data/bandai-2".into()),
@@ -82,10 +88,11 @@ fn main() -> anyhow::Result<()> {
         .map(|(p, _)| bvh::load(p, &Selection::rotations()))
         .collect::<Result<Vec<_>, _>>()?;
     let labels: Vec<String> = train_files.iter().map(|(_, l)| l.clone()).collect();
-    let tc = TrainConfig {
+    let mut tc = TrainConfig {
         scoring,
         ..TrainConfig::default()
     };
+    tc.features.center = center;
     let model = train::fit(&clips, Some(&labels), &tc, &|_, _| {})?;
     let model_path = std::env::temp_dir().join(format!("motionwarp-bandai-no-{held}.json"));
     model.save(&model_path)?;
@@ -148,7 +155,17 @@ fn main() -> anyhow::Result<()> {
     let (tx, rx) = crossbeam_channel::unbounded::<EventRecord>();
     let mut sc = ServeConfig::new(
         model_path.clone(),
-        daemon::model_loader(RecognizerConfig::default()),
+        daemon::spotting_loader(if segments {
+            // The replayed rest is a held pose without sensor noise, and the elderly style
+            // moves slowly: no noise term, a lower fraction of the prototypes' speed.
+            Spotting::Segments(SegmentConfig {
+                rest_fraction: 0.04,
+                noise_factor: 0.0,
+                ..SegmentConfig::default()
+            })
+        } else {
+            Spotting::Windows(RecognizerConfig::default())
+        }),
     );
     sc.listen = "127.0.0.1:0".parse()?;
     sc.events = EventsOut::None;
@@ -182,11 +199,26 @@ fn main() -> anyhow::Result<()> {
     }
     let stats = handle.shutdown();
     let events: Vec<EventRecord> = rx.try_iter().collect();
+    for t in &truth {
+        println!("truth {:>6}–{:<6} {}", t.start, t.end, t.label);
+    }
     for e in &events {
         let ev = &e.event;
+        // The truth clip it overlaps most, for reading the list.
+        let over = |t: &Truth| (ev.end_frame.min(t.end) - ev.start_frame.max(t.start) + 1).max(0);
+        let hit = truth.iter().max_by_key(|t| over(t)).filter(|t| over(t) > 0);
         println!(
-            "{:>6}–{:<6} {:<22} emitted at {:<6} score {:.2}",
-            ev.start_frame, ev.end_frame, &*ev.label, ev.emitted_frame, ev.score
+            "{:>6}–{:<6} {:<22} emitted at {:<6} score {:.2}  {}",
+            ev.start_frame,
+            ev.end_frame,
+            &*ev.label,
+            ev.emitted_frame,
+            ev.score,
+            hit.map_or("(rest)".to_string(), |t| format!(
+                "{} {}",
+                if t.label == *ev.label { "✓" } else { "✗" },
+                t.label
+            ))
         );
     }
     let spotted: Vec<Spotted> = events.iter().map(|r| Spotted::from(&r.event)).collect();
@@ -195,6 +227,8 @@ fn main() -> anyhow::Result<()> {
         "{}",
         serde_json::json!({
             "held_out_style": held,
+            "spotting": if segments { "segments" } else { "windows" },
+            "center": center,
             "clips": truth.len(),
             "events": s.events,
             "true_positives": s.true_positives,

@@ -37,8 +37,10 @@
 //! [`crate::train::normalised_cost`]) exceeds its cost gate `τ_i`, or (likelihood
 //! scoring) its score is below its threshold, or its motion energy (path length in
 //! feature space, [`crate::features::path_length`]) over the prototype's is outside the
-//! cluster's learned range: a window of rest or of half a gesture can warp cheaply
-//! onto a prototype that starts and ends at rest, but it moves far less. Deciding first and gating after means a
+//! cluster's learned range (a window of rest or of half a gesture can warp cheaply
+//! onto a prototype that starts and ends at rest, but it moves far less), or it goes
+//! more directly from its first pose to its last ([`crate::features::directness`]) than
+//! the cluster's training clips did (a transition between postures). Deciding first and gating after means a
 //! tight gate can only turn a right answer into a rejection, never into a wrong class
 //! (filtering by gates first let a near cluster with a tight gate hand the motion to a
 //! farther one with a loose gate). For cost scoring, clusters are visited in the order
@@ -143,6 +145,7 @@ struct Cluster {
     /// Prototype energy and the accepted ratio range (see [`crate::model::GenericModel`]).
     energy: f32,
     energy_range: [f32; 2],
+    directness_max: f32,
 }
 
 /// Classifies motions with one model. Owns its warper and buffers: after the first
@@ -223,6 +226,7 @@ impl Classifier {
                     threshold: g.score_threshold,
                     energy: g.energy,
                     energy_range: g.energy_range,
+                    directness_max: g.directness_max,
                 }
             })
             .collect();
@@ -316,7 +320,9 @@ impl Classifier {
             let c = &self.clusters[best.cluster];
             best.rejected = cost > c.gate
                 || (self.scoring == Scoring::Likelihood && best.score < c.threshold)
-                || !self.energy_fits(c);
+                || !self.energy_fits(c)
+                || (c.directness_max < f32::MAX
+                    && crate::features::directness(&self.feat, &self.weights) > c.directness_max);
         }
         best
     }

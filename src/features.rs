@@ -499,6 +499,23 @@ pub fn path_length(values: &[f32], weights: &[f32]) -> f32 {
     total as f32
 }
 
+/// How straight a motion goes: the weighted distance from its first to its last frame
+/// over its [`path_length`], in `[0, 1]` (0 for a motion that does not move). A gesture
+/// that returns to where it started (raise a hand and lower it, a stride) is near 0; a
+/// shift from one posture to another, the transition between two gestures, is near 1.
+pub fn directness(values: &[f32], weights: &[f32]) -> f32 {
+    let c = weights.len();
+    let path = path_length(values, weights);
+    if c == 0 || path <= 0.0 {
+        return 0.0;
+    }
+    let (first, last) = (&values[..c], &values[values.len() - c..]);
+    let net: f32 = (0..c)
+        .map(|k| weights[k] * (last[k] - first[k]).abs())
+        .sum();
+    (net / path).min(1.0)
+}
+
 /// Wraps degrees into (−180, 180].
 pub fn wrap180(v: f32) -> f32 {
     let r = v - 360.0 * (v / 360.0).round();

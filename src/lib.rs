@@ -29,4 +29,5 @@ pub mod train;
 pub mod daemon;
 pub mod osc;
 pub mod recognizer;
+pub mod segment;
 pub mod stream;

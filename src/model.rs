@@ -91,6 +91,11 @@ pub struct GenericModel {
     /// whole one). `[0, f32::MAX]` (the default for older models) is no gate.
     #[serde(default = "no_energy_gate")]
     pub energy_range: [f32; 2],
+    /// Directness gate: a winning candidate whose [`crate::features::directness`] exceeds
+    /// this is rejected (a transition from one posture to another, not a gesture).
+    /// `f32::MAX` (the default for older models) is no gate.
+    #[serde(default = "no_directness_gate")]
+    pub directness_max: f32,
     /// Number of training clips in the cluster.
     pub members: usize,
     /// The prototype's source clip.
@@ -101,6 +106,10 @@ pub struct GenericModel {
 
 fn no_energy_gate() -> [f32; 2] {
     [0.0, f32::MAX]
+}
+
+fn no_directness_gate() -> f32 {
+    f32::MAX
 }
 
 /// How the model was trained.
@@ -330,6 +339,13 @@ impl Model {
             }
             if !(g.energy.is_finite() && g.energy >= 0.0) {
                 return Err(format!("{} is {} (must be ≥ 0)", at("energy"), g.energy));
+            }
+            if g.directness_max.is_nan() || g.directness_max < 0.0 {
+                return Err(format!(
+                    "{} is {} (must be ≥ 0)",
+                    at("directness_max"),
+                    g.directness_max
+                ));
             }
             let [lo, hi] = g.energy_range;
             if !(lo >= 0.0 && lo <= hi) || hi.is_nan() {

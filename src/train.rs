@@ -43,6 +43,12 @@
 //!      other clusters) divided by `energy_margin`. A window of rest, or of the start or
 //!      the end of a gesture, can warp cheaply onto a prototype that starts and ends at
 //!      rest, yet it moves far less. Only a lower bound: livelier performances move more;
+//!    - directness gate: a candidate going more directly from its first pose to its last
+//!      ([`crate::features::directness`]) than `directness_margin` × the most direct of
+//!      those clips (but at least `directness_floor`, 0.6) is rejected: a shift between
+//!      two postures goes nearly straight and is no gesture (clusters with fewer than two
+//!      such clips have no directness gate). Measured on bandai, leave one style out:
+//!      without the floor the gate rejected 36 unseen-style clips, with it 1;
 //!    - score threshold: the weighted mean squared z-score of each member under the
 //!      Gaussians of the *other* members (leave one out) gives `Z_i = score_margin ·
 //!      max_x z̄²(x) + score_slack`, and the threshold is the score a candidate with
@@ -53,7 +59,7 @@
 //!    δ to the nearest other clip).
 
 use crate::cluster::{agglomerate, medoid, Discrepancies};
-use crate::features::{path_length, FeatureConfig, FeatureError, FeatureMap};
+use crate::features::{directness, path_length, FeatureConfig, FeatureError, FeatureMap};
 use crate::model::{DmaxInfo, GenericModel, Model, Scoring, TrainingInfo, SCHEMA_VERSION};
 use crate::motion::Motion;
 use crate::warp::{Layout, Sequence, Warp, WarpConfig, Warper};
@@ -116,6 +122,12 @@ pub struct TrainConfig {
     /// Energy gate: the accepted range of a candidate's energy over the prototype's is
     /// the range seen in training, divided and multiplied by this (≥ 1).
     pub energy_margin: f32,
+    /// Directness gate = this × the most direct training clip of the cluster (≥ 1) …
+    pub directness_margin: f32,
+    /// … but never below this: a shift from one posture to another goes nearly straight
+    /// (directness near 1), while a few training clips cannot say how directly a style
+    /// never seen may perform a gesture.
+    pub directness_floor: f32,
     /// Allowed mean squared z-score = this × the worst leave-one-out member …
     pub score_margin: f32,
     /// … plus this.
@@ -139,6 +151,8 @@ impl Default for TrainConfig {
             cost_margin: 1.5,
             cross_margin: 1.75,
             energy_margin: 4.0,
+            directness_margin: 1.5,
+            directness_floor: 0.6,
             score_margin: 2.0,
             score_slack: 2.0,
         }
@@ -313,6 +327,18 @@ pub fn fit(
             return Err(TrainError::Config(format!("{name} must be > 0, got {v}")));
         }
     }
+    if !(0.0..=1.0).contains(&cfg.directness_floor) {
+        return Err(TrainError::Config(format!(
+            "directness_floor must be in [0, 1], got {}",
+            cfg.directness_floor
+        )));
+    }
+    if !(cfg.directness_margin.is_finite() && cfg.directness_margin >= 1.0) {
+        return Err(TrainError::Config(format!(
+            "directness_margin must be ≥ 1, got {}",
+            cfg.directness_margin
+        )));
+    }
     if !(cfg.energy_margin.is_finite() && cfg.energy_margin >= 1.0) {
         return Err(TrainError::Config(format!(
             "energy_margin must be ≥ 1, got {}",
@@ -414,6 +440,11 @@ pub fn fit(
             .iter()
             .map(|&m| energy_ratio(path_length(&seqs[m].values, &layout.weights), b.energy))
             .collect();
+        b.directness = b
+            .members
+            .iter()
+            .map(|&m| directness(&seqs[m].values, &layout.weights))
+            .collect();
     }
     cross_cluster_gates(&mut built, &seqs, cfg, &layout);
     finish_thresholds(&mut built, cfg);
@@ -448,6 +479,7 @@ pub fn fit(
                 score_threshold,
                 energy: b.energy,
                 energy_range: b.energy_range,
+                directness_max: b.directness_max,
                 members: b.members.len(),
                 prototype_source: clips[b.proto].source.clone(),
                 member_sources: b.members.iter().map(|&m| clips[m].source.clone()).collect(),
@@ -480,6 +512,8 @@ pub fn fit(
                 "cost_margin": cfg.cost_margin,
                 "cross_margin": cfg.cross_margin,
                 "energy_margin": cfg.energy_margin,
+                "directness_margin": cfg.directness_margin,
+                "directness_floor": cfg.directness_floor,
                 "score_margin": cfg.score_margin,
                 "score_slack": cfg.score_slack,
                 "joint_weights": cfg.joint_weights,
@@ -512,6 +546,9 @@ struct Built {
     /// other-cluster prototype.
     ratios: Vec<f32>,
     energy_range: [f32; 2],
+    /// Directness of the same clips.
+    directness: Vec<f32>,
+    directness_max: f32,
 }
 
 fn build_generic_models(
@@ -592,6 +629,8 @@ fn build_generic_models(
                     energy: 0.0,
                     ratios: Vec::new(),
                     energy_range: [0.0, f32::MAX],
+                    directness: Vec::new(),
+                    directness_max: f32::MAX,
                 }
             },
         )
@@ -736,6 +775,8 @@ fn cross_cluster_gates(built: &mut [Built], seqs: &[Sequence], cfg: &TrainConfig
         let e = path_length(&seqs[x].values, &layout.weights);
         let r = energy_ratio(e, built[k].energy);
         built[k].ratios.push(r);
+        let d = directness(&seqs[x].values, &layout.weights);
+        built[k].directness.push(d);
     }
     for (cl, &f) in groups.iter().zip(&floor) {
         // In cost_margin units, so the gate comes out as cross_margin × f.
@@ -800,11 +841,20 @@ fn finish_thresholds(built: &mut [Built], cfg: &TrainConfig) {
         if !b.allowed_z2.is_finite() {
             b.allowed_z2 = z_med;
         }
-        // Only a lower bound: what the gate is for is rest and half gestures, which move
-        // less; a livelier performance of the same gesture moves more (the training
-        // styles' ratios reach 4), and the cost gate already bounds unlike motion.
-        // The prototype itself (ratio 1) is always inside.
-        let lo = b.ratios.iter().fold(1.0f32, |lo, &r| lo.min(r));
-        b.energy_range = [lo / cfg.energy_margin, f32::MAX];
+        // The range seen in training, widened by the margin on both sides: rest and
+        // half gestures move less; a window of walking taken for a short raise of the
+        // hand moves ten times more. The prototype itself (ratio 1) is always inside.
+        let (lo, hi) = b
+            .ratios
+            .iter()
+            .fold((1.0f32, 1.0f32), |(lo, hi), &r| (lo.min(r), hi.max(r)));
+        b.energy_range = [lo / cfg.energy_margin, hi * cfg.energy_margin];
+        let d = b.directness.iter().fold(0.0f32, |m, &d| m.max(d));
+        b.directness_max = if b.directness.len() < 2 {
+            // One clip says too little about how straight its gesture may go.
+            f32::MAX
+        } else {
+            (d * cfg.directness_margin).max(cfg.directness_floor)
+        };
     }
 }

@@ -25,6 +25,10 @@ fn train_model(path: &Path) {
 
 /// Starts the daemon and returns it with the address from its ready line.
 fn serve(model: &Path, events: &Path) -> (Child, String) {
+    serve_with(model, events, &[])
+}
+
+fn serve_with(model: &Path, events: &Path, extra: &[&str]) -> (Child, String) {
     let mut child = Command::new(BIN)
         .args([
             "serve",
@@ -37,6 +41,7 @@ fn serve(model: &Path, events: &Path) -> (Child, String) {
         .arg(model)
         .arg("--events")
         .arg(events)
+        .args(extra)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -112,6 +117,15 @@ fn truth(spans: &[synth::TruthSpan]) -> Vec<Truth> {
 
 #[test]
 fn replayed_stream_is_labelled_with_matching_spans() {
+    stream_is_labelled(&[]);
+}
+
+#[test]
+fn replayed_stream_is_labelled_by_segments_between_rests() {
+    stream_is_labelled(&["--spotting", "segments"]);
+}
+
+fn stream_is_labelled(flags: &[&str]) {
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("model.json");
     train_model(&model);
@@ -123,13 +137,16 @@ fn replayed_stream_is_labelled_with_matching_spans() {
     };
     let spans = synth::write_stream(&bvh, &cfg).unwrap();
     let ev_path = dir.path().join("events.jsonl");
-    let (child, addr) = serve(&model, &ev_path);
+    let (child, addr) = serve_with(&model, &ev_path, flags);
     replay(&[&bvh], &addr, &["--performer", "ana"]);
     stop(child);
     let ev = events(&ev_path);
     let s = score(&spotted(&ev, "ana"), &truth(&spans), 0.5);
-    eprintln!("{s:?}");
-    assert!(s.precision >= 0.9 && s.recall >= 0.9, "{s:?}\n{ev:#?}");
+    eprintln!("{flags:?}: {s:?}");
+    assert!(
+        s.precision >= 0.9 && s.recall >= 0.9,
+        "{flags:?}: {s:?}\n{ev:#?}"
+    );
 }
 
 #[test]

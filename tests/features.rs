@@ -192,3 +192,14 @@ fn path_length_ignores_tempo_and_is_zero_at_rest() {
     // Back and forth counts both ways.
     assert_eq!(path_length(&[0.0, 0.0, 10.0, 0.0, 0.0, 0.0], &w), 20.0);
 }
+
+#[test]
+fn directness_tells_a_round_trip_from_a_shift() {
+    use motionwarp::features::directness;
+    let w = [1.0f32];
+    assert_eq!(directness(&[0.0, 10.0, 20.0, 30.0], &w), 1.0);
+    assert_eq!(directness(&[0.0, 10.0, 20.0, 10.0, 0.0], &w), 0.0);
+    let half = directness(&[0.0, 20.0, 10.0], &w);
+    assert!((half - 10.0 / 30.0).abs() < 1e-6, "{half}");
+    assert_eq!(directness(&[5.0, 5.0, 5.0], &w), 0.0);
+}

@@ -1,8 +1,10 @@
 //! `motionwarp serve`: the daemon — label live OSC motion frames.
 
 use anyhow::Context;
+use motionwarp::daemon::Spotting;
 use motionwarp::daemon::{self, EventsOut, ServeConfig};
 use motionwarp::recognizer::RecognizerConfig;
+use motionwarp::segment::SegmentConfig;
 use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -45,6 +47,31 @@ pub struct Args {
     /// Candidate window lengths as multiples of each prototype's length.
     #[arg(long, value_delimiter = ',', default_value = "0.7,0.85,1,1.15,1.3")]
     pub scales: Vec<f32>,
+    /// How each performer's stream is cut into candidates: sliding `windows` (gestures may
+    /// follow each other without rest) or whole movements between rests, `segments`
+    /// (measured far more precise on real capture when performers rest between gestures).
+    #[arg(long, value_enum, default_value = "windows")]
+    pub spotting: SpottingArg,
+    /// With `--spotting segments`: stillness that ends a movement, in seconds.
+    #[arg(long)]
+    pub min_rest: Option<f32>,
+    /// With `--spotting segments`: a pose slower than this × the 90th percentile of the
+    /// prototypes' speeds is still (default 0.1) …
+    #[arg(long)]
+    pub rest_fraction: Option<f32>,
+    /// … and so is one slower than this × their 5th percentile, the capture's noise
+    /// (default 2; 0 for noise-free input).
+    #[arg(long)]
+    pub noise_factor: Option<f32>,
+}
+
+/// `--spotting` values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SpottingArg {
+    /// Sliding windows ending at every hop.
+    Windows,
+    /// Whole movements between rests.
+    Segments,
 }
 
 /// Logs to stderr; `RUST_LOG` overrides the default level `info`.
@@ -81,6 +108,22 @@ pub fn recognizer_config(a: &Args) -> RecognizerConfig {
     }
 }
 
+/// The spotting the flags ask for.
+pub fn spotting(a: &Args) -> Spotting {
+    match a.spotting {
+        SpottingArg::Windows => Spotting::Windows(recognizer_config(a)),
+        SpottingArg::Segments => {
+            let d = SegmentConfig::default();
+            Spotting::Segments(SegmentConfig {
+                min_rest: a.min_rest.unwrap_or(d.min_rest),
+                rest_fraction: a.rest_fraction.unwrap_or(d.rest_fraction),
+                noise_factor: a.noise_factor.unwrap_or(d.noise_factor),
+                ..d
+            })
+        }
+    }
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     init_logging();
     let osc_out = match &args.osc_out {
@@ -92,10 +135,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ),
         None => None,
     };
-    let mut cfg = ServeConfig::new(
-        args.model.clone(),
-        daemon::model_loader(recognizer_config(&args)),
-    );
+    let mut cfg = ServeConfig::new(args.model.clone(), daemon::spotting_loader(spotting(&args)));
     cfg.listen = args.listen;
     cfg.events = match args.events.as_str() {
         "-" => EventsOut::Stdout,

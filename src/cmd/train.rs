@@ -84,6 +84,9 @@ pub struct Args {
     /// is the range seen in training ÷ and × this (≥ 1).
     #[arg(long)]
     pub energy_margin: Option<f32>,
+    /// Directness gate = this × the most direct training clip of the cluster (≥ 1).
+    #[arg(long)]
+    pub directness_margin: Option<f32>,
     /// Allowed mean squared z-score = this × the worst leave-one-out member + slack.
     #[arg(long)]
     pub score_margin: Option<f32>,
@@ -294,6 +297,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if let Some(v) = args.cross_margin {
         cfg.cross_margin = v;
+    }
+    if let Some(v) = args.directness_margin {
+        cfg.directness_margin = v;
     }
     if let Some(v) = args.energy_margin {
         cfg.energy_margin = v;

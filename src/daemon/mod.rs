@@ -57,6 +57,37 @@ impl<C: WindowClassifier + Send> Spotter for Recognizer<C> {
     }
 }
 
+impl Spotter for crate::segment::Segmenter {
+    fn push_indexed(&mut self, frame: &[f32], index: i64) -> Option<Event> {
+        crate::segment::Segmenter::push_indexed(self, frame, index)
+    }
+    fn flush(&mut self) -> Option<Event> {
+        crate::segment::Segmenter::flush(self)
+    }
+    fn reset(&mut self) {
+        crate::segment::Segmenter::reset(self)
+    }
+    fn rounds(&self) -> (u64, u32) {
+        crate::segment::Segmenter::rounds(self)
+    }
+}
+
+/// How the daemon cuts each performer's stream into candidates.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Spotting {
+    /// Sliding windows ([`Recognizer`]): gestures may follow each other without rest.
+    Windows(crate::recognizer::RecognizerConfig),
+    /// Whole movements between rests ([`crate::segment::Segmenter`]).
+    Segments(crate::segment::SegmentConfig),
+}
+
+fn make_spotter(model: &crate::model::Model, how: &Spotting) -> Result<Box<dyn Spotter>, String> {
+    Ok(match how {
+        Spotting::Windows(c) => Box::new(Recognizer::new(model, c)?),
+        Spotting::Segments(c) => Box::new(crate::segment::Segmenter::new(model, c)?),
+    })
+}
+
 /// A loaded model as the daemon sees it.
 pub struct Engine {
     /// The raw channel names (`Joint.Channel`) the model takes, in its order.
@@ -73,10 +104,15 @@ pub type Loader = Arc<dyn Fn(&Path) -> anyhow::Result<Engine> + Send + Sync>;
 /// The loader of real model files: [`crate::model::Model::load`] (which validates), one
 /// [`Recognizer`] per performer with `config`.
 pub fn model_loader(config: crate::recognizer::RecognizerConfig) -> Loader {
+    spotting_loader(Spotting::Windows(config))
+}
+
+/// The loader of real model files with either way of spotting, one spotter per performer.
+pub fn spotting_loader(how: Spotting) -> Loader {
     Arc::new(move |path: &Path| {
         let model = crate::model::Model::load(path)?;
         // Fail here, once, rather than in a worker for every new performer.
-        Recognizer::new(&model, &config)
+        make_spotter(&model, &how)
             .map_err(|e| anyhow::anyhow!("{}: unusable model: {e}", path.display()))?;
         let labels: std::collections::BTreeSet<&str> = model.labels().collect();
         let description = format!(
@@ -88,13 +124,10 @@ pub fn model_loader(config: crate::recognizer::RecognizerConfig) -> Loader {
         );
         let channels = model.channels.clone();
         let model = Arc::new(model);
-        let config = config.clone();
+        let how = how.clone();
         Ok(Engine {
             channels,
-            make: Box::new(move || {
-                Box::new(Recognizer::new(&model, &config).expect("validated at load"))
-                    as Box<dyn Spotter>
-            }),
+            make: Box::new(move || make_spotter(&model, &how).expect("validated at load")),
             description,
         })
     })

@@ -1,0 +1,336 @@
+//! Spotting by segmentation at rest: the other way to cut a live stream.
+//!
+//! The sliding-window [`crate::recognizer::Recognizer`] tries windows of every prototype's
+//! length ending at every hop; on real motion capture a short prototype then matches a piece
+//! of a longer gesture (the raise of the hand inside a wave, a stride inside a turn), and one
+//! performance yields a string of events. When performers come to rest between gestures — a
+//! stage, a rehearsal, a game's "strike a pose" — the stream already says where a gesture
+//! begins and ends: a [`Segmenter`] watches the speed of the pose in feature space, opens a
+//! segment when the performer moves, closes it once they have been still for `min_rest`, and
+//! classifies the whole segment once, exactly as `motionwarp classify` does a clip (the
+//! model's gates reject what matches nothing). One event per segment, no non-maximum
+//! suppression needed.
+//!
+//! Speed is the weighted feature-space distance to the pose 0.2 s before, per frame (over a
+//! lag, so sensor noise, which does not add up, counts less than motion); "still" is below
+//! `rest_fraction` × the 90th percentile of the speeds along the model's prototypes and
+//! below `noise_factor` × their 5th percentile (the prototypes' own rest: the noise of the
+//! capture), so the threshold follows the model's features, frame rate and sensor. A segment longer than
+//! `max_len` × the longest prototype is classified and restarted (continuous motion without
+//! rest still yields labels, and memory is bounded). Nothing allocates after construction.
+//! Latency: `min_rest` after the gesture's last moving frame, plus one classification.
+
+use crate::classify::Classifier;
+use crate::features::{FeatureMap, Heading};
+use crate::model::Model;
+use crate::recognizer::Event;
+use crate::stream::FrameRing;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Tuning of a [`Segmenter`]; durations in seconds, converted with the model's frame time.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct SegmentConfig {
+    /// A pose slower than this × the 90th percentile of the speeds along the prototypes is
+    /// "still" …
+    pub rest_fraction: f32,
+    /// … and so is one slower than this × their 5th percentile (the prototypes' rest,
+    /// that is the noise of the capture).
+    pub noise_factor: f32,
+    /// Stillness that ends a segment (s).
+    pub min_rest: f32,
+    /// Still frames kept before and after the movement (s): training clips start and end
+    /// at rest, so a segment should too.
+    pub pad: f32,
+    /// Segments shorter than this × the shortest prototype are ignored (a twitch).
+    pub min_len: f32,
+    /// Segments reaching this × the longest prototype are classified and restarted.
+    pub max_len: f32,
+    /// A rejected segment is tried again joined to the next one when that starts within
+    /// this many seconds: a gesture that pauses in the middle (raise both hands, hold,
+    /// lower them) comes in two segments.
+    pub join: f32,
+}
+
+impl Default for SegmentConfig {
+    fn default() -> Self {
+        SegmentConfig {
+            rest_fraction: 0.1,
+            noise_factor: 2.0,
+            min_rest: 0.6,
+            pad: 0.2,
+            min_len: 0.5,
+            max_len: 1.5,
+            join: 2.0,
+        }
+    }
+}
+
+/// Per-performer spotter that classifies whole movements between rests. See the
+/// [module docs](self).
+pub struct Segmenter {
+    classifier: Classifier,
+    labels: Vec<Arc<str>>,
+    /// Per-frame features (no centring, absolute heading) for the speed.
+    speed_map: FeatureMap,
+    weights: Vec<f32>,
+    threshold: f32,
+    min_rest: usize,
+    pad: usize,
+    min_len: usize,
+    max_len: usize,
+    max_gap: usize,
+    ring: FrameRing,
+    /// Features of the current frame, and of the last `lag + 1` frames (circular).
+    feat: Vec<f32>,
+    hist: Vec<f32>,
+    lag: usize,
+    seen: usize,
+    newest: Option<i64>,
+    /// First frame of the open segment (padding included), and its last moving frame.
+    open: Option<(i64, i64)>,
+    /// The last segment, when it was rejected: (first, last frame).
+    held: Option<(i64, i64)>,
+    join: usize,
+    segments: u64,
+    last_us: u32,
+}
+
+impl std::fmt::Debug for Segmenter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Segmenter")
+            .field("threshold", &self.threshold)
+            .field("min_rest", &self.min_rest)
+            .field("max_len", &self.max_len)
+            .finish()
+    }
+}
+
+impl Segmenter {
+    /// A segmenter for one performer on `model` (frames in `model.channels` order), or what
+    /// is wrong with the model.
+    pub fn new(model: &Model, config: &SegmentConfig) -> Result<Self, String> {
+        let classifier = Classifier::try_new(model)?;
+        let mut fc = model.features.clone();
+        fc.center = false;
+        if fc.heading == Heading::FirstFrame {
+            fc.heading = Heading::Absolute;
+        }
+        let speed_map = FeatureMap::new(&fc, &model.channels).map_err(|e| e.to_string())?;
+        let curves = model.curves();
+        let fps = 1.0 / model.frame_time.max(1e-6);
+        let frames = |s: f32| (s * fps).round().max(1.0) as usize;
+        let lag = frames(LAG_SECONDS);
+        let mut steps: Vec<f32> = model
+            .clusters
+            .iter()
+            .flat_map(|g| {
+                let p = &g.prototype;
+                (lag..g.frames).map(move |t| {
+                    speed(
+                        &p[t * curves..(t + 1) * curves],
+                        &p[(t - lag) * curves..(t - lag + 1) * curves],
+                        &model.weights,
+                        lag,
+                    )
+                })
+            })
+            .collect();
+        if steps.is_empty() {
+            return Err(format!(
+                "the model's prototypes are all shorter than {lag} frames: too short to tell motion from rest"
+            ));
+        }
+        steps.sort_by(f32::total_cmp);
+        let quantile = |q: usize| steps[(steps.len() - 1) * q / 100];
+        // The prototypes are recorded clips: their slowest frames are rest, so their speed is
+        // the sensor's noise; their fast ones are what a gesture looks like.
+        let threshold =
+            (config.rest_fraction * quantile(90)).max(config.noise_factor * quantile(5));
+        let shortest = model.clusters.iter().map(|g| g.frames).min().unwrap_or(1);
+        let longest = model.clusters.iter().map(|g| g.frames).max().unwrap_or(1);
+        let min_rest = frames(config.min_rest);
+        let pad = frames(config.pad).min(min_rest);
+        let max_len = ((longest as f32 * config.max_len).ceil() as usize).max(2);
+        let ch = model.channels.len();
+        Ok(Segmenter {
+            labels: model
+                .clusters
+                .iter()
+                .map(|g| Arc::from(g.label.as_str()))
+                .collect(),
+            classifier,
+            speed_map,
+            weights: model.weights.clone(),
+            threshold,
+            min_rest,
+            pad,
+            min_len: ((shortest as f32 * config.min_len).round() as usize).max(2),
+            max_len,
+            max_gap: frames(0.25),
+            // The open segment, the rest that closes it, the padding before it; a joined
+            // pair spans at most max_len frames, so it fits too.
+            ring: FrameRing::new(ch, max_len + min_rest + pad + 1),
+            feat: Vec::with_capacity(2 * curves),
+            hist: vec![0.0; (lag + 1) * curves],
+            lag,
+            seen: 0,
+            newest: None,
+            open: None,
+            held: None,
+            join: frames(config.join),
+            segments: 0,
+            last_us: 0,
+        })
+    }
+
+    /// The speed below which a step counts as still (feature units per frame).
+    pub fn threshold(&self) -> f32 {
+        self.threshold
+    }
+
+    /// Segments classified so far and the time of the last classification in µs.
+    pub fn rounds(&self) -> (u64, u32) {
+        (self.segments, self.last_us)
+    }
+
+    /// Forgets the stream (a new take, a broken connection).
+    pub fn reset(&mut self) {
+        self.ring.clear();
+        self.newest = None;
+        self.open = None;
+        self.held = None;
+        self.seen = 0;
+    }
+
+    /// Pushes the next frame (numbered one after the previous).
+    pub fn push(&mut self, frame: &[f32]) -> Option<Event> {
+        let index = self.newest.map_or(0, |n| n + 1);
+        self.push_indexed(frame, index)
+    }
+
+    /// Pushes a frame carrying the sender's frame index (model channel order); returns the
+    /// event of a segment that ended at this frame. Indices at or before the newest are
+    /// ignored; a gap longer than 0.25 s ends the open segment there.
+    ///
+    /// # Panics
+    /// When `frame.len()` differs from the model's channel count.
+    pub fn push_indexed(&mut self, frame: &[f32], index: i64) -> Option<Event> {
+        assert_eq!(frame.len(), self.ring.channels(), "frame width");
+        let mut out = None;
+        if let Some(n) = self.newest {
+            if index <= n {
+                return None;
+            }
+            if (index - n - 1) as usize > self.max_gap {
+                out = self.close(n);
+                self.reset();
+            }
+        }
+        let moving = self.step_speed(frame) > self.threshold;
+        self.ring.push(frame, index);
+        self.newest = Some(index);
+        match self.open {
+            None if moving => {
+                let back = self.pad.min(self.ring.len() - 1) as i64;
+                self.open = Some((index - back, index));
+            }
+            None => {}
+            Some((start, _)) if moving => {
+                self.open = Some((start, index));
+                if (index - start + 1) as usize >= self.max_len {
+                    // Continuous motion: label what there is and go on from here.
+                    let e = self.classify(start, index, index);
+                    self.open = Some((index, index));
+                    out = out.or(e);
+                }
+            }
+            Some((_, last)) if (index - last) as usize >= self.min_rest => {
+                out = out.or(self.close(index));
+            }
+            Some(_) => {}
+        }
+        out
+    }
+
+    /// Ends the stream: classifies the open segment, if any.
+    pub fn flush(&mut self) -> Option<Event> {
+        let now = self.newest?;
+        self.close(now)
+    }
+
+    /// Closes the open segment at frame `now` and classifies it: alone, and when rejected,
+    /// joined to the last segment if that was rejected too and ended at most `join` frames
+    /// before (a gesture that paused in the middle).
+    fn close(&mut self, now: i64) -> Option<Event> {
+        let (start, last) = self.open.take()?;
+        let end = (last + self.pad as i64).min(now);
+        let held = self.held.take();
+        if let Some(e) = self.classify(start, end, now) {
+            return Some(e);
+        }
+        if let Some((hs, he)) = held {
+            if ((start - he) as usize) <= self.join && ((end - hs + 1) as usize) <= self.max_len {
+                if let Some(e) = self.classify(hs, end, now) {
+                    return Some(e);
+                }
+            }
+        }
+        self.held = Some((start, end));
+        None
+    }
+
+    fn classify(&mut self, start: i64, end: i64, now: i64) -> Option<Event> {
+        let len = (end - start + 1) as usize;
+        let back = (now - end) as usize;
+        if len < self.min_len || back + len > self.ring.len() {
+            return None;
+        }
+        let t0 = Instant::now();
+        let v = self.classifier.decide(self.ring.window(len, back), len);
+        self.segments += 1;
+        self.last_us = t0.elapsed().as_micros().min(u32::MAX as u128) as u32;
+        (!v.rejected).then(|| Event {
+            label: self.labels[v.cluster].clone(),
+            cluster: v.cluster,
+            start_frame: start,
+            end_frame: end,
+            score: v.score,
+            emitted_frame: now,
+            compute_us: self.last_us,
+        })
+    }
+
+    /// The pose's speed at `frame`: the weighted feature-space distance to the frame `lag`
+    /// before, over `lag` (0 until there is one). Over a lag rather than one step, so that
+    /// sensor noise, which does not add up over frames, counts `lag` times less than motion.
+    fn step_speed(&mut self, frame: &[f32]) -> f32 {
+        let c = self.weights.len();
+        self.speed_map.apply_frames(frame, 1, &mut self.feat);
+        let slots = self.lag + 1;
+        let at = self.seen % slots;
+        self.hist[at * c..(at + 1) * c].copy_from_slice(&self.feat);
+        self.seen += 1;
+        if self.seen <= self.lag {
+            return 0.0;
+        }
+        let old = (self.seen - 1 - self.lag) % slots;
+        speed(
+            &self.feat,
+            &self.hist[old * c..(old + 1) * c],
+            &self.weights,
+            self.lag,
+        )
+    }
+}
+
+/// The speed is measured over this many seconds.
+const LAG_SECONDS: f32 = 0.2;
+
+fn speed(now: &[f32], before: &[f32], weights: &[f32], lag: usize) -> f32 {
+    let d: f32 = (0..weights.len())
+        .map(|k| weights[k] * (now[k] - before[k]).abs())
+        .sum();
+    d / lag as f32
+}
