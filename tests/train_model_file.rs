@@ -126,7 +126,10 @@ fn missing_field() {
 #[test]
 fn truncated_json() {
     let j = model_json();
-    let e = err(&j[..j.len() / 2]);
+    // Cut after a separator, so the file ends between values (cut inside a number, the
+    // parser rightly reports an invalid number instead).
+    let cut = j[..j.len() / 2].rfind(',').unwrap() + 1;
+    let e = err(&j[..cut]);
     assert!(e.contains("EOF") && e.contains("truncated"), "{e}");
     let e = err("");
     assert!(e.contains("not a valid model file"), "{e}");
