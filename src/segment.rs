@@ -17,7 +17,9 @@
 //! below `noise_factor` × their 5th percentile (the prototypes' own rest: the noise of the
 //! capture), so the threshold follows the model's features, frame rate and sensor. A segment longer than
 //! `max_len` × the longest prototype is classified and restarted (continuous motion without
-//! rest still yields labels, and memory is bounded). Nothing allocates after construction.
+//! rest still yields labels, and memory is bounded). Pushing a frame allocates nothing; the
+//! classification at a segment's end may (the classifier's buffers and band-geometry cache grow
+//! for lengths they have not seen), so the game path stays [`crate::recognizer::Recognizer`].
 //! Latency: `min_rest` after the gesture's last moving frame, plus one classification.
 
 use crate::classify::Classifier;
@@ -38,7 +40,8 @@ pub struct SegmentConfig {
     /// … and so is one slower than this × their 5th percentile (the prototypes' rest,
     /// that is the noise of the capture).
     pub noise_factor: f32,
-    /// Stillness that ends a segment (s).
+    /// Stillness that ends a segment (s), counted once the speed (measured over the last
+    /// 0.2 s) has dropped: the performer has then been still for `min_rest` + 0.2 s.
     pub min_rest: f32,
     /// Still frames kept before and after the movement (s): training clips start and end
     /// at rest, so a segment should too.
@@ -58,7 +61,7 @@ impl Default for SegmentConfig {
         SegmentConfig {
             rest_fraction: 0.1,
             noise_factor: 2.0,
-            min_rest: 0.6,
+            min_rest: 0.4,
             pad: 0.2,
             min_len: 0.5,
             max_len: 1.5,
