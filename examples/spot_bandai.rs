@@ -9,7 +9,8 @@
 //! Defaults: `../shared/data/bandai-2`, `elderly`, 2 takes per class (20 clips); a fourth
 //! argument `likelihood` trains with the paper's likelihood scoring instead of the default,
 //! `--segments` spots whole movements between rests ([`motionwarp::segment`]) instead of
-//! sliding windows, and `--center` trains on curves centred per window ([`motionwarp::features::FeatureConfig::center`]). The stream is
+//! sliding windows (with the stillness threshold for noise-free rest; `--segment-defaults`:
+//! `serve`'s defaults), and `--center` trains on curves centred per window ([`motionwarp::features::FeatureConfig::center`]). The stream is
 //! each clip as recorded (every raw channel, as a bridge sends it), in a shuffled order, with
 //! 2 s of rest between clips: 0.7 s holding the previous clip's last pose, 0.6 s blending (on the
 //! shortest way round for angles) to the next clip's first pose, 0.7 s holding it. An event is
@@ -31,7 +32,8 @@ use std::sync::atomic::AtomicBool;
 fn main() -> anyhow::Result<()> {
     let all: Vec<String> = std::env::args().skip(1).collect();
     let center = all.iter().any(|a| a == "--center");
-    let segments = all.iter().any(|a| a == "--segments");
+    let seg_defaults = all.iter().any(|a| a == "--segment-defaults");
+    let segments = seg_defaults || all.iter().any(|a| a == "--segments");
     let mut args = all.into_iter().filter(|a| !a.starts_with("--"));
     let dir = PathBuf::from(
         args.next()
@@ -158,10 +160,14 @@ fn main() -> anyhow::Result<()> {
         daemon::spotting_loader(if segments {
             // The replayed rest is a held pose without sensor noise, and the elderly style
             // moves slowly: no noise term, a lower fraction of the prototypes' speed.
-            Spotting::Segments(SegmentConfig {
-                rest_fraction: 0.04,
-                noise_factor: 0.0,
-                ..SegmentConfig::default()
+            Spotting::Segments(if seg_defaults {
+                SegmentConfig::default()
+            } else {
+                SegmentConfig {
+                    rest_fraction: 0.04,
+                    noise_factor: 0.0,
+                    ..SegmentConfig::default()
+                }
             })
         } else {
             Spotting::Windows(RecognizerConfig::default())
