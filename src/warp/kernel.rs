@@ -41,6 +41,7 @@
 //! opts in to AVX-512 and `MOTIONWARP_ISA=base` forces the portable body.
 
 use super::band::Band;
+use super::transpose::transpose;
 use super::{Layout, Sequence};
 use crate::measure::{Measure, MeasureKind};
 use std::sync::atomic::{AtomicU8, Ordering};
@@ -88,10 +89,64 @@ pub(crate) struct Scratch {
     spans: Vec<(u32, u32)>,
     /// `Columns`: floats per curve of transposed B (`m` plus a vector of padding).
     colstride: usize,
-    /// `Columns`: element costs of one row, `groups × cost_stride`.
+    /// `Columns`: element costs of two rows (the one in the DP and the next),
+    /// `2 × groups × cost_stride`.
     cost: Vec<f32>,
     /// `Columns`: floats per group in `cost`.
     cost_stride: usize,
+    /// (n, m, radius) of `band`, which is only recomputed when they change.
+    band_key: Option<(usize, usize, usize)>,
+    /// `Columns`: the B that `bv`/`bd` hold transposed, so the same window warped
+    /// against many prototypes is transposed once (see [`Scratch::same_b`]).
+    b_seen: BSeen,
+}
+
+/// What `Columns` knows about the B it transposed last.
+#[derive(Default, Debug)]
+struct BSeen {
+    /// Address of the last B's values: a hint only, the contents decide.
+    addr: usize,
+    /// Copies of the B held transposed (empty: none kept).
+    values: Vec<f32>,
+    derivs: Vec<f32>,
+    /// Curves, column stride and the measure's inputs of that transposition.
+    key: (usize, usize, (bool, bool)),
+}
+
+/// The bytes of `x`, for a bitwise comparison by `memcmp`.
+fn bytes(x: &[f32]) -> &[u8] {
+    // SAFETY: f32 has no padding and any byte is a valid u8; same memory, same lifetime.
+    unsafe { std::slice::from_raw_parts(x.as_ptr() as *const u8, std::mem::size_of_val(x)) }
+}
+
+impl Scratch {
+    /// Whether `bv`/`bd` already hold `b` transposed for `key`; records `b` otherwise.
+    ///
+    /// A B seen at a new address is not copied (a stream of different B pays nothing);
+    /// the second call at the same address keeps a copy, and later calls compare the
+    /// contents bit for bit against it.
+    fn same_b(&mut self, b: &Sequence, key: (usize, usize, (bool, bool))) -> bool {
+        let seen = &mut self.b_seen;
+        let addr = b.values.as_ptr() as usize;
+        let kept = !seen.values.is_empty() || !seen.derivs.is_empty() || b.values.is_empty();
+        if addr == seen.addr
+            && kept
+            && seen.key == key
+            && bytes(&seen.values) == bytes(&b.values)
+            && bytes(&seen.derivs) == bytes(&b.derivs)
+        {
+            return true;
+        }
+        seen.values.clear();
+        seen.derivs.clear();
+        if addr == seen.addr {
+            seen.values.extend_from_slice(&b.values);
+            seen.derivs.extend_from_slice(&b.derivs);
+        }
+        seen.addr = addr;
+        seen.key = key;
+        false
+    }
 }
 
 #[inline(always)]
@@ -192,23 +247,6 @@ fn pack(src: &[f32], c: usize, idx: &[u32], f: usize, dst: &mut Vec<f32>) {
     }
 }
 
-/// Writes time-major `src` (`c` wide) curve-major into `dst`, `stride` floats per curve
-/// (the padding is zero).
-fn transpose(src: &[f32], c: usize, stride: usize, dst: &mut Vec<f32>) {
-    let frames = src.len() / c;
-    assert!(frames <= stride && src.len() == frames * c);
-    dst.clear();
-    dst.resize(c * stride, 0.0);
-    // Curve by curve: the strided reads stay in L1 (a motion window is a few tens of
-    // KiB) and the writes are contiguous.
-    for (k, d) in dst.chunks_exact_mut(stride).enumerate() {
-        for (t, x) in d[..frames].iter_mut().enumerate() {
-            // SAFETY: `t < frames` and `k < c`, so `t·c + k < frames·c = src.len()`.
-            *x = unsafe { *src.get_unchecked(t * c + k) };
-        }
-    }
-}
-
 /// Whether measure `M` reads (values, derivatives).
 pub(super) fn uses<M: Measure>() -> (bool, bool) {
     match M::KIND {
@@ -256,6 +294,8 @@ fn prepare(
     s.spans.clear();
     match s.schedule {
         Schedule::Lanes => {
+            // `bv`/`bd` get B packed, not transposed.
+            s.b_seen = BSeen::default();
             s.idx.clear();
             s.idx.resize(c, 0);
             s.lanes = round_up(g, width);
@@ -284,20 +324,19 @@ fn prepare(
             s.spans.extend_from_slice(&layout.ranges);
             let m = b.frames();
             s.colstride = m + width;
-            if uses.0 {
-                transpose(&b.values, c, s.colstride, &mut s.bv);
-                s.av.clear();
-                s.av.extend_from_slice(&a.values);
-            }
-            if uses.1 {
-                transpose(&b.derivs, c, s.colstride, &mut s.bd);
-                s.ad.clear();
-                s.ad.extend_from_slice(&a.derivs);
+            // A is read in place (`dp` gets it); B is transposed unless it still is.
+            if !s.same_b(b, (c, s.colstride, uses)) {
+                if uses.0 {
+                    transpose(&b.values, c, s.colstride, &mut s.bv);
+                }
+                if uses.1 {
+                    transpose(&b.derivs, c, s.colstride, &mut s.bd);
+                }
             }
             s.w.clear();
             s.w.extend_from_slice(&layout.weights);
             s.cost_stride = round_up(s.band.width, width) + width;
-            s.cost.resize(g * s.cost_stride, 0.0);
+            s.cost.resize(2 * g * s.cost_stride, 0.0);
         }
     }
 
@@ -338,7 +377,10 @@ pub(crate) fn run<M: Measure>(
     rest: &[f32],
 ) -> Option<f32> {
     let (n, m) = (a.frames(), b.frames());
-    scratch.band.compute(n, m, radius);
+    if scratch.band_key != Some((n, m, radius)) {
+        scratch.band.compute(n, m, radius);
+        scratch.band_key = Some((n, m, radius));
+    }
     scratch.traced = trace;
     if n == 0 || m == 0 {
         return Some(if n == m { 0.0 } else { INF });
@@ -349,17 +391,17 @@ pub(crate) fn run<M: Measure>(
         Isa::Avx512 => {
             prepare(a, b, layout, scratch, trace, 16, uses::<M>());
             // SAFETY: `isa()` saw AVX-512F on this CPU.
-            unsafe { dp_avx512::<M>(scratch, g, trace, abandon_above, rest) }
+            unsafe { dp_avx512::<M>(a, scratch, g, trace, abandon_above, rest) }
         }
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2 => {
             prepare(a, b, layout, scratch, trace, 8, uses::<M>());
             // SAFETY: `isa()` saw AVX2 and FMA on this CPU.
-            unsafe { dp_avx2::<M>(scratch, g, trace, abandon_above, rest) }
+            unsafe { dp_avx2::<M>(a, scratch, g, trace, abandon_above, rest) }
         }
         Isa::Base => {
             prepare(a, b, layout, scratch, trace, 8, uses::<M>());
-            dp::<M, 8, 4>(scratch, g, trace, abandon_above, rest)
+            dp::<M, 8, 4, false>(a, scratch, g, trace, abandon_above, rest)
         }
     }
 }
@@ -367,25 +409,27 @@ pub(crate) fn run<M: Measure>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn dp_avx512<M: Measure>(
+    a: &Sequence,
     s: &mut Scratch,
     g: usize,
     trace: bool,
     limit: f32,
     rest: &[f32],
 ) -> Option<f32> {
-    dp::<M, 16, 4>(s, g, trace, limit, rest)
+    dp::<M, 16, 4, true>(a, s, g, trace, limit, rest)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn dp_avx2<M: Measure>(
+    a: &Sequence,
     s: &mut Scratch,
     g: usize,
     trace: bool,
     limit: f32,
     rest: &[f32],
 ) -> Option<f32> {
-    dp::<M, 8, 3>(s, g, trace, limit, rest)
+    dp::<M, 8, 3, true>(a, s, g, trace, limit, rest)
 }
 
 /// One row's read-only inputs.
@@ -400,9 +444,11 @@ struct Row<'a> {
     ad: &'a [f32],
 }
 
-/// The DP body shared by every instruction set: `W` floats per vector, blocks of up to `B` vectors.
+/// The DP body shared by every instruction set: `W` floats per vector, blocks of up to `B`
+/// vectors, `F` when FMA is available.
 #[inline(always)]
-fn dp<M: Measure, const W: usize, const B: usize>(
+fn dp<M: Measure, const W: usize, const B: usize, const F: bool>(
+    a: &Sequence,
     s: &mut Scratch,
     g: usize,
     trace: bool,
@@ -432,6 +478,11 @@ fn dp<M: Measure, const W: usize, const B: usize>(
     let (slots, lanes, frame, parts) = (*slots, *lanes, *frame, *parts);
     // A measure that ignores values (or derivatives) gets the other array in their
     // place: its loads are dead code, and nothing was packed for them.
+    // `Columns` reads A's time-major frames in place.
+    let (av, ad) = match schedule {
+        Schedule::Lanes => (&av[..], &ad[..]),
+        Schedule::Columns => (&a.values[..], &a.derivs[..]),
+    };
     let (av, ad) = pick(uses::<M>(), av, ad);
     let (bv, bd) = pick(uses::<M>(), bv, bd);
     let (colstride, cost_stride) = (*colstride, *cost_stride);
@@ -483,7 +534,41 @@ fn dp<M: Measure, const W: usize, const B: usize>(
                     colstride,
                     cost_stride,
                 };
-                columns_row::<M, W>(&row, g, &cols, spans, cost, cur)
+                let half = g * cost_stride;
+                let (c0, c1) = cost.split_at_mut(half);
+                let (here, next) = if i & 1 == 0 { (c0, c1) } else { (c1, c0) };
+                if i == 0 {
+                    row_costs::<M, W, F, false, _>(
+                        lo, hi, row.av, row.ad, &cols, spans, here, &mut Idle,
+                    );
+                }
+                let after = (i + 1 < n).then(|| {
+                    let (l, h) = (band.lo[i + 1] as usize, band.hi[i + 1] as usize);
+                    (
+                        l,
+                        h,
+                        &av[(i + 1) * frame..(i + 2) * frame],
+                        &ad[(i + 1) * frame..(i + 2) * frame],
+                    )
+                });
+                if g == 1 {
+                    // The next row's element costs do not depend on this row's DP: one
+                    // cell of the (latency-bound) scalar recurrence per step of their
+                    // (throughput-bound) curve loop keeps both busy. Same arithmetic,
+                    // same order per cell, so the result is unchanged.
+                    let mut rec = Rec::new(&row, here, cur);
+                    if let Some((l, h, nav, nad)) = after {
+                        row_costs::<M, W, F, true, _>(l, h, nav, nad, &cols, spans, next, &mut rec);
+                    }
+                    rec.finish();
+                } else {
+                    if let Some((l, h, nav, nad)) = after {
+                        row_costs::<M, W, F, false, _>(
+                            l, h, nav, nad, &cols, spans, next, &mut Idle,
+                        );
+                    }
+                    columns_dp(&row, g, cost_stride, here, cur);
+                }
             }
         }
         // Keep the +∞ frame around the row's columns (see the module docs).
@@ -671,36 +756,124 @@ struct Cols<'a> {
     cost_stride: usize,
 }
 
-/// One row of the `Columns` schedule: vectorised element costs, then the scalar DP per group.
+/// `acc + w·e`, fused into one FMA where the instruction set has it (`F`).
 #[inline(always)]
-fn columns_row<M: Measure, const W: usize>(
-    row: &Row<'_>,
-    g: usize,
+fn madd<const F: bool>(acc: f32, w: f32, e: f32) -> f32 {
+    if F {
+        w.mul_add(e, acc)
+    } else {
+        acc + w * e
+    }
+}
+
+/// Element costs of the row with columns `lo..=hi` and A frame (`av`, `ad`) for every
+/// group, into `cost[k · cost_stride + j − lo]`, calling `tick` once per step of the curve loop.
+#[allow(clippy::too_many_arguments)] // one row's inputs and the interleaved work
+#[inline(always)]
+fn row_costs<M: Measure, const W: usize, const F: bool, const FUSED: bool, T: Tick>(
+    lo: usize,
+    hi: usize,
+    av: &[f32],
+    ad: &[f32],
     cols: &Cols<'_>,
     spans: &[(u32, u32)],
     cost: &mut [f32],
-    cur: &mut [f32],
+    tick: &mut T,
 ) {
-    let (prev, plo, lo, hi) = (row.prev, row.plo, row.lo, row.hi);
     let blocks = (hi - lo + 1).div_ceil(W);
     for (k, &(s, e)) in spans.iter().enumerate() {
         let (s, e) = (s as usize, e as usize);
         let cg = &mut cost[k * cols.cost_stride..(k + 1) * cols.cost_stride];
-        // Up to three column vectors stay in registers over the group's curves (with
-        // four, LLVM kept the sums in memory: measured 3× slower).
-        match blocks {
-            1 => column_costs::<M, W, 1>(row, s, e, blocks, cols, cg),
-            2 => column_costs::<M, W, 2>(row, s, e, blocks, cols, cg),
-            3 => column_costs::<M, W, 3>(row, s, e, blocks, cols, cg),
-            _ => column_costs::<M, W, 0>(row, s, e, blocks, cols, cg),
+        // Passes of at most three column vectors, each with two accumulators (even and
+        // odd curves): six independent FMA chains stay in registers and hide the add
+        // latency, which a single chain per vector over 54–84 curves did not (with four
+        // vectors in one pass LLVM kept the sums in memory: measured 3× slower).
+        let mut b0 = 0;
+        while b0 < blocks {
+            let nb = match blocks - b0 {
+                4 => 2,
+                r => r.min(3),
+            };
+            let nb = if FUSED { nb.min(2) } else { nb };
+            match nb {
+                1 => column_costs::<M, W, 1, F, T>(lo, av, ad, s, e, b0, cols, cg, tick),
+                2 => column_costs::<M, W, 2, F, T>(lo, av, ad, s, e, b0, cols, cg, tick),
+                _ => column_costs::<M, W, 3, F, T>(lo, av, ad, s, e, b0, cols, cg, tick),
+            }
+            b0 += nb;
         }
     }
+}
+
+/// The scalar DP recurrence of one row of a single group, a cell at a time.
+struct Rec<'a> {
+    prev: &'a [f32],
+    cost: &'a [f32],
+    cur: &'a mut [f32],
+    plo: usize,
+    lo: usize,
+    hi: usize,
+    /// Next column to compute.
+    j: usize,
+    left: f32,
+}
+
+impl<'a> Rec<'a> {
+    fn new(row: &Row<'a>, cost: &'a [f32], cur: &'a mut [f32]) -> Self {
+        let (prev, plo, lo, hi) = (row.prev, row.plo, row.lo, row.hi);
+        // Every unchecked access of `step` stays inside these bounds.
+        assert!(lo >= plo && prev.len() >= hi - plo + 2);
+        assert!(cur.len() >= hi - lo + 2 && cost.len() > hi - lo);
+        Rec {
+            prev,
+            cost,
+            cur,
+            plo,
+            lo,
+            hi,
+            j: lo,
+            left: INF,
+        }
+    }
+
+    /// Computes the next cell, if any is left.
+    #[inline(always)]
+    fn step(&mut self) {
+        let j = self.j;
+        if j > self.hi {
+            return;
+        }
+        let su = j - self.plo + 1;
+        // SAFETY: `su ≤ hi − plo + 1` and `j − lo + 1 ≤ hi − lo + 1`, asserted in `new`.
+        unsafe {
+            let up = *self.prev.get_unchecked(su);
+            let dg = *self.prev.get_unchecked(su - 1);
+            let v = *self.cost.get_unchecked(j - self.lo) + min2(self.left, min2(up, dg));
+            *self.cur.get_unchecked_mut(j - self.lo + 1) = v;
+            self.left = v;
+        }
+        self.j = j + 1;
+    }
+
+    /// Computes the cells still left.
+    #[inline(always)]
+    fn finish(&mut self) {
+        while self.j <= self.hi {
+            self.step();
+        }
+    }
+}
+
+/// The scalar DP recurrence of one row for every group, from the row's element costs.
+#[inline(always)]
+fn columns_dp(row: &Row<'_>, g: usize, cost_stride: usize, cost: &[f32], cur: &mut [f32]) {
+    let (prev, plo, lo, hi) = (row.prev, row.plo, row.lo, row.hi);
     assert!(lo >= plo && prev.len() >= (hi - plo + 2) * g);
-    assert!(cur.len() >= (hi - lo + 2) * g && cost.len() >= g * cols.cost_stride);
-    assert!(cols.cost_stride > hi - lo);
+    assert!(cur.len() >= (hi - lo + 2) * g && cost.len() >= g * cost_stride);
+    assert!(cost_stride > hi - lo);
     for k in 0..g {
         let mut left = INF;
-        let ck = k * cols.cost_stride;
+        let ck = k * cost_stride;
         for j in lo..=hi {
             let su = j - plo + 1;
             // SAFETY: `su ≤ hi − plo + 1`, `j − lo + 1 ≤ hi − lo + 1` and
@@ -716,58 +889,98 @@ fn columns_row<M: Measure, const W: usize>(
     }
 }
 
-/// Element costs of the curves `s..e` for the `blocks` column vectors of the row,
-/// into `out[j − lo]`. `NB` is `blocks` when known at compile time, 0 otherwise.
+/// Adds curve `ch`'s terms for the `NB` column vectors starting at column `lo` into `acc`.
+///
+/// A function rather than a closure so that it is always inlined into the caller's
+/// `#[target_feature]` context (a closure that was not called `fmaf` from libm).
+///
+/// # Safety
+/// `ch < av.len(), ad.len(), cols.w.len()` and `(ch + 1) · colstride ≤ cols.bv.len(), cols.bd.len()`
+/// with `lo + NB · W ≤ colstride`.
 #[inline(always)]
-fn column_costs<M: Measure, const W: usize, const NB: usize>(
-    row: &Row<'_>,
+unsafe fn curve_terms<M: Measure, const W: usize, const NB: usize, const F: bool>(
+    acc: &mut [[f32; W]; NB],
+    av: &[f32],
+    ad: &[f32],
+    cols: &Cols<'_>,
+    ch: usize,
+    lo: usize,
+) {
+    let (va, da) = (*av.get_unchecked(ch), *ad.get_unchecked(ch));
+    let wk = *cols.w.get_unchecked(ch);
+    let base = ch * cols.colstride + lo;
+    for (blk, acc) in acc.iter_mut().enumerate() {
+        let vb = ldu::<W>(cols.bv, base + blk * W);
+        let db = ldu::<W>(cols.bd, base + blk * W);
+        for l in 0..W {
+            acc[l] = madd::<F>(acc[l], wk, M::elem(va, da, vb[l], db[l]));
+        }
+    }
+}
+
+/// Work interleaved with the element-cost loop, one step per pair of curves.
+trait Tick {
+    fn tick(&mut self);
+}
+
+/// No interleaved work.
+struct Idle;
+
+impl Tick for Idle {
+    #[inline(always)]
+    fn tick(&mut self) {}
+}
+
+impl Tick for Rec<'_> {
+    #[inline(always)]
+    fn tick(&mut self) {
+        self.step()
+    }
+}
+
+/// Element costs of the curves `s..e` for the `NB` column vectors of the row starting
+/// at vector `b0`, into `out[j − lo]`; `tick` runs once per pair of curves.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // one row's inputs and the interleaved work
+fn column_costs<M: Measure, const W: usize, const NB: usize, const F: bool, T: Tick>(
+    lo: usize,
+    av: &[f32],
+    ad: &[f32],
     s: usize,
     e: usize,
-    blocks: usize,
+    b0: usize,
     cols: &Cols<'_>,
     out: &mut [f32],
+    tick: &mut T,
 ) {
-    let lo = row.lo;
+    let lo = lo + b0 * W;
     let stride = cols.colstride;
-    assert!(NB == 0 || NB == blocks);
-    assert!(e <= row.av.len() && e <= row.ad.len() && e <= cols.w.len());
+    assert!(e <= av.len() && e <= ad.len() && e <= cols.w.len());
     assert!(cols.bv.len() >= e * stride && cols.bd.len() >= e * stride);
     // The last vector ends before the curve's padding does.
-    assert!(lo + blocks * W <= stride && out.len() >= blocks * W);
-    // SAFETY (all unchecked accesses): offsets are below the asserted lengths.
-    unsafe {
-        if NB > 0 {
-            let mut acc = [[0.0f32; W]; 4];
-            for ch in s..e {
-                let (va, da) = (*row.av.get_unchecked(ch), *row.ad.get_unchecked(ch));
-                let wk = *cols.w.get_unchecked(ch);
-                let base = ch * stride + lo;
-                for (blk, acc) in acc.iter_mut().take(NB).enumerate() {
-                    let vb = ldu::<W>(cols.bv, base + blk * W);
-                    let db = ldu::<W>(cols.bd, base + blk * W);
-                    for l in 0..W {
-                        acc[l] += wk * M::elem(va, da, vb[l], db[l]);
-                    }
-                }
-            }
-            for (blk, v) in acc.iter().take(NB).enumerate() {
-                stu::<W>(out, blk * W, *v);
-            }
-        } else {
-            for blk in 0..blocks {
-                let mut acc = [0.0f32; W];
-                for ch in s..e {
-                    let (va, da) = (*row.av.get_unchecked(ch), *row.ad.get_unchecked(ch));
-                    let wk = *cols.w.get_unchecked(ch);
-                    let at = ch * stride + lo + blk * W;
-                    let (vb, db) = (ldu::<W>(cols.bv, at), ldu::<W>(cols.bd, at));
-                    for l in 0..W {
-                        acc[l] += wk * M::elem(va, da, vb[l], db[l]);
-                    }
-                }
-                stu::<W>(out, blk * W, acc);
-            }
+    assert!(lo + NB * W <= stride && out.len() >= (b0 + NB) * W);
+    let mut even = [[0.0f32; W]; NB];
+    let mut odd = [[0.0f32; W]; NB];
+    let mut ch = s;
+    // SAFETY (`curve_terms`): `ch < e`, and the asserts above bound every offset.
+    while ch + 2 <= e {
+        unsafe {
+            curve_terms::<M, W, NB, F>(&mut even, av, ad, cols, ch, lo);
+            curve_terms::<M, W, NB, F>(&mut odd, av, ad, cols, ch + 1, lo);
         }
+        tick.tick();
+        ch += 2;
+    }
+    if ch < e {
+        unsafe { curve_terms::<M, W, NB, F>(&mut even, av, ad, cols, ch, lo) };
+    }
+    for blk in 0..NB {
+        let mut v = [0.0f32; W];
+        for l in 0..W {
+            v[l] = even[blk][l] + odd[blk][l];
+        }
+        // SAFETY: `(b0 + NB)·W ≤ out.len()`, asserted above.
+        unsafe { stu::<W>(out, (b0 + blk) * W, v) };
     }
 }
 
@@ -890,6 +1103,39 @@ mod tests {
         }
     }
 
+    /// The transposed B is reused only while B's contents are unchanged, even when the
+    /// caller refills the same buffers in place (same address, new values).
+    #[test]
+    fn reused_b_follows_its_contents() {
+        let c = 30;
+        let names: Vec<String> = (0..c).map(|k| format!("J{k}.X")).collect();
+        for kind in MeasureKind::ALL {
+            let cfg = WarpConfig {
+                measure: kind,
+                band: 5,
+                mode: Mode::Dependent,
+            };
+            let a = walk(40, c, 1);
+            let mut b = walk(37, c, 2);
+            let mut w = Warper::for_names(cfg, &names);
+            let first = w.cost(&a, &b);
+            for _ in 0..3 {
+                assert_eq!(w.cost(&a, &b).to_bits(), first.to_bits(), "{kind}");
+            }
+            let other = walk(37, c, 3);
+            let addr = b.values.as_ptr();
+            b.set_values(&other.values, c);
+            assert_eq!(b.values.as_ptr(), addr, "the refill must reuse the buffer");
+            let want = Warper::for_names(cfg, &names).cost(&a, &b);
+            assert_eq!(w.cost(&a, &b).to_bits(), want.to_bits(), "{kind}");
+            assert_ne!(want, first, "{kind}");
+            // Another A against the kept B.
+            let a2 = walk(44, c, 4);
+            let want2 = Warper::for_names(cfg, &names).cost(&a2, &b);
+            assert_eq!(w.cost(&a2, &b).to_bits(), want2.to_bits(), "{kind}");
+        }
+    }
+
     /// Every instruction set computes the same costs (the dispatch is process-wide,
     /// so the portable body is called directly here).
     #[test]
@@ -916,7 +1162,7 @@ mod tests {
                 let mut s = Scratch::default();
                 s.band.compute(a.frames(), b.frames(), 6);
                 prepare(&a, &b, &layout, &mut s, false, 8, (true, true));
-                let got = crate::with_measure!(kind, M => dp::<M, 8, 4>(&mut s, layout.groups(), false, INF, &[]))
+                let got = crate::with_measure!(kind, M => dp::<M, 8, 4, false>(&a, &mut s, layout.groups(), false, INF, &[]))
                     .unwrap();
                 assert!(
                     (got - want).abs() <= 1e-4 * want.max(1.0),

@@ -20,6 +20,7 @@ mod kernel;
 pub mod naive;
 mod pairwise;
 mod resample;
+mod transpose;
 
 pub use band::Band;
 pub use kernel::isa_name;
