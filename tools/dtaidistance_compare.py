@@ -18,9 +18,11 @@ repeats, so other processes on a shared machine disturb the figures less. dtaidi
 figure includes its Python call overhead (that is how it is used); the overhead alone is
 printed too, and a "C only" ratio subtracts it.
 
-Usage: python3 tools/dtaidistance_compare.py [--repeats N] [--json]
+Usage: python3 tools/dtaidistance_compare.py [--repeats N] [--json] [--binary PATH]...
 Installs dtaidistance and numpy from PyPI into target/dtaidistance-venv on first use and
-builds motionwarp in release mode.
+builds motionwarp in release mode. `--binary` times the given motionwarp binaries instead
+(repeat it, e.g. an older build and this one, for before/after ratios from one run against
+the same dtaidistance timings).
 """
 
 import argparse
@@ -88,6 +90,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7, help="repeats; the best is kept")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--binary", action="append", default=[],
+                    help="a motionwarp binary to time (repeatable; default: build this checkout)")
     args = ap.parse_args()
     ensure_venv()
 
@@ -97,7 +101,8 @@ def main():
 
     if not dtw.try_import_c():
         sys.exit("dtaidistance's C library is not available: the comparison needs use_c=True")
-    binary = motionwarp_bin()
+    binaries = [os.path.abspath(b) for b in args.binary] or [motionwarp_bin()]
+    binary = binaries[0]
 
     rng = np.random.default_rng(1)
     walk = lambda: np.cumsum(rng.uniform(-3, 3, size=(FRAMES, CURVES)), axis=0) + rng.uniform(
@@ -138,11 +143,11 @@ def main():
         ("54 x 1-D DTW vs independent", "independent", t_ind, CURVES, overhead),
         ("1 x 54-D dtw_ndim vs dependent", "dependent", t_dep, 1, overhead_nd),
     ]:
-        for measure in ["dtw", "vddtw-sum"]:
+        for measure, binary in [(m, b) for m in ["dtw", "vddtw-sum"] for b in binaries]:
             per, r = ours(binary, mode, measure, 3000, args.repeats)
             c_only = max(t_dtai - calls * ovh, 1e-12)
             rows.append({
-                "workload": name, "mode": mode, "measure": measure,
+                "workload": name, "mode": mode, "measure": measure, "binary": binary,
                 "dtaidistance_us": t_dtai * 1e6, "dtaidistance_overhead_us": calls * ovh * 1e6,
                 "motionwarp_us": per * 1e6, "ratio": t_dtai / per, "ratio_c_only": c_only / per,
                 "isa": r["isa"],
@@ -161,7 +166,8 @@ def main():
     for r in rows:
         print(f"{r['workload']:34} {r['measure']:10} {r['dtaidistance_us']:11.1f}µs "
               f"{r['dtaidistance_overhead_us']:14.1f}µs {r['motionwarp_us']:9.2f} "
-              f"{r['ratio']:6.1f}x {r['ratio_c_only']:12.1f}x   [{r['isa']}]")
+              f"{r['ratio']:6.1f}x {r['ratio_c_only']:12.1f}x   [{r['isa']}]"
+              + (f" {r['binary']}" if len(binaries) > 1 else ""))
 
 
 if __name__ == "__main__":
