@@ -320,15 +320,21 @@ impl Classifier {
             let c = &self.clusters[best.cluster];
             best.rejected = cost > c.gate
                 || (self.scoring == Scoring::Likelihood && best.score < c.threshold)
-                || !self.energy_fits(c)
-                || (c.directness_max < f32::MAX
-                    && crate::features::directness(&self.feat, &self.weights) > c.directness_max);
+                || !self.motion_fits(c);
         }
         best
     }
 
     /// Whether the candidate (in `self.feat`) moves about as much as the cluster's
     /// prototype: its energy ratio inside the cluster's learned range.
+    /// The gates on how the candidate moves (energy range, directness), which
+    /// [`Classifier::decide`] and the recogniser's bounded search must apply alike.
+    fn motion_fits(&self, c: &Cluster) -> bool {
+        self.energy_fits(c)
+            && (c.directness_max >= f32::MAX
+                || crate::features::directness(&self.feat, &self.weights) <= c.directness_max)
+    }
+
     fn energy_fits(&self, c: &Cluster) -> bool {
         energy_fits_with(c, || {
             crate::features::path_length(&self.feat, &self.weights)
@@ -465,12 +471,13 @@ impl Classifier {
         let mut cap = -floor;
         if self.open_set {
             let pl = crate::features::path_length(&self.feat, &self.weights);
+            let dir = crate::features::directness(&self.feat, &self.weights);
             let gate = self
                 .order
                 .iter()
                 .filter(|&&(lb, i)| {
                     let c = &self.clusters[i];
-                    lb <= c.gate && energy_fits_with(c, || pl)
+                    lb <= c.gate && energy_fits_with(c, || pl) && dir <= c.directness_max
                 })
                 .map(|&(_, i)| self.clusters[i].gate)
                 .fold(f32::NEG_INFINITY, f32::max);
@@ -482,7 +489,7 @@ impl Classifier {
             cap = cap.min(gate.next_up());
         }
         let (v, cost) = self.search(frames, cap);
-        let gated = |c: &Cluster| cost > c.gate || !self.energy_fits(c);
+        let gated = |c: &Cluster| cost > c.gate || !self.motion_fits(c);
         if v.cluster == NO_CLUSTER || (self.open_set && gated(&self.clusters[v.cluster])) {
             return None;
         }
@@ -599,7 +606,7 @@ mod tests {
         .unzip();
         let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {})
             .expect("training");
-        let (take, _) = synth::stream_data(&StreamConfig {
+        let (take, spans) = synth::stream_data(&StreamConfig {
             gestures: 4,
             seed: 8,
             fps: 1.0 / model.frame_time,
@@ -631,16 +638,28 @@ mod tests {
             // A held pose: cheap to warp onto a prototype at rest, but it does not move.
             let pose = &raw[take.frames / 2 * ch..(take.frames / 2 + 1) * ch];
             windows.push(pose.repeat(len));
+            // A straight shift from one pose to another: it moves, but goes nowhere and back.
+            let mid = (spans[0].start_frame + spans[0].end_frame) / 2;
+            let other = &raw[mid * ch..(mid + 1) * ch];
+            windows.push(
+                (0..len)
+                    .flat_map(|t| {
+                        let u = t as f32 / (len - 1) as f32;
+                        pose.iter().zip(other).map(move |(a, b)| a + (b - a) * u)
+                    })
+                    .collect(),
+            );
         }
         let mut full = Classifier::new(&model);
         let mut fast = Classifier::new(&model);
-        let (mut accepted, mut energy_rejected) = (0, 0);
+        let (mut accepted, mut energy_rejected, mut motion_rejected) = (0, 0, 0);
         for win in &windows {
             let frames = win.len() / ch;
             let v = full.decide(win, frames);
             accepted += !v.rejected as usize;
             if v.rejected && v.cluster != NO_CLUSTER {
                 energy_rejected += !full.energy_fits(&full.clusters[v.cluster]) as usize;
+                motion_rejected += !full.motion_fits(&full.clusters[v.cluster]) as usize;
             }
             for floor in [f32::NEG_INFINITY, v.score - 0.5, v.score, v.score + 0.5] {
                 let want = (!v.rejected && v.score > floor).then_some((v.cluster, v.score));
@@ -655,5 +674,9 @@ mod tests {
         // The comparison must be able to fail both ways.
         assert!(accepted > 5 && accepted < windows.len(), "{accepted}");
         assert!(energy_rejected > 0, "no window met the energy gate");
+        assert!(
+            motion_rejected > energy_rejected,
+            "no window met the directness gate alone"
+        );
     }
 }
