@@ -433,20 +433,27 @@ pub fn fit(
     }
 
     let mut built = build_generic_models(&cuts, &seqs, cfg, &layout, names.len());
+    // Each clip's path length and directness, once: a clip is a member and may also be
+    // another cluster's cross-style neighbour.
+    let motion: Vec<(f32, f32)> = seqs
+        .iter()
+        .map(|s| {
+            (
+                path_length(&s.values, &layout.weights),
+                directness(&s.values, &layout.weights),
+            )
+        })
+        .collect();
     for b in &mut built {
-        b.energy = path_length(&b.prototype, &layout.weights);
+        b.energy = motion[b.proto].0;
         b.ratios = b
             .members
             .iter()
-            .map(|&m| energy_ratio(path_length(&seqs[m].values, &layout.weights), b.energy))
+            .map(|&m| energy_ratio(motion[m].0, b.energy))
             .collect();
-        b.directness = b
-            .members
-            .iter()
-            .map(|&m| directness(&seqs[m].values, &layout.weights))
-            .collect();
+        b.directness = b.members.iter().map(|&m| motion[m].1).collect();
     }
-    cross_cluster_gates(&mut built, &seqs, cfg, &layout);
+    cross_cluster_gates(&mut built, &seqs, &motion, cfg, &layout);
     finish_thresholds(&mut built, cfg);
 
     let k = built.len();
@@ -733,7 +740,13 @@ fn build_generic_models(
 /// that prototype joins the prototype's energy ratios. Without labels the clusters are
 /// the classes themselves and nothing is widened (the costs between them are what must
 /// be rejected).
-fn cross_cluster_gates(built: &mut [Built], seqs: &[Sequence], cfg: &TrainConfig, layout: &Layout) {
+fn cross_cluster_gates(
+    built: &mut [Built],
+    seqs: &[Sequence],
+    motion: &[(f32, f32)],
+    cfg: &TrainConfig,
+    layout: &Layout,
+) {
     let mut by_label: BTreeMap<String, Vec<usize>> = BTreeMap::new();
     for (i, b) in built.iter().enumerate() {
         if let Some(l) = &b.label {
@@ -772,10 +785,9 @@ fn cross_cluster_gates(built: &mut [Built], seqs: &[Sequence], cfg: &TrainConfig
     let mut floor = vec![0.0f32; groups.len()];
     for (&(g, x, _), &(c, k)) in jobs.iter().zip(&nearest) {
         floor[g] = floor[g].max(c);
-        let e = path_length(&seqs[x].values, &layout.weights);
+        let (e, d) = motion[x];
         let r = energy_ratio(e, built[k].energy);
         built[k].ratios.push(r);
-        let d = directness(&seqs[x].values, &layout.weights);
         built[k].directness.push(d);
     }
     for (cl, &f) in groups.iter().zip(&floor) {
