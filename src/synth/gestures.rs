@@ -126,6 +126,61 @@ pub const CLASSES: [&str; 7] = [
     "clap",
 ];
 
+/// Composite classes: two gestures of [`CLASSES`] performed at once, each an arm
+/// gesture (`wave`, `raise-hand`, `punch`, `clap`) paired with a body gesture (`kick`,
+/// `squat`, `bow`), plus `kick+bow`. Their displacements from rest add up
+/// ([`parse_class`]), so each moves the joints of both parts: a classifier has to see
+/// both to tell `wave+kick` from `wave`, from `kick` and from `raise-hand+kick`. With
+/// [`CLASSES`] they make the [`DISTINCT_CLASSES`] a model of 20 classes is trained on.
+pub const COMPOSITES: [&str; 13] = [
+    "wave+kick",
+    "raise-hand+squat",
+    "punch+bow",
+    "clap+kick",
+    "wave+squat",
+    "raise-hand+bow",
+    "punch+kick",
+    "clap+squat",
+    "wave+bow",
+    "raise-hand+kick",
+    "punch+squat",
+    "clap+bow",
+    "kick+bow",
+];
+
+/// How many genuinely distinct classes the generator offers: [`CLASSES`] then
+/// [`COMPOSITES`].
+pub const DISTINCT_CLASSES: usize = CLASSES.len() + COMPOSITES.len();
+
+/// The first `n` distinct class names: the single gestures of [`CLASSES`], then the
+/// [`COMPOSITES`]; `None` when `n` exceeds [`DISTINCT_CLASSES`].
+pub fn distinct_classes(n: usize) -> Option<Vec<String>> {
+    (n <= DISTINCT_CLASSES).then(|| {
+        CLASSES
+            .iter()
+            .chain(&COMPOSITES)
+            .take(n)
+            .map(|c| c.to_string())
+            .collect()
+    })
+}
+
+/// The gestures a class name stands for, as indices into [`CLASSES`]: one for a name
+/// of [`CLASSES`], several for names of them joined by `+` (`"wave+kick"`), performed
+/// at once (their displacements from rest add). `None` for an unknown part, an empty
+/// part or a gesture named twice.
+pub fn parse_class(name: &str) -> Option<Vec<usize>> {
+    let mut parts = Vec::new();
+    for p in name.split('+') {
+        let i = CLASSES.iter().position(|c| *c == p)?;
+        if parts.contains(&i) {
+            return None;
+        }
+        parts.push(i);
+    }
+    Some(parts)
+}
+
 /// The idle pose: arms hanging, knees straight.
 pub(super) fn rest_pose(out: &mut [f32]) {
     out.fill(0.0);

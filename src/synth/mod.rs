@@ -17,6 +17,11 @@
 //! - **lead-in/out**: 0–8 rest frames before and after;
 //! - **noise**: i.i.d. Gaussian noise per sample and a slow idle sway.
 //!
+//! Besides the 7 gestures, a class may be a composite of them performed at once
+//! (`"wave+kick"`, [`parse_class`]); [`distinct_classes`] lists 20 genuinely distinct
+//! classes (the 7 and the 13 [`COMPOSITES`]) for models of realistic size. Naming no class
+//! gives the 7 of [`CLASSES`], exactly as before the composites existed.
+//!
 //! Everything is deterministic from [`SynthConfig::seed`] (`rand::rngs::StdRng`).
 //! Classes engage different joints, so they are separable, but time warping moves
 //! the oscillations of `wave` and `clap` and the jabs of `punch` out of phase, so a
@@ -25,7 +30,9 @@
 
 mod gestures;
 
-pub use gestures::{skeleton, CLASSES};
+pub use gestures::{
+    distinct_classes, parse_class, skeleton, CLASSES, COMPOSITES, DISTINCT_CLASSES,
+};
 
 use crate::bvh::{BvhData, Selection};
 use crate::motion::Motion;
@@ -48,7 +55,8 @@ pub struct SynthConfig {
     pub seed: u64,
     /// Frames per second.
     pub fps: f32,
-    /// The classes to generate (names from [`CLASSES`]); empty means all.
+    /// The classes to generate (names from [`CLASSES`], or composites of them such as
+    /// `"wave+kick"`, see [`parse_class`]); empty means all of [`CLASSES`].
     pub classes: Vec<String>,
     /// Standard deviation of the per-sample noise, degrees.
     pub noise_deg: f32,
@@ -76,21 +84,25 @@ impl Default for SynthConfig {
 }
 
 impl SynthConfig {
-    /// Indices into [`CLASSES`] of the configured classes.
+    /// The configured classes: each name with its gestures (indices into [`CLASSES`]).
     ///
     /// # Panics
-    /// On a name that is not in [`CLASSES`] (the CLI checks names before).
-    fn class_indices(&self) -> Vec<usize> {
+    /// On a name [`parse_class`] does not know (the CLI checks names before).
+    fn class_parts(&self) -> Vec<(String, Vec<usize>)> {
         if self.classes.is_empty() {
-            return (0..CLASSES.len()).collect();
+            return CLASSES
+                .iter()
+                .enumerate()
+                .map(|(i, c)| (c.to_string(), vec![i]))
+                .collect();
         }
         self.classes
             .iter()
             .map(|c| {
-                CLASSES
-                    .iter()
-                    .position(|k| k == c)
-                    .unwrap_or_else(|| panic!("unknown synthetic class {c:?}; known: {CLASSES:?}"))
+                let parts = parse_class(c).unwrap_or_else(|| {
+                    panic!("unknown synthetic class {c:?}; known: {CLASSES:?} and `+` of them")
+                });
+                (c.clone(), parts)
             })
             .collect()
     }
@@ -212,7 +224,7 @@ pub fn takes(cfg: &SynthConfig) -> Vec<Take> {
     let crowd = Performer::crowd(&mut rng, cfg.performers);
     let mut out = Vec::new();
     let mut pose = vec![0.0f32; WIDTH];
-    for class in cfg.class_indices() {
+    for (label, parts) in cfg.class_parts() {
         for k in 0..cfg.per_class {
             let who = &crowd[k % crowd.len()];
             let p = TakeParams::draw(&mut rng, cfg.fps, cfg.warp, who);
@@ -229,7 +241,9 @@ pub fn takes(cfg: &SynthConfig) -> Vec<Take> {
             for t in 0..total {
                 rest_pose(&mut pose);
                 if (lead_in..lead_in + p.frames).contains(&t) {
-                    add_gesture(class, p.phase(t - lead_in), p.amp, &mut pose);
+                    for &g in &parts {
+                        add_gesture(g, p.phase(t - lead_in), p.amp, &mut pose);
+                    }
                 }
                 idle.apply(&mut rng, t as f32 / cfg.fps, &mut pose);
                 for (v, o) in pose.iter_mut().zip(&offset) {
@@ -237,10 +251,9 @@ pub fn takes(cfg: &SynthConfig) -> Vec<Take> {
                 }
                 values.extend_from_slice(&pose);
             }
-            let label = CLASSES[class].to_string();
             let source = format!("synth:{label}_{:03}", k + 1);
             out.push(Take {
-                label,
+                label: label.clone(),
                 performer: who.name.clone(),
                 data: data_from(values, cfg.fps, source),
             });
@@ -295,7 +308,8 @@ pub struct StreamConfig {
     pub seed: u64,
     /// Frames per second.
     pub fps: f32,
-    /// Classes to draw from (names from [`CLASSES`]); empty means all.
+    /// Classes to draw from (names as in [`SynthConfig::classes`]); empty means all of
+    /// [`CLASSES`].
     pub classes: Vec<String>,
     /// Rest between gestures (and before the first, after the last), seconds, as
     /// `(min, max)`; each rest is drawn uniformly in between.
@@ -341,7 +355,7 @@ pub fn stream_data(cfg: &StreamConfig) -> (BvhData, Vec<TruthSpan>) {
         classes: cfg.classes.clone(),
         ..SynthConfig::default()
     }
-    .class_indices();
+    .class_parts();
     let who = Performer::draw(&mut rng, 0);
     let idle = Idle::new(&mut rng, cfg.noise_deg);
     // A fixed placement of the performer, not zero, so positions are not trivially still.
@@ -372,22 +386,24 @@ pub fn stream_data(cfg: &StreamConfig) -> (BvhData, Vec<TruthSpan>) {
     let mut round: Vec<usize> = Vec::new();
     for _ in 0..cfg.gestures {
         if round.is_empty() {
-            round = classes.clone();
+            round = (0..classes.len()).collect();
             // Fisher-Yates with our own generator keeps the order seed-determined.
             for i in (1..round.len()).rev() {
                 round.swap(i, rng.gen_range(0..=i));
             }
         }
-        let class = round.pop().expect("a class");
+        let (label, parts) = &classes[round.pop().expect("a class")];
         let p = TakeParams::draw(&mut rng, cfg.fps, cfg.warp, &who);
         let start = t;
         for i in 0..p.frames {
             rest_pose(&mut pose);
-            add_gesture(class, p.phase(i), p.amp, &mut pose);
+            for &g in parts {
+                add_gesture(g, p.phase(i), p.amp, &mut pose);
+            }
             push(&mut pose, &mut rng, &mut t, &mut values);
         }
         spans.push(TruthSpan {
-            label: CLASSES[class].to_string(),
+            label: label.clone(),
             start_frame: start,
             end_frame: t,
         });
