@@ -2,22 +2,39 @@
 //! ([`motionwarp::stream::Feed`] → [`Recognizer`] → [`motionwarp::classify::Classifier`]),
 //! in-process, no sockets.
 //!
-//! The model has `classes × prototypes-per-class` clusters: a model trained on the synthetic
-//! gestures, its clusters repeated (each copy shifted by a small constant in feature space so
-//! no two are equal) up to the asked count — the same work per cluster as a trained model of
-//! that size. Gestures last `--gesture-seconds` at `--fps` (the synthetic gestures, nominally
-//! 2 s, generated at the frame rate that makes them that long).
+//! The model has `classes × prototypes-per-class` clusters, built one of two ways:
+//!
+//! - **distinct** (the default): [`train::fit`] on `classes` genuinely different synthetic
+//!   classes ([`synth::distinct_classes`]: the 7 gestures, then gestures of the arms and of the
+//!   body performed at once, such as `wave+kick`), keeping at most `prototypes-per-class`
+//!   clusters per class. The performers' streams perform those classes, so the events are
+//!   scored against the streams' truth.
+//! - **copies** (`--copies`): a model trained on the 7 gestures, its clusters repeated (each
+//!   copy shifted by a small constant in feature space so no two are equal) up to the asked
+//!   count. The same work per cluster evaluated, but every copy of the winner has the winner's
+//!   lower bound and cost, so none can be pruned: a pessimistic figure.
+//!
+//! Gestures last `--gesture-seconds` at `--fps` (the synthetic gestures, nominally 2 s,
+//! generated at the frame rate that makes them that long).
 
 use anyhow::{bail, Context};
+use motionwarp::bvh::Selection;
 use motionwarp::model::Model;
-use motionwarp::recognizer::{Recognizer, RecognizerConfig};
+use motionwarp::recognizer::score::{score, Spotted, Truth};
+use motionwarp::recognizer::{Event, Recognizer, RecognizerConfig};
 use motionwarp::stream::Feed;
-use motionwarp::synth::{self, StreamConfig, SynthConfig};
+use motionwarp::synth::{self, StreamConfig, SynthConfig, TruthSpan};
 use motionwarp::train::{self, TrainConfig};
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 /// Nominal length of a synthetic gesture, seconds.
 const SYNTH_SECONDS: f32 = 2.0;
+
+/// Training takes per class and style (synthetic performer) of the distinct model. A
+/// cluster's gates are learned from its members alone (see [`distinct_model`]): with two,
+/// 5 of 109 gestures of 50 performers were missed, with four 1 (a mislabel).
+const TAKES_PER_STYLE: usize = 4;
 
 /// Arguments of `motionwarp bench stream`.
 #[derive(clap::Args, Debug)]
@@ -28,12 +45,18 @@ pub struct StreamArgs {
     /// Frames per second of every performer.
     #[arg(long, default_value_t = 120.0)]
     pub fps: f32,
-    /// Classes of the model.
+    /// Classes of the model (at most 20 distinct ones; more only with --copies).
     #[arg(long, default_value_t = 20)]
     pub classes: usize,
-    /// Prototypes (clusters) per class.
+    /// Prototypes (clusters) per class: at most this many with the distinct model (as many
+    /// as training finds), exactly this many with --copies.
     #[arg(long, default_value_t = 3)]
     pub prototypes_per_class: usize,
+    /// Instead of a model of distinct classes, repeat the clusters of a 7-class model, each
+    /// copy shifted a little, up to classes × prototypes-per-class: nothing can be pruned
+    /// between the copies, so this measures the worst case.
+    #[arg(long)]
+    pub copies: bool,
     /// Seconds of motion per performer.
     #[arg(long, default_value_t = 10.0)]
     pub seconds: f32,
@@ -51,7 +74,18 @@ pub struct StreamArgs {
     pub json: bool,
 }
 
-fn model_for(a: &StreamArgs, synth_fps: f32) -> anyhow::Result<Model> {
+/// A model for the bench, and what it was made of.
+struct BenchModel {
+    model: Model,
+    /// Distinct clusters trained (the copies repeat fewer).
+    trained: usize,
+    /// The gesture class of each cluster, for scoring events: the cluster's label, or with
+    /// copies the label of the cluster copied (a copy's own label is a made-up class name).
+    gesture: Vec<String>,
+}
+
+/// The model of the 7 synthetic gestures, its clusters repeated up to the asked count.
+fn copies_model(a: &StreamArgs, synth_fps: f32) -> anyhow::Result<BenchModel> {
     let data = synth::generate(&SynthConfig {
         per_class: 4,
         seed: a.seed,
@@ -63,6 +97,9 @@ fn model_for(a: &StreamArgs, synth_fps: f32) -> anyhow::Result<Model> {
         .context("training the base model")?;
     let base = model.clusters.clone();
     let want = a.classes * a.prototypes_per_class;
+    let gesture = (0..want)
+        .map(|j| base[j % base.len()].label.clone())
+        .collect();
     model.clusters = (0..want)
         .map(|j| {
             let mut g = base[j % base.len()].clone();
@@ -77,7 +114,77 @@ fn model_for(a: &StreamArgs, synth_fps: f32) -> anyhow::Result<Model> {
         .collect();
     model.frame_time = 1.0 / a.fps;
     model.validate().map_err(anyhow::Error::msg)?;
-    Ok(model)
+    Ok(BenchModel {
+        model,
+        trained: base.len().min(want),
+        gesture,
+    })
+}
+
+/// The model trained on `classes` distinct synthetic classes with `prototypes_per_class`
+/// styles each: as many synthetic performers, [`TAKES_PER_STYLE`] takes each per class.
+/// Every class's takes of one performer are clustered on their own (trained under the label
+/// `class@performer`, then relabelled `class`), so each class gets one cluster per style,
+/// as the styles of the real data do. Clustering by class alone merges the synthetic
+/// performers, whose styles differ less than real ones: at 20 × 3 it gave 23 clusters with
+/// the default `auto_dmax_ratio`, and lowering the ratio split classes unevenly and halved
+/// the precision. The price: a cluster's gates are learned from its own members, without the
+/// cross-style floor [`train::fit`] takes from a label's other clusters.
+fn distinct_model(
+    a: &StreamArgs,
+    synth_fps: f32,
+    classes: &[String],
+) -> anyhow::Result<BenchModel> {
+    let takes = synth::takes(&SynthConfig {
+        per_class: TAKES_PER_STYLE * a.prototypes_per_class,
+        seed: a.seed,
+        fps: synth_fps,
+        classes: classes.to_vec(),
+        performers: a.prototypes_per_class,
+        ..SynthConfig::default()
+    });
+    let mut clips = Vec::with_capacity(takes.len());
+    let mut styles = Vec::with_capacity(takes.len());
+    for t in takes {
+        clips.push(t.data.motion(&Selection::default())?);
+        styles.push(format!("{}@{}", t.label, t.performer));
+    }
+    let mut model = train::fit(&clips, Some(&styles), &TrainConfig::default(), &|_, _| {})
+        .context("training the model of distinct classes")?;
+    for g in &mut model.clusters {
+        if let Some((class, _style)) = g.label.rsplit_once('@') {
+            g.label = class.to_string();
+        }
+    }
+    // Training finds as many clusters as it sees fit: keep the largest per class, at most
+    // the asked number.
+    let mut by_label: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+    for (i, g) in model.clusters.iter().enumerate() {
+        by_label.entry(g.label.clone()).or_default().push(i);
+    }
+    let mut keep = vec![false; model.clusters.len()];
+    for idx in by_label.values_mut() {
+        // Stable: among equally large clusters the first trained stays.
+        idx.sort_by_key(|&i| std::cmp::Reverse(model.clusters[i].members));
+        for &i in idx.iter().take(a.prototypes_per_class) {
+            keep[i] = true;
+        }
+    }
+    let mut k = keep.iter();
+    model
+        .clusters
+        .retain(|_| *k.next().expect("one flag per cluster"));
+    let n = model.clusters.len() as f32;
+    for g in &mut model.clusters {
+        g.prior = 1.0 / n;
+    }
+    model.frame_time = 1.0 / a.fps;
+    model.validate().map_err(anyhow::Error::msg)?;
+    Ok(BenchModel {
+        trained: model.clusters.len(),
+        gesture: model.clusters.iter().map(|g| g.label.clone()).collect(),
+        model,
+    })
 }
 
 struct Lane {
@@ -86,6 +193,8 @@ struct Lane {
     stream: usize,
     offset: usize,
     rounds: u64,
+    /// What the lane spotted, kept for scoring after the clock stops.
+    events: Vec<Event>,
 }
 
 #[derive(Default)]
@@ -94,20 +203,31 @@ struct Samples {
     round_ns: Vec<u32>,
     window_ns: Vec<u32>,
     windows: u64,
-    events: u64,
 }
 
-fn drive(lanes: &mut [Lane], streams: &[(Vec<f32>, usize)], frames: usize) -> Samples {
+/// One performer's take: all channels time-major, the channel count and the truth spans.
+struct Take {
+    values: Vec<f32>,
+    width: usize,
+    spans: Vec<TruthSpan>,
+}
+
+impl Take {
+    fn frames(&self) -> usize {
+        self.values.len() / self.width
+    }
+}
+
+fn drive(lanes: &mut [Lane], streams: &[Take], frames: usize) -> Samples {
     let mut s = Samples {
         frame_ns: Vec::with_capacity(lanes.len() * frames),
         ..Samples::default()
     };
     for t in 0..frames {
         for l in lanes.iter_mut() {
-            let (values, width) = &streams[l.stream];
-            let n = values.len() / width;
-            let f = (t + l.offset) % n;
-            let frame = &values[f * width..(f + 1) * width];
+            let take = &streams[l.stream];
+            let f = (t + l.offset) % take.frames();
+            let frame = &take.values[f * take.width..(f + 1) * take.width];
             let t0 = Instant::now();
             let ev = match l.feed.frame(Some(t as i64), frame) {
                 Ok(a) => l.rec.push_indexed(a.values, a.index),
@@ -124,7 +244,9 @@ fn drive(lanes: &mut [Lane], streams: &[(Vec<f32>, usize)], frames: usize) -> Sa
                 let w = l.rec.last_round_windows().max(1);
                 s.window_ns.push(round / w);
             }
-            s.events += ev.is_some() as u64;
+            if let Some(e) = ev {
+                l.events.push(e);
+            }
         }
     }
     s
@@ -139,6 +261,78 @@ fn quantile_us(v: &mut [u32], q: f64) -> f64 {
     v[i] as f64 / 1000.0
 }
 
+/// The gestures lane `l` performed in frames `0..frames`, as inclusive spans in its own
+/// frame index: `(whole, cut)`, the ones the recogniser had the chance to spot, and the
+/// ones the run's start cut or its end came too soon after (within `tail` frames; clipped
+/// to the run).
+fn lane_truth(l: &Lane, take: &Take, frames: usize, tail: usize) -> (Vec<Truth>, Vec<Truth>) {
+    let (n, last) = (take.frames() as i64, frames as i64 - 1);
+    let (mut whole, mut cut) = (Vec::new(), Vec::new());
+    // Lane frame t plays take frame (t + offset) mod n: take frame f appears at t = f − offset + k·n.
+    let mut shift = -(l.offset as i64);
+    while shift <= last {
+        for sp in &take.spans {
+            let (s, e) = (
+                sp.start_frame as i64 + shift,
+                sp.end_frame as i64 - 1 + shift,
+            );
+            if e < 0 || s > last {
+                continue;
+            }
+            let t = Truth {
+                label: sp.label.clone(),
+                start: s.max(0),
+                end: e.min(last),
+            };
+            if s >= 0 && e + tail as i64 <= last {
+                whole.push(t);
+            } else {
+                cut.push(t);
+            }
+        }
+        shift += n;
+    }
+    (whole, cut)
+}
+
+/// Event precision and recall of every lane against its take's truth (labels must match and
+/// overlap at least half the gesture, as `motionwarp demo` scores). Recall counts only the
+/// gestures wholly inside the run that end at least two hops before it (by then a round
+/// has classified the windows ending at the gesture's end, and the final flush emits what
+/// is pending); an event on another gesture is still a correct one for precision.
+fn spotting_score(
+    lanes: &[Lane],
+    streams: &[Take],
+    frames: usize,
+    gesture: &[String],
+) -> (usize, usize, f64, f64) {
+    let (mut tp_all, mut tp_whole, mut events, mut whole_n) = (0, 0, 0, 0);
+    for l in lanes {
+        let tail = 2 * l.rec.timing().hop;
+        let (whole, cut) = lane_truth(l, &streams[l.stream], frames, tail);
+        let spotted: Vec<Spotted> = l
+            .events
+            .iter()
+            .map(|e| Spotted {
+                label: gesture[e.cluster].clone(),
+                ..Spotted::from(e)
+            })
+            .collect();
+        let all: Vec<Truth> = whole.iter().chain(&cut).cloned().collect();
+        tp_all += score(&spotted, &all, 0.5).true_positives;
+        tp_whole += score(&spotted, &whole, 0.5).true_positives;
+        events += spotted.len();
+        whole_n += whole.len();
+    }
+    let ratio = |a: usize, b: usize| if b == 0 { 1.0 } else { a as f64 / b as f64 };
+    (
+        events,
+        whole_n,
+        ratio(tp_all, events),
+        ratio(tp_whole, whole_n),
+    )
+}
+
 /// Runs `motionwarp bench stream`.
 pub fn run(a: StreamArgs) -> anyhow::Result<()> {
     if a.performers == 0 || a.classes == 0 || a.prototypes_per_class == 0 {
@@ -148,19 +342,46 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
         bail!("--fps, --seconds and --gesture-seconds must be positive");
     }
     let synth_fps = a.fps * a.gesture_seconds / SYNTH_SECONDS;
-    let model = model_for(&a, synth_fps)?;
+    // The classes the streams perform: the model's with the distinct model, the 7 gestures
+    // the copies were trained on otherwise.
+    let (bm, performed) = if a.copies {
+        (copies_model(&a, synth_fps)?, Vec::new())
+    } else {
+        let names = synth::distinct_classes(a.classes).with_context(|| {
+            format!(
+                "--classes {}: the synthetic generator has {} distinct classes ({} gestures \
+                 and {} composites of them); ask for at most that many, or add --copies to \
+                 repeat a smaller model's clusters",
+                a.classes,
+                synth::DISTINCT_CLASSES,
+                synth::CLASSES.len(),
+                synth::COMPOSITES.len()
+            )
+        })?;
+        (distinct_model(&a, synth_fps, &names)?, names)
+    };
+    let model = &bm.model;
+    let class_count = performed.len().max(synth::CLASSES.len());
     let frames = (a.seconds * a.fps).round() as usize;
-    // A few distinct takes, shared by the performers at different offsets.
-    let streams: Vec<(Vec<f32>, usize)> = (0..a.performers.min(8))
+    // A few distinct takes, shared by the performers at different offsets. Each performs
+    // every class at least once, and about as many gestures as fit in the run.
+    let streams: Vec<Take> = (0..a.performers.min(8))
         .map(|i| {
-            let (d, _) = synth::stream_data(&StreamConfig {
-                gestures: ((a.seconds / a.gesture_seconds) as usize / 2).max(2),
+            let (d, spans) = synth::stream_data(&StreamConfig {
+                gestures: ((a.seconds / a.gesture_seconds) as usize / 2)
+                    .max(2)
+                    .max(if a.copies { 0 } else { class_count }),
                 seed: a.seed + 100 + i as u64,
                 fps: synth_fps,
+                classes: performed.clone(),
                 ..StreamConfig::default()
             });
-            let w = d.skeleton.channel_count();
-            (d.values, w)
+            let width = d.skeleton.channel_count();
+            Take {
+                values: d.values,
+                width,
+                spans,
+            }
         })
         .collect();
     let declared = synth::skeleton().channel_names();
@@ -171,10 +392,11 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
             feed.skeleton(&declared);
             Ok(Lane {
                 feed,
-                rec: Recognizer::new(&model, &cfg).map_err(anyhow::Error::msg)?,
+                rec: Recognizer::new(model, &cfg).map_err(anyhow::Error::msg)?,
                 stream: p % streams.len(),
                 offset: p * 37,
                 rounds: 0,
+                events: Vec::with_capacity(64),
             })
         })
         .collect::<anyhow::Result<_>>()?;
@@ -200,9 +422,16 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
         all.frame_ns.extend(p.frame_ns);
         all.round_ns.extend(p.round_ns);
         all.window_ns.extend(p.window_ns);
-        all.events += p.events;
         all.windows += p.windows;
     }
+    // Untimed from here: what the last candidates still pending become, and the scoring.
+    for l in &mut lanes {
+        if let Some(e) = l.rec.flush() {
+            l.events.push(e);
+        }
+    }
+    let (events, gestures, precision, recall) =
+        spotting_score(&lanes, &streams, frames, &bm.gesture);
     let total = (frames * a.performers) as f64;
     // Cluster evaluations the lower bounds and early abandoning skipped, as a fraction
     // of all window × cluster pairs classified (the construction's warm-up included).
@@ -217,8 +446,11 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
     let rt = fps_done / (a.performers as f64 * a.fps as f64);
     let proto_mean =
         model.clusters.iter().map(|g| g.frames).sum::<usize>() as f64 / model.clusters.len() as f64;
+    let labels: std::collections::BTreeSet<&str> =
+        model.clusters.iter().map(|g| g.label.as_str()).collect();
     let timing = lanes[0].rec.timing();
     let out = serde_json::json!({
+        "model": if a.copies { "copies" } else { "distinct" },
         "frames_per_s": fps_done,
         "realtime_factor": rt,
         "window_p50_us": quantile_us(&mut all.round_ns.clone(), 0.5),
@@ -229,14 +461,19 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
         "frame_p99_us": quantile_us(&mut all.frame_ns, 0.99),
         "performers": a.performers,
         "fps": a.fps,
+        "classes": labels.len(),
         "clusters": model.clusters.len(),
+        "trained_clusters": bm.trained,
         "prototype_frames_mean": proto_mean,
         "candidate_lengths": lengths,
         "hop": timing.hop,
         "rounds": all.round_ns.len(),
         "windows": all.windows,
         "pruned_fraction": pruned_fraction,
-        "events": all.events,
+        "events": events,
+        "gestures": gestures,
+        "precision": precision,
+        "recall": recall,
         "frames": total as u64,
         "seconds": wall,
         "threads": threads,
@@ -245,13 +482,16 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
         println!("{out}");
     } else {
         println!(
-            "{} performers × {} fps, {} clusters (prototypes ≈ {:.0} frames), {} candidate \
-             lengths every {} frames: {:.0} frames/s on {} thread(s) = {:.2}× real time; \
-             per round (all windows ending at one frame) p50 {:.0} µs, p99 {:.0} µs; per frame \
-             p99 {:.0} µs; {} events",
+            "{} performers × {} fps, {} model: {} clusters of {} classes (prototypes ≈ {:.0} \
+             frames), {} candidate lengths every {} frames: {:.0} frames/s on {} thread(s) = \
+             {:.2}× real time; per round (all windows ending at one frame) p50 {:.0} µs, p99 \
+             {:.0} µs; per frame p99 {:.0} µs; {} events for {} whole gestures: precision \
+             {:.2}, recall {:.2}",
             a.performers,
             a.fps,
+            out["model"].as_str().unwrap_or(""),
             model.clusters.len(),
+            labels.len(),
             proto_mean,
             lengths.len(),
             timing.hop,
@@ -261,7 +501,10 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
             out["window_p50_us"].as_f64().unwrap_or(0.0),
             out["window_p99_us"].as_f64().unwrap_or(0.0),
             out["frame_p99_us"].as_f64().unwrap_or(0.0),
-            all.events
+            events,
+            gestures,
+            precision,
+            recall,
         );
     }
     Ok(())
