@@ -52,7 +52,8 @@ use crate::features::FeatureMap;
 use crate::model::{Model, Scoring};
 use crate::motion::Motion;
 use crate::warp::bounds::{lb_keogh_rows_below, CandidateEnvelope};
-use crate::warp::{Layout, Sequence, Warp, Warper};
+use crate::warp::{Layout, Rows, Sequence, Warp, Warper};
+use std::task::Poll;
 
 /// `cluster` of a [`Decision`] when there was nothing to decide (no clusters, an empty
 /// or non-finite input).
@@ -123,6 +124,12 @@ pub enum ClassifyError {
 /// [`Classifier::energy_fits`] with the candidate's path length from `path_length`
 /// (called only when the cluster has an energy range), so a caller checking many
 /// clusters computes it once.
+/// Whether a candidate of path length `pl` and directness `dir` passes the cluster's
+/// motion gates ([`Classifier::motion_fits`] with both computed once).
+fn moves(c: &Cluster, pl: f32, dir: f32) -> bool {
+    energy_fits_with(c, || pl) && dir <= c.directness_max
+}
+
 fn energy_fits_with(c: &Cluster, path_length: impl FnOnce() -> f32) -> bool {
     let [lo, hi] = c.energy_range;
     if c.energy <= 0.0 || (lo <= 0.0 && hi >= f32::MAX) {
@@ -176,7 +183,48 @@ pub struct Classifier {
     pruned: u64,
     /// (lower bound, cluster) of the current candidate, visited nearest first.
     order: Vec<(f32, usize)>,
+    /// The bounded search in progress ([`Classifier::begin_above`]).
+    job: Option<Job>,
 }
+
+/// A bounded search ([`Classifier::accepted_above`]) in progress: what its candidate is and
+/// how far it got, so it can go on at the next call.
+#[derive(Clone, Copy, Debug)]
+struct Job {
+    frames: usize,
+    floor: f32,
+    cap: f32,
+    /// The candidate's path length and directness (open set only).
+    motion: Option<(f32, f32)>,
+    stage: Stage,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Stage {
+    /// Bounds of the clusters from `next` on are still to do.
+    Bounds { next: usize },
+    /// The search at `order[k]`, whose dynamic program has run up to `row` (0: not
+    /// started), with the best (cluster, normalised cost) so far.
+    Search {
+        k: usize,
+        row: usize,
+        best: (usize, f32),
+    },
+}
+
+/// The verdict when there was nothing to decide.
+const NONE: Verdict = Verdict {
+    cluster: NO_CLUSTER,
+    score: f32::NEG_INFINITY,
+    rejected: true,
+};
+
+/// Work the budgeted search counts in: one element cost of one curve (a band cell of a
+/// dynamic program, a row of a lower bound, a frame of the features).
+pub type Cells = u64;
+
+/// Rows of a dynamic program run between two budget checks: a few microseconds of work.
+const DP_ROWS: usize = 16;
 
 impl std::fmt::Debug for Classifier {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -249,6 +297,7 @@ impl Classifier {
             pruning: true,
             pruned: 0,
             order: Vec::with_capacity(model.clusters.len()),
+            job: None,
         })
     }
 
@@ -275,6 +324,16 @@ impl Classifier {
         &self.channels
     }
 
+    /// The feature map from raw channels to the model's curves.
+    pub fn feature_map(&self) -> &FeatureMap {
+        &self.map
+    }
+
+    /// Feature curves per frame (what [`Classifier::begin_above_features`] takes).
+    pub fn curves(&self) -> usize {
+        self.weights.len()
+    }
+
     /// The label of each cluster.
     pub fn labels(&self) -> &[String] {
         &self.labels
@@ -298,22 +357,23 @@ impl Classifier {
     /// Like [`Classifier::classify`] without allocating: the label is
     /// `labels()[cluster]` when not rejected.
     pub fn decide(&mut self, raw: &[f32], frames: usize) -> Verdict {
-        let none = Verdict {
-            cluster: NO_CLUSTER,
-            score: f32::NEG_INFINITY,
-            rejected: true,
-        };
         if frames == 0 || self.clusters.is_empty() || raw.iter().any(|v| !v.is_finite()) {
-            return none;
+            return NONE;
         }
         self.map.apply_frames(raw, frames, &mut self.feat);
+        self.decide_mapped(frames)
+    }
+
+    /// [`Classifier::decide`] on the candidate already mapped into `feat`.
+    /// The caller has checked what `decide` checks first.
+    fn decide_mapped(&mut self, frames: usize) -> Verdict {
         self.seq.set_values(&self.feat, self.weights.len());
         let (best, cost) = match self.scoring {
             Scoring::Cost => self.nearest(frames),
             Scoring::Likelihood => self.most_likely(frames),
         };
         if best.cluster == NO_CLUSTER {
-            return none;
+            return NONE;
         }
         let mut best = best;
         if self.open_set {
@@ -346,21 +406,32 @@ impl Classifier {
     /// dynamic program) exceeds the best normalised cost so far is skipped: it cannot
     /// be nearer, so pruning never changes the result.
     fn nearest(&mut self, m: usize) -> (Verdict, f32) {
-        self.bounds(m, f32::INFINITY);
+        let mut budget = Cells::MAX;
+        let mut next = 0;
+        let done = self.bounds(m, f32::INFINITY, &mut next, &mut budget);
+        debug_assert!(done);
         self.search(m, f32::INFINITY)
     }
 
     /// Fills `order` with every cluster's normalised lower bound (0 without pruning)
     /// and `rest` with the bounds of the rows still to come, for the candidate `seq` of
-    /// `m` frames. A bound is summed only until it exceeds `beyond` (normalised): a
+    /// `m` frames, from cluster `next` on while `budget` lasts (true once every cluster
+    /// is done). A bound is summed only until it exceeds `beyond` (normalised): a
     /// caller that discards clusters beyond it needs no more (`∞`: every bound in full).
-    fn bounds(&mut self, m: usize, beyond: f32) {
+    fn bounds(&mut self, m: usize, beyond: f32, next: &mut usize, budget: &mut Cells) -> bool {
         let (measure, band) = (self.warper.config().measure, self.warper.config().band);
-        self.order.clear();
-        if self.pruning {
-            self.envelope.reset(&self.seq);
+        if *next == 0 {
+            self.order.clear();
+            if self.pruning {
+                self.envelope.reset(&self.seq);
+            }
         }
-        for i in 0..self.clusters.len() {
+        let curves = self.weights.len() as Cells;
+        while *next < self.clusters.len() {
+            if *budget == 0 {
+                return false;
+            }
+            let i = *next;
             let n = self.clusters[i].proto.frames();
             let lb = if self.pruning {
                 let (proto, layout) = (&self.clusters[i].proto, self.warper.layout());
@@ -383,46 +454,20 @@ impl Classifier {
             };
             self.order
                 .push((crate::train::normalised_cost(lb, n, m), i));
+            *budget = budget.saturating_sub(n as Cells * curves);
+            *next += 1;
         }
+        true
     }
 
     /// The nearest prototype among those of normalised cost below `cap` (all of them
     /// for `cap = ∞`), visiting `order` nearest bound first; [`NO_CLUSTER`] when none is.
     fn search(&mut self, m: usize, cap: f32) -> (Verdict, f32) {
-        // Nearest-first makes the best-so-far tight early; ties keep the index order.
-        self.order
-            .sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        let mut best = (NO_CLUSTER, cap);
-        for k in 0..self.order.len() {
-            let (lb, i) = self.order[k];
-            let n = self.clusters[i].proto.frames();
-            if self.pruning && lb > best.1 {
-                // Sorted: no later cluster can be nearer either.
-                self.pruned += (self.order.len() - k) as u64;
-                break;
-            }
-            // The raw-cost limit, widened by a few ulps so f32 rounding of the
-            // division can never make a skipped cluster the nearer one.
-            let limit = if self.pruning && best.1.is_finite() {
-                best.1 * (n + m) as f32 * (1.0 + 4.0 * f32::EPSILON)
-            } else {
-                f32::INFINITY
-            };
-            let rest: &[f32] = if self.pruning { &self.rest[i] } else { &[] };
-            let Some(cost) =
-                self.warper
-                    .cost_below_rest(&self.clusters[i].proto, &self.seq, limit, rest)
-            else {
-                self.pruned += 1;
-                continue;
-            };
-            let norm = crate::train::normalised_cost(cost, n, m);
-            // Below a finite cap only a strictly nearer cluster qualifies.
-            let tie = norm == best.1 && i < best.0 && (best.0 != NO_CLUSTER || cap.is_infinite());
-            if norm < best.1 || tie {
-                best = (i, norm);
-            }
-        }
+        self.sort_order();
+        let (mut k, mut row, mut best) = (0, 0, (NO_CLUSTER, cap));
+        let mut budget = Cells::MAX;
+        let done = self.search_steps(m, cap, &mut k, &mut row, &mut best, &mut budget);
+        debug_assert!(done);
         (
             Verdict {
                 cluster: best.0,
@@ -433,11 +478,83 @@ impl Classifier {
         )
     }
 
+    fn sort_order(&mut self) {
+        // Nearest-first makes the best-so-far tight early; ties keep the index order.
+        self.order
+            .sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    }
+
+    /// [`Classifier::search`] from `order[k]` on, whose dynamic program has run up to row
+    /// `row`, while `budget` lasts; true once the search is over (`best` is its answer).
+    fn search_steps(
+        &mut self,
+        m: usize,
+        cap: f32,
+        k: &mut usize,
+        row: &mut usize,
+        best: &mut (usize, f32),
+        budget: &mut Cells,
+    ) -> bool {
+        let curves = self.weights.len() as Cells;
+        let width = 2 * self.warper.config().band as Cells + 1;
+        while *k < self.order.len() {
+            let (lb, i) = self.order[*k];
+            let n = self.clusters[i].proto.frames();
+            if self.pruning && lb > best.1 {
+                // Sorted: no later cluster can be nearer either.
+                self.pruned += (self.order.len() - *k) as u64;
+                *k = self.order.len();
+                break;
+            }
+            if *budget == 0 {
+                return false;
+            }
+            // The raw-cost limit, widened by a few ulps so f32 rounding of the
+            // division can never make a skipped cluster the nearer one.
+            let limit = if self.pruning && best.1.is_finite() {
+                best.1 * (n + m) as f32 * (1.0 + 4.0 * f32::EPSILON)
+            } else {
+                f32::INFINITY
+            };
+            let rest: &[f32] = if self.pruning { &self.rest[i] } else { &[] };
+            // A few rows per check: the budget is charged for what ran, and a program
+            // abandoned early is charged only up to there.
+            let end = (*row + DP_ROWS).min(n);
+            let step = self.warper.cost_below_rest_rows(
+                &self.clusters[i].proto,
+                &self.seq,
+                limit,
+                rest,
+                *row..end,
+            );
+            *budget = budget.saturating_sub((end - *row) as Cells * width * curves);
+            match step {
+                Rows::Paused => {
+                    *row = end;
+                    continue;
+                }
+                Rows::Done(None) => self.pruned += 1,
+                Rows::Done(Some(cost)) => {
+                    let norm = crate::train::normalised_cost(cost, n, m);
+                    // Below a finite cap only a strictly nearer cluster qualifies.
+                    let tie =
+                        norm == best.1 && i < best.0 && (best.0 != NO_CLUSTER || cap.is_infinite());
+                    if norm < best.1 || tie {
+                        *best = (i, norm);
+                    }
+                }
+            }
+            *row = 0;
+            *k += 1;
+        }
+        true
+    }
+
     /// `Some((cluster, score))` exactly when [`Classifier::decide`] would accept the
     /// motion with a score above `floor`, `None` otherwise: what a spotter needs, which
     /// drops rejected windows and keeps the best-scoring one. Knowing that lets the
     /// search skip more, still exactly: an accepted winner `w` has
-    /// `lb_w ≤ c_w ≤ τ_w` and passes its energy gate, so only clusters whose bound
+    /// `lb_w ≤ c_w ≤ τ_w` and passes its motion gates, so only clusters whose bound
     /// passes their own gates can be accepted (none: no dynamic program at all), and
     /// nothing at or above `max τ` of those, or at or below the floor, needs to be found.
     /// Keep the gates here in step with [`Classifier::decide`]'s.
@@ -447,53 +564,169 @@ impl Classifier {
         frames: usize,
         floor: f32,
     ) -> Option<(usize, f32)> {
+        match self.begin_above(raw, frames, floor) {
+            Poll::Ready(r) => r,
+            Poll::Pending => match self.resume(&mut { Cells::MAX }) {
+                Poll::Ready(r) => r,
+                Poll::Pending => unreachable!("an unlimited budget finishes"),
+            },
+        }
+    }
+
+    /// Starts [`Classifier::accepted_above`] on `frames` raw frames, to be finished by
+    /// [`Classifier::resume`] a budget at a time (its answer is the same, bit for bit).
+    /// `Ready` when it needed no search (or pruning is off, or the scoring has no bounds:
+    /// then the whole classification ran here). A search still in progress is dropped.
+    pub fn begin_above(
+        &mut self,
+        raw: &[f32],
+        frames: usize,
+        floor: f32,
+    ) -> Poll<Option<(usize, f32)>> {
+        self.job = None;
         if !self.pruning || self.scoring != Scoring::Cost {
             let v = self.decide(raw, frames);
-            return (!v.rejected && v.score > floor).then_some((v.cluster, v.score));
+            return Poll::Ready((!v.rejected && v.score > floor).then_some((v.cluster, v.score)));
         }
         if frames == 0 || self.clusters.is_empty() || raw.iter().any(|v| !v.is_finite()) {
-            return None;
+            return Poll::Ready(None);
         }
         self.map.apply_frames(raw, frames, &mut self.feat);
+        self.begin_mapped(frames, floor)
+    }
+
+    /// [`Classifier::begin_above`] on a window already mapped to features, `frames ×
+    /// curves` values (what [`FeatureMap::apply_frames`] would make of it): what a caller
+    /// that maps each frame once (see [`FeatureMap::is_frame_local`]) hands in.
+    ///
+    /// # Panics
+    /// When `features.len() != frames × curves`.
+    pub fn begin_above_features(
+        &mut self,
+        features: &[f32],
+        frames: usize,
+        floor: f32,
+    ) -> Poll<Option<(usize, f32)>> {
+        assert_eq!(
+            features.len(),
+            frames * self.weights.len(),
+            "feature window"
+        );
+        self.job = None;
+        if frames == 0 || self.clusters.is_empty() || features.iter().any(|v| !v.is_finite()) {
+            return Poll::Ready(None);
+        }
+        self.feat.clear();
+        self.feat.extend_from_slice(features);
+        if !self.pruning || self.scoring != Scoring::Cost {
+            let v = self.decide_mapped(frames);
+            return Poll::Ready((!v.rejected && v.score > floor).then_some((v.cluster, v.score)));
+        }
+        self.begin_mapped(frames, floor)
+    }
+
+    /// The motion gates and the job of a candidate in `feat`.
+    fn begin_mapped(&mut self, frames: usize, floor: f32) -> Poll<Option<(usize, f32)>> {
         self.seq.set_values(&self.feat, self.weights.len());
-        // Nothing above the floor or every gate can be an accepted answer: bounds beyond
-        // that need not be summed in full.
-        let widest = if self.open_set {
-            self.clusters
-                .iter()
-                .map(|c| c.gate)
-                .fold(f32::NEG_INFINITY, f32::max)
-        } else {
-            f32::INFINITY
-        };
-        self.bounds(frames, widest.min(-floor));
         // score = −norm > floor ⇔ norm < −floor.
         let mut cap = -floor;
-        if self.open_set {
-            let pl = crate::features::path_length(&self.feat, &self.weights);
-            let dir = crate::features::directness(&self.feat, &self.weights);
-            let gate = self
-                .order
+        // An accepted winner passes its own motion gates (O(frames) once, where a bound is
+        // O(frames) per cluster): when no cluster's pass (rest, a piece of a gesture) no
+        // bound is needed, and the widest gate among those that pass caps every bound.
+        let motion = self.open_set.then(|| {
+            (
+                crate::features::path_length(&self.feat, &self.weights),
+                crate::features::directness(&self.feat, &self.weights),
+            )
+        });
+        if let Some((pl, dir)) = motion {
+            let widest = self
+                .clusters
                 .iter()
-                .filter(|&&(lb, i)| {
-                    let c = &self.clusters[i];
-                    lb <= c.gate && energy_fits_with(c, || pl) && dir <= c.directness_max
-                })
-                .map(|&(_, i)| self.clusters[i].gate)
+                .filter(|c| moves(c, pl, dir))
+                .map(|c| c.gate)
                 .fold(f32::NEG_INFINITY, f32::max);
-            if gate == f32::NEG_INFINITY {
+            if widest == f32::NEG_INFINITY {
                 self.pruned += self.clusters.len() as u64;
-                return None;
+                return Poll::Ready(None);
             }
-            // norm ≤ gate ⇔ norm < next_up(gate).
-            cap = cap.min(gate.next_up());
+            cap = cap.min(widest.next_up());
         }
-        let (v, cost) = self.search(frames, cap);
-        let gated = |c: &Cluster| cost > c.gate || !self.motion_fits(c);
-        if v.cluster == NO_CLUSTER || (self.open_set && gated(&self.clusters[v.cluster])) {
-            return None;
+        self.job = Some(Job {
+            frames,
+            floor,
+            cap,
+            motion,
+            stage: Stage::Bounds { next: 0 },
+        });
+        Poll::Pending
+    }
+
+    /// Goes on with the search [`Classifier::begin_above`] started, for at most about
+    /// `budget` cells of work (less what it used; one step of a few rows of one dynamic
+    /// program may overrun it). `Ready` with the answer once the search is over; `Ready(None)`
+    /// also when no search is in progress.
+    pub fn resume(&mut self, budget: &mut Cells) -> Poll<Option<(usize, f32)>> {
+        let Some(mut job) = self.job.take() else {
+            return Poll::Ready(None);
+        };
+        let m = job.frames;
+        loop {
+            match job.stage {
+                Stage::Bounds { mut next } => {
+                    // Nothing at or beyond the cap can be an accepted answer: bounds beyond
+                    // it need not be summed in full.
+                    if !self.bounds(m, job.cap, &mut next, budget) {
+                        job.stage = Stage::Bounds { next };
+                        self.job = Some(job);
+                        return Poll::Pending;
+                    }
+                    if let Some((pl, dir)) = job.motion {
+                        let gate = self
+                            .order
+                            .iter()
+                            .filter(|&&(lb, i)| {
+                                lb <= self.clusters[i].gate && moves(&self.clusters[i], pl, dir)
+                            })
+                            .map(|&(_, i)| self.clusters[i].gate)
+                            .fold(f32::NEG_INFINITY, f32::max);
+                        if gate == f32::NEG_INFINITY {
+                            self.pruned += self.clusters.len() as u64;
+                            return Poll::Ready(None);
+                        }
+                        // norm ≤ gate ⇔ norm < next_up(gate).
+                        job.cap = job.cap.min(gate.next_up());
+                    }
+                    self.sort_order();
+                    job.stage = Stage::Search {
+                        k: 0,
+                        row: 0,
+                        best: (NO_CLUSTER, job.cap),
+                    };
+                }
+                Stage::Search {
+                    mut k,
+                    mut row,
+                    mut best,
+                } => {
+                    if !self.search_steps(m, job.cap, &mut k, &mut row, &mut best, budget) {
+                        job.stage = Stage::Search { k, row, best };
+                        self.job = Some(job);
+                        return Poll::Pending;
+                    }
+                    let (cluster, cost) = best;
+                    if cluster == NO_CLUSTER {
+                        return Poll::Ready(None);
+                    }
+                    let c = &self.clusters[cluster];
+                    if self.open_set && (cost > c.gate || !self.motion_fits(c)) {
+                        return Poll::Ready(None);
+                    }
+                    let score = -cost;
+                    return Poll::Ready((score > job.floor).then_some((cluster, score)));
+                }
+            }
         }
-        (v.score > floor).then_some((v.cluster, v.score))
     }
 
     /// The cluster of largest likelihood score (every cluster is warped: a score has no
@@ -653,6 +886,7 @@ mod tests {
         let mut full = Classifier::new(&model);
         let mut fast = Classifier::new(&model);
         let (mut accepted, mut energy_rejected, mut motion_rejected) = (0, 0, 0);
+        let (mut feat, mut steps) = (Vec::new(), 0);
         for win in &windows {
             let frames = win.len() / ch;
             let v = full.decide(win, frames);
@@ -669,9 +903,30 @@ mod tests {
                     want.map(|(c, s)| (c, s.to_bits())),
                     "{frames} frames, floor {floor}"
                 );
+                // The same search a budget at a time, from raw frames and from features.
+                fast.map.apply_frames(win, frames, &mut feat);
+                for budget in [1, 20_000, 300_000] {
+                    let mut poll = if budget == 1 {
+                        fast.begin_above(win, frames, floor)
+                    } else {
+                        fast.begin_above_features(&feat.clone(), frames, floor)
+                    };
+                    let mut calls = 0;
+                    while poll.is_pending() {
+                        poll = fast.resume(&mut { budget });
+                        calls += 1;
+                    }
+                    steps = steps.max(calls);
+                    assert_eq!(
+                        poll.map(|r| r.map(|(c, s)| (c, s.to_bits()))),
+                        Poll::Ready(want.map(|(c, s)| (c, s.to_bits()))),
+                        "{frames} frames, floor {floor}, budget {budget}"
+                    );
+                }
             }
         }
-        // The comparison must be able to fail both ways.
+        // The comparison must be able to fail both ways, and searches must have been cut.
+        assert!(steps > 10, "{steps}");
         assert!(accepted > 5 && accepted < windows.len(), "{accepted}");
         assert!(energy_rejected > 0, "no window met the energy gate");
         assert!(

@@ -473,6 +473,14 @@ impl FeatureMap {
         }
     }
 
+    /// Whether each frame's features depend on that frame alone, so a window's features
+    /// are the windowed per-frame features ([`FeatureMap::apply_frames`] frame by frame): a
+    /// spotter can then map each frame once instead of once per window holding it. Not so
+    /// with `center` (the window's mean) or a first-frame heading.
+    pub fn is_frame_local(&self) -> bool {
+        !self.config.center && self.config.heading != Heading::FirstFrame
+    }
+
     fn heading_is_noop(&self) -> bool {
         self.config.heading == Heading::Absolute
     }

@@ -16,10 +16,13 @@
 //! keeps its own scratch), and the work per frame is bounded: at most one hop of
 //! `lengths().len()` classifications.
 
-use crate::classify::Classifier;
+use crate::classify::{Cells, Classifier};
+#[cfg(doc)]
+use crate::features::FeatureMap;
 use crate::model::Model;
 use crate::stream::FrameRing;
 use std::sync::Arc;
+use std::task::Poll;
 use std::time::Instant;
 
 /// What the recogniser needs from a window classifier: the real one is
@@ -50,6 +53,35 @@ pub trait WindowClassifier {
         self.classify_window(raw, frames)
             .filter(|&(_, s)| s > floor)
     }
+    /// Values per frame of what the recogniser keeps and hands to
+    /// [`WindowClassifier::begin_window`]: the raw frame by default.
+    fn frame_width(&self) -> usize {
+        self.channels()
+    }
+    /// Maps one raw frame into the `frame_width()` values the recogniser keeps of it (a
+    /// classifier whose features depend on each frame alone maps every frame once here,
+    /// not once per window holding it). The identity by default.
+    fn map_frame(&mut self, raw: &[f32], out: &mut [f32]) {
+        out.copy_from_slice(raw);
+    }
+    /// Starts [`WindowClassifier::classify_window_above`] on a window of kept frames
+    /// (see [`WindowClassifier::map_frame`]); `Pending` when it goes on in
+    /// [`WindowClassifier::resume_window`]. By default the whole classification runs here.
+    fn begin_window(
+        &mut self,
+        window: &[f32],
+        frames: usize,
+        floor: f32,
+    ) -> Poll<Option<(usize, f32)>> {
+        Poll::Ready(self.classify_window_above(window, frames, floor))
+    }
+    /// Goes on with the window begun last for about `budget` cells of work (see
+    /// [`Cells`]), taking what it used from `budget`; `Ready` with
+    /// `classify_window_above`'s answer once done.
+    fn resume_window(&mut self, budget: &mut Cells) -> Poll<Option<(usize, f32)>> {
+        let _ = budget;
+        Poll::Ready(None)
+    }
 }
 
 /// The model's [`Classifier`] as a [`WindowClassifier`]: the allocation-free
@@ -58,15 +90,21 @@ pub struct ModelClassifier {
     classifier: Classifier,
     frames: Vec<usize>,
     windows: u64,
+    /// The recogniser keeps features, mapped once per frame ([`FeatureMap::is_frame_local`]).
+    local: bool,
+    mapped: Vec<f32>,
 }
 
 impl ModelClassifier {
     /// Wraps a classifier for `model`, or says what is wrong with the model.
     pub fn new(model: &Model) -> Result<Self, String> {
+        let classifier = Classifier::try_new(model)?;
         Ok(ModelClassifier {
-            classifier: Classifier::try_new(model)?,
+            local: classifier.feature_map().is_frame_local(),
+            classifier,
             frames: model.clusters.iter().map(|g| g.frames).collect(),
             windows: 0,
+            mapped: Vec::with_capacity(model.curves()),
         })
     }
 
@@ -113,6 +151,39 @@ impl WindowClassifier for ModelClassifier {
         self.windows += 1;
         self.classifier.accepted_above(raw, frames, floor)
     }
+    fn frame_width(&self) -> usize {
+        if self.local {
+            self.classifier.curves()
+        } else {
+            self.channels()
+        }
+    }
+    fn map_frame(&mut self, raw: &[f32], out: &mut [f32]) {
+        if self.local {
+            self.classifier
+                .feature_map()
+                .apply_frames(raw, 1, &mut self.mapped);
+            out.copy_from_slice(&self.mapped);
+        } else {
+            out.copy_from_slice(raw);
+        }
+    }
+    fn begin_window(
+        &mut self,
+        window: &[f32],
+        frames: usize,
+        floor: f32,
+    ) -> Poll<Option<(usize, f32)>> {
+        self.windows += 1;
+        if self.local {
+            self.classifier.begin_above_features(window, frames, floor)
+        } else {
+            self.classifier.begin_above(window, frames, floor)
+        }
+    }
+    fn resume_window(&mut self, budget: &mut Cells) -> Poll<Option<(usize, f32)>> {
+        self.classifier.resume(budget)
+    }
 }
 
 impl Recognizer<ModelClassifier> {
@@ -154,6 +225,16 @@ pub struct RecognizerConfig {
     /// Gaps in the frame index up to this many frames (UDP loss) are bridged by linear
     /// interpolation; longer gaps restart the stream (default 0.25 s).
     pub max_gap: Option<usize>,
+    /// At most about this much classification work per push, in [`Cells`] (one element
+    /// cost of one curve; a 1 s window at 120 fps against one prototype is ≈ 120 × 25 × 68
+    /// ≈ 200 000 cells of dynamic program in the default model), instead of whole windows:
+    /// a search that does not fit goes on at the next push, so a push never costs much
+    /// more than the budget (one step: a bound, or a few rows of one dynamic program).
+    /// Answers are the same as without a budget, found later; only when the work of the
+    /// rounds outgrows the budget are rounds dropped (a round waits for the one before
+    /// to finish; a newer round replaces a waiting one; see
+    /// [`Recognizer::dropped_rounds`]). `None` (the default): `spread` decides.
+    pub budget: Option<Cells>,
 }
 
 impl Default for RecognizerConfig {
@@ -167,6 +248,7 @@ impl Default for RecognizerConfig {
             length_step: 0.06,
             spread: true,
             max_gap: None,
+            budget: None,
         }
     }
 }
@@ -259,6 +341,15 @@ pub struct Recognizer<C: WindowClassifier> {
     last_round_end: Option<i64>,
     /// Smallest and largest of the configured scales.
     scale_range: (f32, f32),
+    /// Raw channels per frame (the ring keeps `frame_width()` mapped values).
+    channels: usize,
+    /// The newest frame mapped for the ring.
+    mapped: Vec<f32>,
+    /// Cells of work per push, when budgeted.
+    budget: Option<Cells>,
+    /// End frame of the round waiting for the running one (budgeted only).
+    queued: Option<i64>,
+    dropped_rounds: u64,
 }
 
 /// A classification round in progress: candidate windows ending at `end`, lengths from
@@ -270,6 +361,21 @@ struct Job {
     best: Option<Candidate>,
     us: u32,
     windows: u32,
+    /// Length and first frame of the window whose classification is in progress.
+    current: Option<(usize, i64)>,
+}
+
+impl Job {
+    fn new(end: i64) -> Self {
+        Job {
+            end,
+            next: 0,
+            best: None,
+            us: 0,
+            windows: 0,
+            current: None,
+        }
+    }
 }
 
 impl<C: WindowClassifier> Recognizer<C> {
@@ -280,6 +386,7 @@ impl<C: WindowClassifier> Recognizer<C> {
     pub fn with_classifier(classifier: C, frame_time: f32, config: &RecognizerConfig) -> Self {
         let k = classifier.clusters();
         let ch = classifier.channels();
+        let width = classifier.frame_width();
         assert!(
             k > 0 && ch > 0,
             "a recogniser needs a model with clusters and channels"
@@ -310,7 +417,7 @@ impl<C: WindowClassifier> Recognizer<C> {
         let lengths = kept;
         let timing = config.timing(frame_time);
         let longest = *lengths.last().expect("at least one cluster");
-        let per_push = if config.spread {
+        let per_push = if config.spread && config.budget.is_none() {
             lengths.len().div_ceil(timing.hop)
         } else {
             usize::MAX
@@ -321,8 +428,12 @@ impl<C: WindowClassifier> Recognizer<C> {
             lengths,
             timing,
             overlap: config.overlap.clamp(0.0, 1.0),
-            // A spread round reads windows ending up to a hop back.
-            ring: FrameRing::new(ch, longest + timing.hop),
+            // A spread round reads windows ending up to a hop back; a budgeted round may
+            // wait a hop for the one before it, then run for another.
+            ring: FrameRing::new(
+                width,
+                longest + if config.budget.is_some() { 3 } else { 1 } * timing.hop,
+            ),
             prev: vec![0.0; ch],
             interp: vec![0.0; ch],
             newest: None,
@@ -341,6 +452,11 @@ impl<C: WindowClassifier> Recognizer<C> {
                 .fold((f32::INFINITY, 0.0f32), |(lo, hi), &x| {
                     (lo.min(x), hi.max(x))
                 }),
+            channels: ch,
+            mapped: vec![0.0; width],
+            budget: config.budget.map(|b| b.max(1)),
+            queued: None,
+            dropped_rounds: 0,
         };
         r.warm_up();
         r
@@ -349,15 +465,35 @@ impl<C: WindowClassifier> Recognizer<C> {
     /// Classifies one window of every length once, so classifier scratch buffers reach their
     /// final size here rather than on the real-time path.
     fn warm_up(&mut self) {
-        let ch = self.ring.channels();
+        let mut kept = vec![0.0; self.ring.channels()];
+        self.classifier
+            .map_frame(&vec![0.0; self.channels], &mut kept);
         for _ in 0..self.ring.capacity() {
-            self.ring.push(&vec![0.0; ch], 0);
+            self.ring.push(&kept, 0);
         }
+        // Rest is rejected before most of the work: the full classification of raw windows
+        // sizes every buffer, the bounded path then reuses them.
+        let raw = vec![0.0; self.channels * self.lengths.last().copied().unwrap_or(0)];
         for i in 0..self.lengths.len() {
             let n = self.lengths[i];
-            let _ = self.classifier.classify_window(self.ring.last(n), n);
+            let _ = self
+                .classifier
+                .classify_window(&raw[..n * self.channels], n);
+            if self
+                .classifier
+                .begin_window(self.ring.last(n), n, f32::NEG_INFINITY)
+                .is_pending()
+            {
+                let _ = self.classifier.resume_window(&mut { Cells::MAX });
+            }
         }
         self.ring.clear();
+    }
+
+    /// Rounds dropped unfinished because the per-push budget could not keep up
+    /// ([`RecognizerConfig::budget`]); 0 without a budget.
+    pub fn dropped_rounds(&self) -> u64 {
+        self.dropped_rounds
     }
 
     /// The candidate window lengths, ascending.
@@ -399,6 +535,7 @@ impl<C: WindowClassifier> Recognizer<C> {
         self.pending = None;
         self.emitted = None;
         self.job = None;
+        self.queued = None;
         self.last_round_end = None;
     }
 
@@ -418,7 +555,7 @@ impl<C: WindowClassifier> Recognizer<C> {
     /// # Panics
     /// When `frame.len()` differs from the classifier's channel count.
     pub fn push_indexed(&mut self, frame: &[f32], index: i64) -> Option<Event> {
-        assert_eq!(frame.len(), self.ring.channels(), "frame width");
+        assert_eq!(frame.len(), self.channels, "frame width");
         let mut out = None;
         if let Some(n) = self.newest {
             if index <= n {
@@ -435,7 +572,8 @@ impl<C: WindowClassifier> Recognizer<C> {
                     for ((o, &a), &b) in self.interp.iter_mut().zip(&self.prev).zip(frame) {
                         *o = a + (b - a) * t;
                     }
-                    self.ring.push(&self.interp, n + g as i64);
+                    self.classifier.map_frame(&self.interp, &mut self.mapped);
+                    self.ring.push(&self.mapped, n + g as i64);
                     self.newest = Some(n + g as i64);
                     // A bridged frame may complete a hop: rounds stay on schedule.
                     if let Some(e) = self.after_push() {
@@ -444,7 +582,8 @@ impl<C: WindowClassifier> Recognizer<C> {
                 }
             }
         }
-        self.ring.push(frame, index);
+        self.classifier.map_frame(frame, &mut self.mapped);
+        self.ring.push(&self.mapped, index);
         self.prev.copy_from_slice(frame);
         self.newest = Some(index);
         if let Some(e) = self.after_push() {
@@ -458,21 +597,20 @@ impl<C: WindowClassifier> Recognizer<C> {
     /// returns `None` — the last round can emit one event and leave another pending.
     pub fn flush(&mut self) -> Option<Event> {
         let now = self.newest?;
-        if let Some(c) = self.work(usize::MAX) {
-            if let Some(e) = self.consider(c, now) {
-                return Some(e);
+        while self.job.is_some() || self.queued.is_some() {
+            if self.job.is_none() {
+                self.job = self.queued.take().map(Job::new);
+            }
+            if let Some(c) = self.work(usize::MAX, &mut { Cells::MAX }) {
+                if let Some(e) = self.consider(c, now) {
+                    return Some(e);
+                }
             }
         }
         if self.last_round_end != Some(now) {
             self.since_hop = 0;
-            self.job = Some(Job {
-                end: now,
-                next: 0,
-                best: None,
-                us: 0,
-                windows: 0,
-            });
-            if let Some(c) = self.work(usize::MAX) {
+            self.job = Some(Job::new(now));
+            if let Some(c) = self.work(usize::MAX, &mut { Cells::MAX }) {
                 if let Some(e) = self.consider(c, now) {
                     return Some(e);
                 }
@@ -528,29 +666,45 @@ impl<C: WindowClassifier> Recognizer<C> {
         let mut out = None;
         if self.since_hop >= self.timing.hop {
             self.since_hop = 0;
-            // A round still running (only when spreading is off-schedule) is finished first.
-            if let Some(c) = self.work(usize::MAX) {
-                out = self.consider(c, now);
+            if self.budget.is_some() && self.job.is_some() {
+                // The running round goes on within the budget; this one waits, and replaces
+                // one already waiting (which the budget could not reach).
+                if self.queued.replace(now).is_some() {
+                    self.dropped_rounds += 1;
+                }
+            } else {
+                // A round still running (only when spreading is off-schedule) is finished
+                // first.
+                if let Some(c) = self.work(usize::MAX, &mut { Cells::MAX }) {
+                    out = self.consider(c, now);
+                }
+                self.job = Some(Job::new(now));
             }
-            self.job = Some(Job {
-                end: now,
-                next: 0,
-                best: None,
-                us: 0,
-                windows: 0,
-            });
         }
-        if self.job.is_some() {
-            if let Some(c) = self.work(self.per_push) {
+        let mut cells = self.budget.unwrap_or(Cells::MAX);
+        while self.job.is_some() && cells > 0 {
+            if let Some(c) = self.work(self.per_push, &mut cells) {
                 if let Some(e) = self.consider(c, now) {
                     out.get_or_insert(e);
                 }
             }
+            if self.job.is_some() || self.budget.is_none() {
+                break;
+            }
+            // The round finished within the budget: the waiting one starts on what is left.
+            self.job = self.queued.take().map(Job::new);
         }
         if out.is_none() {
             if let Some(p) = self.pending {
-                let quiet = now - p.found_at >= self.timing.settle as i64;
-                let overdue = now - p.first_found_at >= self.timing.max_delay as i64;
+                // A budgeted recogniser may run rounds late: it measures quiet on the
+                // rounds it has done, so a late round still merges into the candidate it
+                // would have merged into on time, and the events are the same, only later.
+                let clock = match self.budget {
+                    Some(_) => self.last_round_end.unwrap_or(now),
+                    None => now,
+                };
+                let quiet = clock - p.found_at >= self.timing.settle as i64;
+                let overdue = clock - p.first_found_at >= self.timing.max_delay as i64;
                 if quiet || overdue {
                     self.pending = None;
                     out = Some(self.emit(p, now));
@@ -560,17 +714,31 @@ impl<C: WindowClassifier> Recognizer<C> {
         out
     }
 
-    /// Classifies up to `budget` more candidate windows of the running round (all windows end
-    /// at the round's frame, which may by now be a few frames back in the ring). Returns the
-    /// round's best accepted window once the round is complete.
-    fn work(&mut self, budget: usize) -> Option<Candidate> {
+    /// Goes on with the running round: up to `windows` more candidate windows begun, for
+    /// about `cells` of work (taking what it used; windows are classified a budget at a
+    /// time by [`WindowClassifier::resume_window`]). All windows end at the round's frame,
+    /// which may by now be a few frames back in the ring. Returns the round's best
+    /// accepted window once the round is complete.
+    fn work(&mut self, windows: usize, cells: &mut Cells) -> Option<Candidate> {
         let mut job = self.job.take()?;
         let newest = self.newest.expect("a round runs on pushed frames");
         let back = (newest - job.end) as usize;
         let t0 = Instant::now();
-        let mut done = 0;
+        let mut begun = 0;
         let mut finished = false;
-        while done < budget {
+        loop {
+            if let Some((n, start)) = job.current {
+                match self.classifier.resume_window(cells) {
+                    Poll::Pending => break,
+                    Poll::Ready(r) => {
+                        job.current = None;
+                        self.keep(&mut job, n, start, r);
+                    }
+                }
+            }
+            if begun >= windows || *cells == 0 {
+                break;
+            }
             let Some(&n) = self.lengths.get(job.next) else {
                 finished = true;
                 break;
@@ -589,32 +757,20 @@ impl<C: WindowClassifier> Recognizer<C> {
             }
             job.next += 1;
             job.windows += 1;
-            done += 1;
+            begun += 1;
+            // Mapping and bounding a window costs about one cell per value.
+            *cells = cells.saturating_sub((n * self.ring.channels()) as Cells);
             let w = self.ring.window(n, back);
             // Only a window beating the round's best so far can matter.
             let floor = job.best.map_or(f32::NEG_INFINITY, |b| b.score);
-            if let Some((cluster, score)) = self.classifier.classify_window_above(w, n, floor) {
-                // A window far shorter or longer than the prototype it matched is a part of a
-                // gesture, or a gesture plus rest, that the warp absorbed: not an occurrence.
-                let p = self.classifier.prototype_frames(cluster) as f32;
-                let fits = (n as f32) >= p * self.scale_range.0 - 0.5
-                    && (n as f32) <= p * self.scale_range.1 + 0.5;
-                if fits && job.best.is_none_or(|b| score > b.score) {
-                    job.best = Some(Candidate {
-                        cluster,
-                        score,
-                        start,
-                        end: job.end,
-                        found_at: job.end,
-                        first_found_at: job.end,
-                        compute_us: 0,
-                    });
-                }
+            match self.classifier.begin_window(w, n, floor) {
+                Poll::Ready(r) => self.keep(&mut job, n, start, r),
+                Poll::Pending => job.current = Some((n, start)),
             }
         }
         let us = t0.elapsed().as_micros().min(u32::MAX as u128) as u32;
         job.us = job.us.saturating_add(us);
-        if !finished && job.next < self.lengths.len() {
+        if job.current.is_some() || (!finished && job.next < self.lengths.len()) {
             self.job = Some(job);
             return None;
         }
@@ -626,6 +782,29 @@ impl<C: WindowClassifier> Recognizer<C> {
             compute_us: job.us,
             ..b
         })
+    }
+
+    /// Keeps a window's answer as the round's best when it is one.
+    fn keep(&self, job: &mut Job, n: usize, start: i64, answer: Option<(usize, f32)>) {
+        let Some((cluster, score)) = answer else {
+            return;
+        };
+        // A window far shorter or longer than the prototype it matched is a part of a
+        // gesture, or a gesture plus rest, that the warp absorbed: not an occurrence.
+        let p = self.classifier.prototype_frames(cluster) as f32;
+        let fits = (n as f32) >= p * self.scale_range.0 - 0.5
+            && (n as f32) <= p * self.scale_range.1 + 0.5;
+        if fits && job.best.is_none_or(|b| score > b.score) {
+            job.best = Some(Candidate {
+                cluster,
+                score,
+                start,
+                end: job.end,
+                found_at: job.end,
+                first_found_at: job.end,
+                compute_us: 0,
+            });
+        }
     }
 }
 

@@ -2,12 +2,13 @@
 //! round's best or pass a gate) spots exactly what a recogniser classifying every window
 //! in full does: same events, spans, clusters and score bits.
 
-use motionwarp::classify::Classifier;
+use motionwarp::classify::{Cells, Classifier};
 use motionwarp::model::Model;
 use motionwarp::recognizer::{Event, Recognizer, RecognizerConfig, WindowClassifier};
 use motionwarp::stream::Feed;
 use motionwarp::synth::{self, StreamConfig, SynthConfig};
 use motionwarp::train::{self, TrainConfig};
+use std::task::Poll;
 
 /// Every window through `Classifier::decide`, no floor, pruning as configured.
 struct Plain {
@@ -46,6 +47,10 @@ fn model() -> Model {
 }
 
 fn run<C: WindowClassifier>(mut rec: Recognizer<C>, model: &Model, seed: u64) -> Vec<Event> {
+    run_on(&mut rec, model, seed)
+}
+
+fn run_on<C: WindowClassifier>(rec: &mut Recognizer<C>, model: &Model, seed: u64) -> Vec<Event> {
     let (take, _) = synth::stream_data(&StreamConfig {
         gestures: 6,
         seed,
@@ -108,5 +113,91 @@ fn bounded_search_spots_exactly_what_full_classification_does() {
         }
         // The comparison must be able to fail: the take holds gestures that are spotted.
         assert!(fast.len() >= 3, "seed {seed}: {fast:?}");
+    }
+}
+
+/// The model's classifier, counting the pushes a window's search was left unfinished.
+struct Counted {
+    inner: motionwarp::recognizer::ModelClassifier,
+    unfinished: usize,
+}
+
+impl WindowClassifier for Counted {
+    fn channels(&self) -> usize {
+        self.inner.channels()
+    }
+    fn clusters(&self) -> usize {
+        self.inner.clusters()
+    }
+    fn label(&self, c: usize) -> &str {
+        self.inner.label(c)
+    }
+    fn prototype_frames(&self, c: usize) -> usize {
+        self.inner.prototype_frames(c)
+    }
+    fn classify_window(&mut self, raw: &[f32], frames: usize) -> Option<(usize, f32)> {
+        self.inner.classify_window(raw, frames)
+    }
+    fn frame_width(&self) -> usize {
+        self.inner.frame_width()
+    }
+    fn map_frame(&mut self, raw: &[f32], out: &mut [f32]) {
+        self.inner.map_frame(raw, out)
+    }
+    fn begin_window(&mut self, w: &[f32], frames: usize, floor: f32) -> Poll<Option<(usize, f32)>> {
+        self.inner.begin_window(w, frames, floor)
+    }
+    fn resume_window(&mut self, budget: &mut Cells) -> Poll<Option<(usize, f32)>> {
+        let p = self.inner.resume_window(budget);
+        self.unfinished += p.is_pending() as usize;
+        p
+    }
+}
+
+/// A per-push budget spreads each window's search over several pushes and finds the same
+/// events (label, cluster, span, score bits), later; a budget too small for the rounds
+/// drops rounds instead of falling ever further behind.
+#[test]
+fn a_budget_delays_the_same_events() {
+    let model = model();
+    let seed = 5;
+    // The reference runs every round whole at its own frame.
+    let on_time = RecognizerConfig {
+        spread: false,
+        ..RecognizerConfig::default()
+    };
+    let free = run(Recognizer::new(&model, &on_time).unwrap(), &model, seed);
+    assert!(free.len() >= 3, "{free:?}");
+    let what = |ev: &[Event]| -> Vec<_> {
+        key(ev)
+            .into_iter()
+            .map(|k| (k.0, k.1, k.2, k.3, k.4))
+            .collect()
+    };
+    for (budget, exact) in [(3_000_000, true), (20_000, false)] {
+        let cfg = RecognizerConfig {
+            budget: Some(budget),
+            ..RecognizerConfig::default()
+        };
+        let counted = Counted {
+            inner: motionwarp::recognizer::ModelClassifier::new(&model).unwrap(),
+            unfinished: 0,
+        };
+        let mut rec = Recognizer::with_classifier(counted, model.frame_time, &cfg);
+        let ev = run_on(&mut rec, &model, seed);
+        let (unfinished, dropped) = (rec.classifier().unfinished, rec.dropped_rounds());
+        assert!(
+            unfinished > 10,
+            "budget {budget}: searches were not split ({unfinished})"
+        );
+        if exact {
+            assert_eq!(dropped, 0, "budget {budget}");
+            assert_eq!(what(&ev), what(&free), "budget {budget}");
+            for (b, f) in ev.iter().zip(&free) {
+                assert!(b.emitted_frame >= f.emitted_frame, "{b:?} before {f:?}");
+            }
+        } else {
+            assert!(dropped > 0, "budget {budget}: nothing dropped");
+        }
     }
 }

@@ -66,6 +66,9 @@ pub struct StreamArgs {
     /// Worker threads (performers split between them).
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
+    /// Classification work per push, in cells (`RecognizerConfig::budget`); default: none.
+    #[arg(long)]
+    pub budget: Option<u64>,
     /// Seed of the synthetic data.
     #[arg(long, default_value_t = 3)]
     pub seed: u64,
@@ -385,7 +388,10 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
         })
         .collect();
     let declared = synth::skeleton().channel_names();
-    let cfg = RecognizerConfig::default();
+    let cfg = RecognizerConfig {
+        budget: a.budget,
+        ..RecognizerConfig::default()
+    };
     let mut lanes: Vec<Lane> = (0..a.performers)
         .map(|p| {
             let mut feed = Feed::new(&model.channels);
@@ -474,6 +480,8 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
         "gestures": gestures,
         "precision": precision,
         "recall": recall,
+        "budget": a.budget,
+        "dropped_rounds": lanes.iter().map(|l| l.rec.dropped_rounds()).sum::<u64>(),
         "frames": total as u64,
         "seconds": wall,
         "threads": threads,

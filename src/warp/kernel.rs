@@ -44,6 +44,7 @@ use super::band::Band;
 use super::transpose::transpose;
 use super::{Layout, Sequence};
 use crate::measure::{Measure, MeasureKind};
+use std::ops::Range;
 use std::sync::atomic::{AtomicU8, Ordering};
 
 const INF: f32 = f32::INFINITY;
@@ -376,33 +377,74 @@ pub(crate) fn run<M: Measure>(
     abandon_above: f32,
     rest: &[f32],
 ) -> Option<f32> {
+    match run_rows::<M>(
+        a,
+        b,
+        layout,
+        radius,
+        scratch,
+        trace,
+        abandon_above,
+        rest,
+        0..usize::MAX,
+    ) {
+        Rows::Done(c) => c,
+        Rows::Paused => unreachable!("every row was run"),
+    }
+}
+
+/// Where a dynamic program run a few rows at a time ([`run_rows`]) stands.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Rows {
+    /// Rows up to the range's end are done; the next call goes on from there.
+    Paused,
+    /// Finished: [`run`]'s result.
+    Done(Option<f32>),
+}
+
+/// [`run`] over the rows `rows` of A only, so a caller with a time budget can spread one
+/// dynamic program over several calls: the first range must start at row 0 (which packs
+/// the inputs), each next one where the last ended, with the same inputs and nothing else
+/// run on `scratch` in between. The rows' arithmetic is [`run`]'s, so the result is too.
+#[allow(clippy::too_many_arguments)] // run's arguments plus the row range
+pub(crate) fn run_rows<M: Measure>(
+    a: &Sequence,
+    b: &Sequence,
+    layout: &Layout,
+    radius: usize,
+    scratch: &mut Scratch,
+    trace: bool,
+    abandon_above: f32,
+    rest: &[f32],
+    rows: Range<usize>,
+) -> Rows {
     let (n, m) = (a.frames(), b.frames());
-    if scratch.band_key != Some((n, m, radius)) {
-        scratch.band.compute(n, m, radius);
-        scratch.band_key = Some((n, m, radius));
-    }
-    scratch.traced = trace;
-    if n == 0 || m == 0 {
-        return Some(if n == m { 0.0 } else { INF });
-    }
     let g = layout.groups();
+    if rows.start == 0 {
+        if scratch.band_key != Some((n, m, radius)) {
+            scratch.band.compute(n, m, radius);
+            scratch.band_key = Some((n, m, radius));
+        }
+        scratch.traced = trace;
+        if n == 0 || m == 0 {
+            return Rows::Done(Some(if n == m { 0.0 } else { INF }));
+        }
+        match isa() {
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => prepare(a, b, layout, scratch, trace, 16, uses::<M>()),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => prepare(a, b, layout, scratch, trace, 8, uses::<M>()),
+            Isa::Base => prepare(a, b, layout, scratch, trace, 8, uses::<M>()),
+        }
+    }
     match isa() {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => {
-            prepare(a, b, layout, scratch, trace, 16, uses::<M>());
-            // SAFETY: `isa()` saw AVX-512F on this CPU.
-            unsafe { dp_avx512::<M>(a, scratch, g, trace, abandon_above, rest) }
-        }
+        // SAFETY: `isa()` saw AVX-512F on this CPU.
+        Isa::Avx512 => unsafe { dp_avx512::<M>(a, scratch, g, trace, abandon_above, rest, rows) },
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => {
-            prepare(a, b, layout, scratch, trace, 8, uses::<M>());
-            // SAFETY: `isa()` saw AVX2 and FMA on this CPU.
-            unsafe { dp_avx2::<M>(a, scratch, g, trace, abandon_above, rest) }
-        }
-        Isa::Base => {
-            prepare(a, b, layout, scratch, trace, 8, uses::<M>());
-            dp::<M, 8, 4, false>(a, scratch, g, trace, abandon_above, rest)
-        }
+        // SAFETY: `isa()` saw AVX2 and FMA on this CPU.
+        Isa::Avx2 => unsafe { dp_avx2::<M>(a, scratch, g, trace, abandon_above, rest, rows) },
+        Isa::Base => dp::<M, 8, 4, false>(a, scratch, g, trace, abandon_above, rest, rows),
     }
 }
 
@@ -415,8 +457,9 @@ unsafe fn dp_avx512<M: Measure>(
     trace: bool,
     limit: f32,
     rest: &[f32],
-) -> Option<f32> {
-    dp::<M, 16, 4, true>(a, s, g, trace, limit, rest)
+    rows: Range<usize>,
+) -> Rows {
+    dp::<M, 16, 4, true>(a, s, g, trace, limit, rest, rows)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -428,8 +471,9 @@ unsafe fn dp_avx2<M: Measure>(
     trace: bool,
     limit: f32,
     rest: &[f32],
-) -> Option<f32> {
-    dp::<M, 8, 3, true>(a, s, g, trace, limit, rest)
+    rows: Range<usize>,
+) -> Rows {
+    dp::<M, 8, 3, true>(a, s, g, trace, limit, rest, rows)
 }
 
 /// One row's read-only inputs.
@@ -454,7 +498,8 @@ fn dp<M: Measure, const W: usize, const B: usize, const F: bool>(
     trace: bool,
     limit: f32,
     rest: &[f32],
-) -> Option<f32> {
+    rows: Range<usize>,
+) -> Rows {
     let Scratch {
         band,
         schedule,
@@ -493,7 +538,7 @@ fn dp<M: Measure, const W: usize, const B: usize, const F: bool>(
     // The row sums below are f32 additions of non-negative costs: the path's final sum
     // is at least (partial + rest)·(1 − u)^(n+g), so compare against a limit raised by that.
     let raised = limit as f64 / (1.0 - 2.0 * (n + g + 2) as f64 * f32::EPSILON as f64);
-    for i in 0..n {
+    for i in rows.start..rows.end.min(n) {
         let cur_idx = if trace { i } else { i & 1 };
         let (prev, cur): (&[f32], &mut [f32]) = if i == 0 {
             (
@@ -577,17 +622,20 @@ fn dp<M: Measure, const W: usize, const B: usize, const F: bool>(
         if check {
             let partial = row_bound(cur, g, lanes, hi - lo + 1);
             if partial > limit {
-                return None;
+                return Rows::Done(None);
             }
             if let Some(&r) = rest.get(i) {
                 if partial as f64 + r as f64 > raised {
-                    return None;
+                    return Rows::Done(None);
                 }
             }
         }
     }
+    if rows.end < n {
+        return Rows::Paused;
+    }
     let last = final_slot(band, slots, lanes, trace, band.hi[n - 1] as usize);
-    Some(dp[last..last + g].iter().sum())
+    Rows::Done(Some(dp[last..last + g].iter().sum()))
 }
 
 /// Σ over groups of the row's cheapest cell: a lower bound of the final cost.
@@ -1162,13 +1210,62 @@ mod tests {
                 let mut s = Scratch::default();
                 s.band.compute(a.frames(), b.frames(), 6);
                 prepare(&a, &b, &layout, &mut s, false, 8, (true, true));
-                let got = crate::with_measure!(kind, M => dp::<M, 8, 4, false>(&a, &mut s, layout.groups(), false, INF, &[]))
-                    .unwrap();
+                let got = crate::with_measure!(kind, M => dp::<M, 8, 4, false>(&a, &mut s, layout.groups(), false, INF, &[], 0..usize::MAX));
+                let Rows::Done(Some(got)) = got else {
+                    panic!("{kind} {mode}: {got:?}")
+                };
                 assert!(
                     (got - want).abs() <= 1e-4 * want.max(1.0),
                     "{kind} {mode}: {got} vs {want}"
                 );
             }
         }
+    }
+
+    /// A dynamic program run a few rows at a time gives `run`'s answer bit for bit, with and
+    /// without abandoning, for every measure and mode, and abandons at the same point.
+    #[test]
+    fn rows_in_pieces_are_the_whole_run() {
+        let c = 13;
+        let names: Vec<String> = (0..c)
+            .map(|k| format!("J{}.{}", k / 3, ["qw", "qx", "qy"][k % 3]))
+            .collect();
+        let mk = |frames: usize, ph: f32| {
+            let v: Vec<f32> = (0..frames * c)
+                .map(|x| ((x as f32) * 0.29 + ph).sin() * 2.0)
+                .collect();
+            Sequence::from_values(&v, c)
+        };
+        let (a, b) = (mk(41, 0.0), mk(33, 0.7));
+        let mut pieces_abandoned = 0;
+        for kind in MeasureKind::ALL {
+            for mode in Mode::ALL {
+                let layout = Layout::new(&names, mode, None);
+                let mut whole = Scratch::default();
+                let full = crate::with_measure!(kind, M => run::<M>(&a, &b, &layout, 5, &mut whole, false, INF, &[]))
+                    .expect("no limit");
+                for limit in [INF, full * 1.01, full * 0.6, full * 0.2] {
+                    let want = crate::with_measure!(kind, M => run::<M>(&a, &b, &layout, 5, &mut whole, false, limit, &[]));
+                    for step in [1, 3, 8, 40] {
+                        let mut s = Scratch::default();
+                        let mut row = 0;
+                        let got = loop {
+                            let r = crate::with_measure!(kind, M => run_rows::<M>(&a, &b, &layout, 5, &mut s, false, limit, &[], row..row + step));
+                            match r {
+                                Rows::Paused => row += step,
+                                Rows::Done(c) => break c,
+                            }
+                        };
+                        assert_eq!(
+                            got.map(f32::to_bits),
+                            want.map(f32::to_bits),
+                            "{kind} {mode} limit {limit} step {step}"
+                        );
+                        pieces_abandoned += got.is_none() as usize;
+                    }
+                }
+            }
+        }
+        assert!(pieces_abandoned > 0, "no limit was tight enough to abandon");
     }
 }

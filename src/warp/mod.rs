@@ -17,6 +17,7 @@ mod band;
 pub mod bounds;
 mod candidate;
 mod kernel;
+pub(crate) use kernel::Rows;
 pub mod naive;
 mod pairwise;
 mod resample;
@@ -296,6 +297,29 @@ impl Warper {
         let (layout, scratch, band) = (&self.layout, &mut self.scratch, self.config.band);
         let c = crate::with_measure!(self.config.measure, M => kernel::run::<M>(a, b, layout, band, scratch, false, limit, rest));
         c.filter(|&c| c <= limit)
+    }
+
+    /// [`Warper::cost_below_rest`] a few rows of A at a time, for a caller with a time
+    /// budget: call it with `rows` `0..r1`, then `r1..r2`, … with the same inputs and no other
+    /// use of this warper in between, until it is [`kernel::Rows::Done`] (whose result is
+    /// `cost_below_rest`'s, bit for bit).
+    pub(crate) fn cost_below_rest_rows(
+        &mut self,
+        a: &Sequence,
+        b: &Sequence,
+        limit: f32,
+        rest: &[f32],
+        rows: std::ops::Range<usize>,
+    ) -> kernel::Rows {
+        if rows.start == 0 {
+            self.check(a, b);
+        }
+        let (layout, scratch, band) = (&self.layout, &mut self.scratch, self.config.band);
+        match crate::with_measure!(self.config.measure, M => kernel::run_rows::<M>(a, b, layout, band, scratch, false, limit, rest, rows.clone()))
+        {
+            kernel::Rows::Done(c) => kernel::Rows::Done(c.filter(|&c| c <= limit)),
+            paused => paused,
+        }
     }
 
     /// Warps B onto A: cost, paths and B's warped sequence with A's length, into `out`.
