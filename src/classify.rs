@@ -130,6 +130,29 @@ fn moves(c: &Cluster, pl: f32, dir: f32) -> bool {
     energy_fits_with(c, || pl) && dir <= c.directness_max
 }
 
+/// Makes cluster `i` (raw cost `cost` of `n` prototype and `m` candidate frames) the best
+/// so far when it is nearer by normalised cost, ties going to the lower index as when the
+/// clusters are visited in index order. Below a finite `cap` only a strictly nearer cluster
+/// qualifies.
+fn nearer(best: &mut (usize, f32), i: usize, cost: f32, n: usize, m: usize, cap: f32) {
+    let norm = crate::train::normalised_cost(cost, n, m);
+    let tie = norm == best.1 && i < best.0 && (best.0 != NO_CLUSTER || cap.is_infinite());
+    if norm < best.1 || tie {
+        *best = (i, norm);
+    }
+}
+
+/// The raw-cost limit for a cluster of `n` frames to be nearer than normalised cost
+/// `best` against `m` candidate frames, widened by a few ulps so f32 rounding of the
+/// division can never make a skipped cluster the nearer one.
+fn raw_limit(best: f32, n: usize, m: usize) -> f32 {
+    if best.is_finite() {
+        best * (n + m) as f32 * (1.0 + 4.0 * f32::EPSILON)
+    } else {
+        f32::INFINITY
+    }
+}
+
 fn energy_fits_with(c: &Cluster, path_length: impl FnOnce() -> f32) -> bool {
     let [lo, hi] = c.energy_range;
     if c.energy <= 0.0 || (lo <= 0.0 && hi >= f32::MAX) {
@@ -185,6 +208,11 @@ pub struct Classifier {
     order: Vec<(f32, usize)>,
     /// The bounded search in progress ([`Classifier::begin_above`]).
     job: Option<Job>,
+    /// Per cluster, its normalised cost (or bound) in the last bounded search: the next
+    /// one visits the clusters in this order, nearest first.
+    hint: Vec<f32>,
+    /// The visiting order of the bounded search in progress.
+    visit: Vec<usize>,
 }
 
 /// A bounded search ([`Classifier::accepted_above`]) in progress: what its candidate is and
@@ -199,17 +227,16 @@ struct Job {
     stage: Stage,
 }
 
+/// Where a bounded search stands: in which pass, at `visit[k]`, whose bound is done when
+/// `bounded` and whose dynamic program has run up to `row`, with the best (cluster,
+/// normalised cost) so far.
 #[derive(Clone, Copy, Debug)]
-enum Stage {
-    /// Bounds of the clusters from `next` on are still to do.
-    Bounds { next: usize },
-    /// The search at `order[k]`, whose dynamic program has run up to `row` (0: not
-    /// started), with the best (cluster, normalised cost) so far.
-    Search {
-        k: usize,
-        row: usize,
-        best: (usize, f32),
-    },
+struct Stage {
+    verify: bool,
+    k: usize,
+    bounded: bool,
+    row: usize,
+    best: (usize, f32),
 }
 
 /// The verdict when there was nothing to decide.
@@ -298,6 +325,8 @@ impl Classifier {
             pruned: 0,
             order: Vec::with_capacity(model.clusters.len()),
             job: None,
+            hint: vec![0.0; model.clusters.len()],
+            visit: Vec::with_capacity(model.clusters.len()),
         })
     }
 
@@ -406,68 +435,33 @@ impl Classifier {
     /// dynamic program) exceeds the best normalised cost so far is skipped: it cannot
     /// be nearer, so pruning never changes the result.
     fn nearest(&mut self, m: usize) -> (Verdict, f32) {
-        let mut budget = Cells::MAX;
-        let mut next = 0;
-        let done = self.bounds(m, f32::INFINITY, &mut next, &mut budget);
-        debug_assert!(done);
-        self.search(m, f32::INFINITY)
-    }
-
-    /// Fills `order` with every cluster's normalised lower bound (0 without pruning)
-    /// and `rest` with the bounds of the rows still to come, for the candidate `seq` of
-    /// `m` frames, from cluster `next` on while `budget` lasts (true once every cluster
-    /// is done). A bound is summed only until it exceeds `beyond` (normalised): a
-    /// caller that discards clusters beyond it needs no more (`∞`: every bound in full).
-    fn bounds(&mut self, m: usize, beyond: f32, next: &mut usize, budget: &mut Cells) -> bool {
-        let (measure, band) = (self.warper.config().measure, self.warper.config().band);
-        if *next == 0 {
-            self.order.clear();
-            if self.pruning {
-                self.envelope.reset(&self.seq);
-            }
-        }
-        let curves = self.weights.len() as Cells;
-        while *next < self.clusters.len() {
-            if *budget == 0 {
-                return false;
-            }
-            let i = *next;
+        self.bounds(m);
+        // Nearest-first makes the best-so-far tight early; ties keep the index order.
+        self.order
+            .sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let mut best = (NO_CLUSTER, f32::INFINITY);
+        for k in 0..self.order.len() {
+            let (lb, i) = self.order[k];
             let n = self.clusters[i].proto.frames();
-            let lb = if self.pruning {
-                let (proto, layout) = (&self.clusters[i].proto, self.warper.layout());
-                // Stop clear of `beyond`, so the lowered partial bound still exceeds it.
-                let raw = beyond * (n + m) as f32 * 1.001;
-                let lb = lb_keogh_rows_below(
-                    &mut self.envelope,
-                    proto,
-                    &self.seq,
-                    layout,
-                    band,
-                    measure,
-                    raw,
-                );
-                self.rest[i].clear();
-                self.rest[i].extend_from_slice(self.envelope.rest());
-                lb
+            if self.pruning && lb > best.1 {
+                // Sorted: no later cluster can be nearer either.
+                self.pruned += (self.order.len() - k) as u64;
+                break;
+            }
+            let limit = if self.pruning {
+                raw_limit(best.1, n, m)
             } else {
-                0.0
+                f32::INFINITY
             };
-            self.order
-                .push((crate::train::normalised_cost(lb, n, m), i));
-            *budget = budget.saturating_sub(n as Cells * curves);
-            *next += 1;
+            let rest: &[f32] = if self.pruning { &self.rest[i] } else { &[] };
+            match self
+                .warper
+                .cost_below_rest(&self.clusters[i].proto, &self.seq, limit, rest)
+            {
+                Some(cost) => nearer(&mut best, i, cost, n, m, f32::INFINITY),
+                None => self.pruned += 1,
+            }
         }
-        true
-    }
-
-    /// The nearest prototype among those of normalised cost below `cap` (all of them
-    /// for `cap = ∞`), visiting `order` nearest bound first; [`NO_CLUSTER`] when none is.
-    fn search(&mut self, m: usize, cap: f32) -> (Verdict, f32) {
-        self.sort_order();
-        let (mut k, mut row, mut best) = (0, 0, (NO_CLUSTER, cap));
-        let mut budget = Cells::MAX;
-        let done = self.search_steps(m, cap, &mut k, &mut row, &mut best, &mut budget);
-        debug_assert!(done);
         (
             Verdict {
                 cluster: best.0,
@@ -478,76 +472,56 @@ impl Classifier {
         )
     }
 
-    fn sort_order(&mut self) {
-        // Nearest-first makes the best-so-far tight early; ties keep the index order.
-        self.order
-            .sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    /// Fills `order` with every cluster's normalised lower bound (0 without pruning)
+    /// and `rest` with the bounds of the rows still to come, for the candidate `seq` of
+    /// `m` frames.
+    fn bounds(&mut self, m: usize) {
+        let (measure, band) = (self.warper.config().measure, self.warper.config().band);
+        self.order.clear();
+        if self.pruning {
+            self.envelope.reset(&self.seq);
+        }
+        for i in 0..self.clusters.len() {
+            let n = self.clusters[i].proto.frames();
+            let lb = if self.pruning {
+                let (proto, layout) = (&self.clusters[i].proto, self.warper.layout());
+                let lb = lb_keogh_rows_below(
+                    &mut self.envelope,
+                    proto,
+                    &self.seq,
+                    layout,
+                    band,
+                    measure,
+                    f32::INFINITY,
+                );
+                self.rest[i].clear();
+                self.rest[i].extend_from_slice(self.envelope.rest());
+                lb
+            } else {
+                0.0
+            };
+            self.order
+                .push((crate::train::normalised_cost(lb, n, m), i));
+        }
     }
 
-    /// [`Classifier::search`] from `order[k]` on, whose dynamic program has run up to row
-    /// `row`, while `budget` lasts; true once the search is over (`best` is its answer).
-    fn search_steps(
-        &mut self,
-        m: usize,
-        cap: f32,
-        k: &mut usize,
-        row: &mut usize,
-        best: &mut (usize, f32),
-        budget: &mut Cells,
-    ) -> bool {
-        let curves = self.weights.len() as Cells;
-        let width = 2 * self.warper.config().band as Cells + 1;
-        while *k < self.order.len() {
-            let (lb, i) = self.order[*k];
-            let n = self.clusters[i].proto.frames();
-            if self.pruning && lb > best.1 {
-                // Sorted: no later cluster can be nearer either.
-                self.pruned += (self.order.len() - *k) as u64;
-                *k = self.order.len();
-                break;
-            }
-            if *budget == 0 {
-                return false;
-            }
-            // The raw-cost limit, widened by a few ulps so f32 rounding of the
-            // division can never make a skipped cluster the nearer one.
-            let limit = if self.pruning && best.1.is_finite() {
-                best.1 * (n + m) as f32 * (1.0 + 4.0 * f32::EPSILON)
-            } else {
-                f32::INFINITY
-            };
-            let rest: &[f32] = if self.pruning { &self.rest[i] } else { &[] };
-            // A few rows per check: the budget is charged for what ran, and a program
-            // abandoned early is charged only up to there.
-            let end = (*row + DP_ROWS).min(n);
-            let step = self.warper.cost_below_rest_rows(
-                &self.clusters[i].proto,
-                &self.seq,
-                limit,
-                rest,
-                *row..end,
-            );
-            *budget = budget.saturating_sub((end - *row) as Cells * width * curves);
-            match step {
-                Rows::Paused => {
-                    *row = end;
-                    continue;
-                }
-                Rows::Done(None) => self.pruned += 1,
-                Rows::Done(Some(cost)) => {
-                    let norm = crate::train::normalised_cost(cost, n, m);
-                    // Below a finite cap only a strictly nearer cluster qualifies.
-                    let tie =
-                        norm == best.1 && i < best.0 && (best.0 != NO_CLUSTER || cap.is_infinite());
-                    if norm < best.1 || tie {
-                        *best = (i, norm);
-                    }
-                }
-            }
-            *row = 0;
-            *k += 1;
-        }
-        true
+    /// The next few rows of cluster `i`'s dynamic program against the candidate, from
+    /// `row` on (advanced), abandoning above `limit`; the budget is charged for what ran,
+    /// so a program abandoned early costs only up to there.
+    fn dp_rows(&mut self, i: usize, limit: f32, row: &mut usize, budget: &mut Cells) -> Rows {
+        let n = self.clusters[i].proto.frames();
+        let cells = (2 * self.warper.config().band as Cells + 1) * self.weights.len() as Cells;
+        let end = (*row + DP_ROWS).min(n);
+        let step = self.warper.cost_below_rest_rows(
+            &self.clusters[i].proto,
+            &self.seq,
+            limit,
+            &self.rest[i],
+            *row..end,
+        );
+        *budget = budget.saturating_sub((end - *row) as Cells * cells);
+        *row = end;
+        step
     }
 
     /// `Some((cluster, score))` exactly when [`Classifier::decide`] would accept the
@@ -652,81 +626,150 @@ impl Classifier {
             }
             cap = cap.min(widest.next_up());
         }
+        self.envelope.reset(&self.seq);
+        // Nearest first, guessed from the last search (the windows a spotter asks about
+        // one after another overlap): a near best found early makes every later bound and
+        // dynamic program abandon sooner. The order changes how soon, never the answer.
+        self.visit.clear();
+        self.visit.extend(0..self.clusters.len());
+        let hint = &self.hint;
+        self.visit
+            .sort_unstable_by(|&a, &b| hint[a].total_cmp(&hint[b]).then(a.cmp(&b)));
         self.job = Some(Job {
             frames,
             floor,
             cap,
             motion,
-            stage: Stage::Bounds { next: 0 },
+            stage: Stage {
+                verify: false,
+                k: 0,
+                bounded: false,
+                row: 0,
+                best: (NO_CLUSTER, cap),
+            },
         });
         Poll::Pending
     }
 
     /// Goes on with the search [`Classifier::begin_above`] started, for at most about
-    /// `budget` cells of work (less what it used; one step of a few rows of one dynamic
-    /// program may overrun it). `Ready` with the answer once the search is over; `Ready(None)`
-    /// also when no search is in progress.
+    /// `budget` cells of work (less what it used; one step — a bound, or a few rows of one
+    /// dynamic program — may overrun it). `Ready` with the answer once the search is over;
+    /// `Ready(None)` also when no search is in progress.
+    ///
+    /// Two passes, both exact. An accepted answer is the nearest of the clusters that
+    /// pass their own gates, so the first pass looks for that one only: each cluster that
+    /// passes its motion gates is bounded and warped with the lesser of its gate and the
+    /// best so far as the limit (most windows, rest or pieces of gestures, end here with
+    /// no such cluster). The second pass checks that no other cluster is nearer than the
+    /// one found (which would win and reject the window), against that tight limit.
     pub fn resume(&mut self, budget: &mut Cells) -> Poll<Option<(usize, f32)>> {
         let Some(mut job) = self.job.take() else {
             return Poll::Ready(None);
         };
         let m = job.frames;
+        let (measure, band) = (self.warper.config().measure, self.warper.config().band);
+        let curves = self.weights.len() as Cells;
+        let Stage {
+            mut verify,
+            mut k,
+            mut bounded,
+            mut row,
+            mut best,
+        } = job.stage;
         loop {
-            match job.stage {
-                Stage::Bounds { mut next } => {
-                    // Nothing at or beyond the cap can be an accepted answer: bounds beyond
-                    // it need not be summed in full.
-                    if !self.bounds(m, job.cap, &mut next, budget) {
-                        job.stage = Stage::Bounds { next };
-                        self.job = Some(job);
-                        return Poll::Pending;
-                    }
-                    if let Some((pl, dir)) = job.motion {
-                        let gate = self
-                            .order
-                            .iter()
-                            .filter(|&&(lb, i)| {
-                                lb <= self.clusters[i].gate && moves(&self.clusters[i], pl, dir)
-                            })
-                            .map(|&(_, i)| self.clusters[i].gate)
-                            .fold(f32::NEG_INFINITY, f32::max);
-                        if gate == f32::NEG_INFINITY {
-                            self.pruned += self.clusters.len() as u64;
+            if k == self.visit.len() {
+                // Closed set: every cluster took part in the first pass.
+                if verify || best.0 == NO_CLUSTER || !self.open_set {
+                    break;
+                }
+                (verify, k) = (true, 0);
+                continue;
+            }
+            if *budget == 0 {
+                job.stage = Stage {
+                    verify,
+                    k,
+                    bounded,
+                    row,
+                    best,
+                };
+                self.job = Some(job);
+                return Poll::Pending;
+            }
+            let i = self.visit[k];
+            let c = &self.clusters[i];
+            let n = c.proto.frames();
+            // First pass: nearer than the best so far and within its own gates; second:
+            // nearer than the answer.
+            let target = match job.motion {
+                _ if verify => best.1,
+                Some((pl, dir)) if !moves(c, pl, dir) => {
+                    k += 1;
+                    continue;
+                }
+                // norm ≤ gate ⇔ norm < next_up(gate).
+                Some(_) => best.1.min(c.gate.next_up()),
+                None => best.1,
+            };
+            if verify && i == best.0 {
+                k += 1;
+                continue;
+            }
+            if !bounded {
+                // Stop clear of the target, so the lowered partial bound still exceeds it.
+                let raw = target * (n + m) as f32 * 1.001;
+                let lb = lb_keogh_rows_below(
+                    &mut self.envelope,
+                    &c.proto,
+                    &self.seq,
+                    self.warper.layout(),
+                    band,
+                    measure,
+                    raw,
+                );
+                *budget = budget.saturating_sub(n as Cells * curves);
+                let lb = crate::train::normalised_cost(lb, n, m);
+                if !verify {
+                    self.hint[i] = lb;
+                }
+                if lb > target {
+                    self.pruned += 1;
+                    k += 1;
+                    continue;
+                }
+                self.rest[i].clear();
+                self.rest[i].extend_from_slice(self.envelope.rest());
+                bounded = true;
+            }
+            match self.dp_rows(i, raw_limit(target, n, m), &mut row, budget) {
+                Rows::Paused => continue,
+                Rows::Done(None) => self.pruned += 1,
+                Rows::Done(Some(cost)) => {
+                    self.hint[i] = crate::train::normalised_cost(cost, n, m);
+                    let was = best.0;
+                    if verify {
+                        nearer(&mut best, i, cost, n, m, f32::INFINITY);
+                        if best.0 != was {
+                            // A cluster outside its gates is nearest: the window is rejected.
                             return Poll::Ready(None);
                         }
-                        // norm ≤ gate ⇔ norm < next_up(gate).
-                        job.cap = job.cap.min(gate.next_up());
+                    } else if job.motion.is_none() || self.hint[i] <= self.clusters[i].gate {
+                        nearer(&mut best, i, cost, n, m, job.cap);
                     }
-                    self.sort_order();
-                    job.stage = Stage::Search {
-                        k: 0,
-                        row: 0,
-                        best: (NO_CLUSTER, job.cap),
-                    };
-                }
-                Stage::Search {
-                    mut k,
-                    mut row,
-                    mut best,
-                } => {
-                    if !self.search_steps(m, job.cap, &mut k, &mut row, &mut best, budget) {
-                        job.stage = Stage::Search { k, row, best };
-                        self.job = Some(job);
-                        return Poll::Pending;
-                    }
-                    let (cluster, cost) = best;
-                    if cluster == NO_CLUSTER {
-                        return Poll::Ready(None);
-                    }
-                    let c = &self.clusters[cluster];
-                    if self.open_set && (cost > c.gate || !self.motion_fits(c)) {
-                        return Poll::Ready(None);
-                    }
-                    let score = -cost;
-                    return Poll::Ready((score > job.floor).then_some((cluster, score)));
                 }
             }
+            (k, bounded, row) = (k + 1, false, 0);
         }
+        let (cluster, cost) = best;
+        if cluster == NO_CLUSTER {
+            return Poll::Ready(None);
+        }
+        let c = &self.clusters[cluster];
+        if self.open_set && (cost > c.gate || !self.motion_fits(c)) {
+            return Poll::Ready(None);
+        }
+        let score = -cost;
+        Poll::Ready((score > job.floor).then_some((cluster, score)))
     }
 
     /// The cluster of largest likelihood score (every cluster is warped: a score has no
