@@ -130,6 +130,31 @@ fn moves(c: &Cluster, pl: f32, dir: f32) -> bool {
     energy_fits_with(c, || pl) && dir <= c.directness_max
 }
 
+/// The rows of `proto` ordered by how far they are from its first and last frames (the
+/// poses a gesture starts and ends at) plus how fast they move, farthest first; ties in
+/// row order.
+fn far_rows(proto: &Sequence, weights: &[f32]) -> Vec<u32> {
+    let (n, c) = (proto.frames(), proto.curves);
+    if n == 0 {
+        return Vec::new();
+    }
+    let v = &proto.values;
+    let (first, last) = (&v[..c], &v[(n - 1) * c..]);
+    let far: Vec<f32> = (0..n)
+        .map(|i| {
+            let (x, d) = (&v[i * c..(i + 1) * c], &proto.derivs[i * c..(i + 1) * c]);
+            (0..c)
+                .map(|k| {
+                    weights[k] * ((x[k] - first[k]).abs() + (x[k] - last[k]).abs() + d[k].abs())
+                })
+                .sum()
+        })
+        .collect();
+    let mut rows: Vec<u32> = (0..n as u32).collect();
+    rows.sort_by(|&a, &b| far[b as usize].total_cmp(&far[a as usize]).then(a.cmp(&b)));
+    rows
+}
+
 /// Makes cluster `i` (raw cost `cost` of `n` prototype and `m` candidate frames) the best
 /// so far when it is nearer by normalised cost, ties going to the lower index as when the
 /// clusters are visited in index order. Below a finite `cap` only a strictly nearer cluster
@@ -164,6 +189,9 @@ fn energy_fits_with(c: &Cluster, path_length: impl FnOnce() -> f32) -> bool {
 
 struct Cluster {
     proto: Sequence,
+    /// The prototype's rows, farthest from its rest poses first: the order the bounded
+    /// search sums its lower bound in, so a far candidate is ruled out in fewer rows.
+    far_rows: Vec<u32>,
     mean: Vec<f32>,
     inv_var: Vec<f32>,
     /// `log P(G_i)/W_i + Σ w_c·(−½ ln 2πv)/W_i`: the score of a perfect fit.
@@ -291,8 +319,10 @@ impl Classifier {
                     .flat_map(|f| f.iter().zip(&model.weights))
                     .map(|(&v, &w)| w as f64 * -0.5 * (2.0 * std::f64::consts::PI * v as f64).ln())
                     .sum();
+                let proto = Sequence::from_values(&g.prototype, curves);
                 Cluster {
-                    proto: Sequence::from_values(&g.prototype, curves),
+                    far_rows: far_rows(&proto, &model.weights),
+                    proto,
                     mean: g.mean.clone(),
                     inv_var: g.variance.iter().map(|&v| 1.0 / v).collect(),
                     offset: ((g.prior as f64).ln() + norm) / w_total,
@@ -493,6 +523,7 @@ impl Classifier {
                     band,
                     measure,
                     f32::INFINITY,
+                    &[],
                 );
                 self.rest[i].clear();
                 self.rest[i].extend_from_slice(self.envelope.rest());
@@ -726,6 +757,7 @@ impl Classifier {
                     band,
                     measure,
                     raw,
+                    &c.far_rows,
                 );
                 *budget = budget.saturating_sub(n as Cells * curves);
                 let lb = crate::train::normalised_cost(lb, n, m);

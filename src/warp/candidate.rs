@@ -258,7 +258,7 @@ pub fn lb_keogh_rows(
     radius: usize,
     measure: MeasureKind,
 ) -> f32 {
-    lb_keogh_rows_below(env, a, b, layout, radius, measure, f32::INFINITY)
+    lb_keogh_rows_below(env, a, b, layout, radius, measure, f32::INFINITY, &[])
 }
 
 /// [`lb_keogh_rows`], stopping early once the rows summed so far exceed `abandon_above`:
@@ -267,8 +267,13 @@ pub fn lb_keogh_rows(
 /// discards such prototypes needs. After stopping early [`CandidateEnvelope::rest`] is
 /// empty.
 ///
+/// Rows are summed in `order` (a permutation of `a`'s rows; empty: first to last). The
+/// bound is the same in any order, but stopping early comes sooner when the rows likely
+/// to cost most come first (for a prototype, its rows far from rest).
+///
 /// # Panics
-/// As [`lb_keogh_rows`].
+/// As [`lb_keogh_rows`], or when `order` is neither empty nor one index per row of `a`.
+#[allow(clippy::too_many_arguments)] // the bound's inputs, its limit and its order
 pub fn lb_keogh_rows_below(
     env: &mut CandidateEnvelope,
     a: &Sequence,
@@ -277,6 +282,7 @@ pub fn lb_keogh_rows_below(
     radius: usize,
     measure: MeasureKind,
     abandon_above: f32,
+    order: &[u32],
 ) -> f32 {
     assert!(
         b.frames() == env.m && b.curves == env.curves,
@@ -292,7 +298,11 @@ pub fn lb_keogh_rows_below(
     if n == 0 || m == 0 {
         return 0.0;
     }
-    crate::with_measure!(measure, M => rows::<M>(env, a, b, layout, radius, n, m, abandon_above))
+    assert!(
+        order.is_empty() || order.len() == n,
+        "the row order is not one index per row"
+    );
+    crate::with_measure!(measure, M => rows::<M>(env, a, b, layout, radius, n, m, abandon_above, order))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -305,6 +315,7 @@ fn rows<M: Measure>(
     n: usize,
     m: usize,
     abandon_above: f32,
+    order: &[u32],
 ) -> f32 {
     if env.geometry.len() >= GEOMETRIES && !env.geometry.contains_key(&(n, m, radius)) {
         // Offline use meets many lengths: start over rather than grow without bound.
@@ -357,6 +368,7 @@ fn rows<M: Measure>(
                 &mut env.elems,
                 &mut env.rest,
                 abandon_above as f64,
+                order,
             )
         },
         _ => sum::<M>(
@@ -369,6 +381,7 @@ fn rows<M: Measure>(
             &mut env.elems,
             &mut env.rest,
             abandon_above as f64,
+            order,
         ),
     };
     if env.rest.len() < n {
@@ -398,8 +411,9 @@ unsafe fn sum_avx2<M: Measure>(
     e: &mut Vec<f32>,
     rows: &mut Vec<f32>,
     abandon_above: f64,
+    order: &[u32],
 ) -> f64 {
-    sum::<M>(tab, m, c, a, centre, w, e, rows, abandon_above)
+    sum::<M>(tab, m, c, a, centre, w, e, rows, abandon_above, order)
 }
 
 /// Distance of `x` to `[lo, hi]` (0 inside), branch-free.
@@ -411,8 +425,9 @@ fn gap(x: f32, lo: f32, hi: f32) -> f32 {
 const LANES: usize = 8;
 
 /// Σ over rows `i` of A and curves `k` of `w_k · M(gaps of A[i,k] to B's envelope at
-/// centre[i])`: rows summed in f32 across 8 lanes (each pushed onto `rows`), then in f64,
-/// until the total exceeds `abandon_above`.
+/// centre[i])`: rows summed in f32 across 8 lanes (each stored at its index in `rows`,
+/// which is left shorter than `centre` when stopped early), then in f64 in `order`
+/// (empty: first to last), until the total exceeds `abandon_above`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // the flat inputs of one hot loop
 fn sum<M: Measure>(
@@ -425,6 +440,7 @@ fn sum<M: Measure>(
     e: &mut Vec<f32>,
     rows: &mut Vec<f32>,
     abandon_above: f64,
+    order: &[u32],
 ) -> f64 {
     let (uv, ud) = uses::<M>();
     let mc = m * c;
@@ -438,7 +454,16 @@ fn sum<M: Measure>(
     e.resize(padded, 0.0);
     let w = &w[..c];
     let mut total = 0.0f64;
-    for (i, &t) in centre.iter().enumerate() {
+    let n = centre.len();
+    rows.clear();
+    rows.resize(n, 0.0);
+    for r in 0..n {
+        let i = if order.is_empty() {
+            r
+        } else {
+            order[r] as usize
+        };
+        let t = centre[i];
         let (at, ai) = (t as usize * c, i * c);
         let (vl, vh) = (&vlo[at..at + c], &vhi[at..at + c]);
         let (dl, dh) = (&dlo[at..at + c], &dhi[at..at + c]);
@@ -450,9 +475,11 @@ fn sum<M: Measure>(
             e[k] = w[k] * M::elem(0.0, 0.0, dv, dd);
         }
         let row = lanes_sum(e);
-        rows.push(row);
+        rows[i] = row;
         total += row as f64;
         if total > abandon_above {
+            // Shorter than `centre`: the caller sees it stopped.
+            rows.truncate(r.min(n - 1));
             break;
         }
     }
@@ -586,12 +613,41 @@ mod tests {
             env.reset(&b);
             let full = lb_keogh_rows(&mut env, &a, &b, &layout, k, kind);
             let limit = full * f;
-            let part = lb_keogh_rows_below(&mut env, &a, &b, &layout, k, kind, limit);
+            let part = lb_keogh_rows_below(&mut env, &a, &b, &layout, k, kind, limit, &[]);
             if part.to_bits() != full.to_bits() {
                 prop_assert!(part <= full && env.rest().is_empty(), "{} {}", part, full);
                 prop_assert!(part as f64 >= limit as f64 * (1.0 - 1e-4), "{} {}", part, limit);
             } else {
                 prop_assert!(env.rest().len() == n || part > limit);
+            }
+        }
+
+        #[test]
+        fn any_row_order_gives_the_same_bound((n, va) in values(30, 9), (m, vb) in values(30, 9),
+                                              k in 0usize..10, f in 0.0f32..1.2, seed in 0u64..1000,
+                                              kind in prop::sample::select(MeasureKind::ALL.to_vec())) {
+            let c = 9;
+            let (a, b) = (seq(n, c, &va), seq(m, c, &vb));
+            let layout = Layout::new(&names(c), Mode::Dependent, None);
+            let mut env = CandidateEnvelope::new();
+            env.reset(&b);
+            let full = lb_keogh_rows(&mut env, &a, &b, &layout, k, kind);
+            let rest = env.rest().to_vec();
+            // A permutation of the rows from the seed.
+            let mut order: Vec<u32> = (0..n as u32).collect();
+            let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+            for i in (1..n).rev() {
+                x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                order.swap(i, (x >> 33) as usize % (i + 1));
+            }
+            let all = lb_keogh_rows_below(&mut env, &a, &b, &layout, k, kind, f32::INFINITY, &order);
+            prop_assert!((all as f64 - full as f64).abs() <= 1e-5 * (full as f64).max(1.0), "{} {}", all, full);
+            prop_assert_eq!(env.rest(), &rest[..]);
+            let limit = full * f;
+            let part = lb_keogh_rows_below(&mut env, &a, &b, &layout, k, kind, limit, &order);
+            prop_assert!(part <= all.max(full));
+            if env.rest().is_empty() && n > 0 {
+                prop_assert!(part as f64 >= limit as f64 * (1.0 - 1e-4), "{} {}", part, limit);
             }
         }
     }
