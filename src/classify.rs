@@ -53,6 +53,7 @@ use crate::model::{Model, Scoring};
 use crate::motion::Motion;
 use crate::warp::bounds::{lb_keogh_rows_below, CandidateEnvelope};
 use crate::warp::{Layout, Rows, Sequence, Warp, Warper};
+use std::sync::Arc;
 use std::task::Poll;
 
 /// `cluster` of a [`Decision`] when there was nothing to decide (no clusters, an empty
@@ -216,7 +217,9 @@ pub struct Classifier {
     labels: Vec<String>,
     frame_time: f32,
     weights: Vec<f32>,
-    clusters: Vec<Cluster>,
+    /// Read-only, shared by the classifiers [`Classifier::share`] makes: one copy of the
+    /// prototypes in cache however many performers a process serves.
+    clusters: Arc<Vec<Cluster>>,
     /// Envelopes of the current candidate, for the lower bounds against every
     /// prototype (built once per candidate, whatever the prototypes' lengths).
     envelope: CandidateEnvelope,
@@ -343,7 +346,7 @@ impl Classifier {
             weights: model.weights.clone(),
             envelope: CandidateEnvelope::new(),
             rest: vec![Vec::new(); model.clusters.len()],
-            clusters,
+            clusters: Arc::new(clusters),
             warper: Warper::new(model.warp, layout),
             feat: Vec::new(),
             seq: Sequence::default(),
@@ -358,6 +361,37 @@ impl Classifier {
             hint: vec![0.0; model.clusters.len()],
             visit: Vec::with_capacity(model.clusters.len()),
         })
+    }
+
+    /// Another classifier of the same model, sharing this one's prototypes, means and
+    /// variances (read-only) and with buffers of its own: one per performer of a process,
+    /// where [`Classifier::new`] for each would copy the model's data into each (50
+    /// performers of a 60-prototype model: ≈ 200 MB instead of 4 MB, and a cache that
+    /// holds none of it). Settings (open set, pruning) are copied; counters start at 0.
+    pub fn share(&self) -> Classifier {
+        Classifier {
+            map: self.map.clone(),
+            channels: self.channels.clone(),
+            labels: self.labels.clone(),
+            frame_time: self.frame_time,
+            weights: self.weights.clone(),
+            clusters: Arc::clone(&self.clusters),
+            envelope: CandidateEnvelope::new(),
+            rest: vec![Vec::new(); self.clusters.len()],
+            warper: Warper::new(*self.warper.config(), self.warper.layout().clone()),
+            feat: Vec::new(),
+            seq: Sequence::default(),
+            warp: Warp::default(),
+            raw: Vec::new(),
+            scoring: self.scoring,
+            open_set: self.open_set,
+            pruning: self.pruning,
+            pruned: 0,
+            order: Vec::with_capacity(self.clusters.len()),
+            job: None,
+            hint: vec![0.0; self.clusters.len()],
+            visit: Vec::with_capacity(self.clusters.len()),
+        }
     }
 
     /// Rejection on (the default) or off. Off, every cluster is a candidate and the

@@ -108,6 +108,18 @@ impl ModelClassifier {
         })
     }
 
+    /// Another one for another performer, sharing this one's read-only model data (see
+    /// [`Classifier::share`]).
+    pub fn share(&self) -> Self {
+        ModelClassifier {
+            classifier: self.classifier.share(),
+            frames: self.frames.clone(),
+            windows: 0,
+            local: self.local,
+            mapped: Vec::with_capacity(self.mapped.capacity()),
+        }
+    }
+
     /// The wrapped classifier.
     pub fn classifier(&mut self) -> &mut Classifier {
         &mut self.classifier
@@ -195,6 +207,13 @@ impl Recognizer<ModelClassifier> {
             model.frame_time,
             config,
         ))
+    }
+
+    /// A fresh recogniser for another performer with this one's model and configuration,
+    /// sharing the model's read-only data ([`Classifier::share`]): what a process serving
+    /// many performers (the daemon, a game with several players) makes each one with.
+    pub fn another(&self) -> Self {
+        Recognizer::with_classifier(self.classifier.share(), self.frame_time, &self.config)
     }
 }
 
@@ -350,6 +369,9 @@ pub struct Recognizer<C: WindowClassifier> {
     /// End frame of the round waiting for the running one (budgeted only).
     queued: Option<i64>,
     dropped_rounds: u64,
+    /// What it was built with, for [`Recognizer::another`].
+    frame_time: f32,
+    config: RecognizerConfig,
 }
 
 /// A classification round in progress: candidate windows ending at `end`, lengths from
@@ -457,6 +479,8 @@ impl<C: WindowClassifier> Recognizer<C> {
             budget: config.budget.map(|b| b.max(1)),
             queued: None,
             dropped_rounds: 0,
+            frame_time,
+            config: config.clone(),
         };
         r.warm_up();
         r

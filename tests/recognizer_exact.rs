@@ -201,3 +201,18 @@ fn a_budget_delays_the_same_events() {
         }
     }
 }
+
+/// A recogniser made by `another` (sharing the model's data with a template that has
+/// already spotted a take) spots exactly what a fresh one does.
+#[test]
+fn another_performer_spots_like_a_fresh_recogniser() {
+    let model = model();
+    let cfg = RecognizerConfig::default();
+    let mut template = Recognizer::new(&model, &cfg).unwrap();
+    let first = run_on(&mut template, &model, 5);
+    assert!(first.len() >= 3, "{first:?}");
+    let fresh = run(Recognizer::new(&model, &cfg).unwrap(), &model, 6);
+    let shared = run(template.another(), &model, 6);
+    assert!(fresh.len() >= 3, "{fresh:?}");
+    assert_eq!(key(&shared), key(&fresh));
+}

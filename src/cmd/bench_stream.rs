@@ -69,6 +69,10 @@ pub struct StreamArgs {
     /// Classification work per push, in cells (`RecognizerConfig::budget`); default: none.
     #[arg(long)]
     pub budget: Option<u64>,
+    /// Give every performer's recogniser its own copy of the model (`Recognizer::new` each)
+    /// instead of sharing one (`Recognizer::another`): for measuring what sharing buys.
+    #[arg(long)]
+    pub unshared: bool,
     /// Seed of the synthetic data.
     #[arg(long, default_value_t = 3)]
     pub seed: u64,
@@ -392,13 +396,18 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
         budget: a.budget,
         ..RecognizerConfig::default()
     };
+    let template = Recognizer::new(model, &cfg).map_err(anyhow::Error::msg)?;
     let mut lanes: Vec<Lane> = (0..a.performers)
         .map(|p| {
             let mut feed = Feed::new(&model.channels);
             feed.skeleton(&declared);
             Ok(Lane {
                 feed,
-                rec: Recognizer::new(model, &cfg).map_err(anyhow::Error::msg)?,
+                rec: if a.unshared {
+                    Recognizer::new(model, &cfg).map_err(anyhow::Error::msg)?
+                } else {
+                    template.another()
+                },
                 stream: p % streams.len(),
                 offset: p * 37,
                 rounds: 0,
@@ -481,6 +490,7 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
         "precision": precision,
         "recall": recall,
         "budget": a.budget,
+        "shared_model": !a.unshared,
         "dropped_rounds": lanes.iter().map(|l| l.rec.dropped_rounds()).sum::<u64>(),
         "frames": total as u64,
         "seconds": wall,

@@ -88,6 +88,26 @@ fn make_spotter(model: &crate::model::Model, how: &Spotting) -> Result<Box<dyn S
     })
 }
 
+/// Makes one spotter per performer. The recognisers share one copy of the model's
+/// prototypes ([`Recognizer::another`]), so many performers do not each fill the cache
+/// with their own.
+fn spotter_factory(
+    model: Arc<crate::model::Model>,
+    how: Spotting,
+) -> Result<Box<dyn Fn() -> Box<dyn Spotter> + Send + Sync>, String> {
+    Ok(match &how {
+        Spotting::Windows(c) => {
+            let template = Recognizer::new(&model, c)?;
+            Box::new(move || Box::new(template.another()) as Box<dyn Spotter>)
+        }
+        Spotting::Segments(_) => {
+            // Fail here, once, rather than in a worker for every new performer.
+            make_spotter(&model, &how)?;
+            Box::new(move || make_spotter(&model, &how).expect("validated at load"))
+        }
+    })
+}
+
 /// A loaded model as the daemon sees it.
 pub struct Engine {
     /// The raw channel names (`Joint.Channel`) the model takes, in its order.
@@ -111,9 +131,6 @@ pub fn model_loader(config: crate::recognizer::RecognizerConfig) -> Loader {
 pub fn spotting_loader(how: Spotting) -> Loader {
     Arc::new(move |path: &Path| {
         let model = crate::model::Model::load(path)?;
-        // Fail here, once, rather than in a worker for every new performer.
-        make_spotter(&model, &how)
-            .map_err(|e| anyhow::anyhow!("{}: unusable model: {e}", path.display()))?;
         let labels: std::collections::BTreeSet<&str> = model.labels().collect();
         let description = format!(
             "{} clusters of {} classes, {} channels at {:.0} fps",
@@ -123,11 +140,11 @@ pub fn spotting_loader(how: Spotting) -> Loader {
             1.0 / model.frame_time
         );
         let channels = model.channels.clone();
-        let model = Arc::new(model);
-        let how = how.clone();
+        let make = spotter_factory(Arc::new(model), how.clone())
+            .map_err(|e| anyhow::anyhow!("{}: unusable model: {e}", path.display()))?;
         Ok(Engine {
             channels,
-            make: Box::new(move || make_spotter(&model, &how).expect("validated at load")),
+            make,
             description,
         })
     })
