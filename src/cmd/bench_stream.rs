@@ -69,6 +69,9 @@ pub struct StreamArgs {
     /// Classification work per push, in cells (`RecognizerConfig::budget`); default: none.
     #[arg(long)]
     pub budget: Option<u64>,
+    /// Seconds between classification rounds (`RecognizerConfig::hop`; default 0.1).
+    #[arg(long)]
+    pub hop_seconds: Option<f32>,
     /// Give every performer's recogniser its own copy of the model (`Recognizer::new` each)
     /// instead of sharing one (`Recognizer::another`): for measuring what sharing buys.
     #[arg(long)]
@@ -394,6 +397,9 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
     let declared = synth::skeleton().channel_names();
     let cfg = RecognizerConfig {
         budget: a.budget,
+        hop: a
+            .hop_seconds
+            .map(|s| ((s * a.fps).round() as usize).max(1)),
         ..RecognizerConfig::default()
     };
     let template = Recognizer::new(model, &cfg).map_err(anyhow::Error::msg)?;
