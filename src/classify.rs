@@ -191,8 +191,10 @@ fn energy_fits_with(c: &Cluster, path_length: impl FnOnce() -> f32) -> bool {
 struct Cluster {
     proto: Sequence,
     /// The prototype's rows, farthest from its rest poses first: the order the bounded
-    /// search sums its lower bound in, so a far candidate is ruled out in fewer rows.
+    /// search sums its lower bound in, so a far candidate is ruled out in fewer rows; and
+    /// the prototype with its rows in that order, so that pass reads memory in order.
     far_rows: Vec<u32>,
+    far_proto: Sequence,
     mean: Vec<f32>,
     inv_var: Vec<f32>,
     /// `log P(G_i)/W_i + Σ w_c·(−½ ln 2πv)/W_i`: the score of a perfect fit.
@@ -323,8 +325,20 @@ impl Classifier {
                     .map(|(&v, &w)| w as f64 * -0.5 * (2.0 * std::f64::consts::PI * v as f64).ln())
                     .sum();
                 let proto = Sequence::from_values(&g.prototype, curves);
+                let far = far_rows(&proto, &model.weights);
+                let rows = |v: &[f32]| -> Vec<f32> {
+                    far.iter()
+                        .flat_map(|&i| &v[i as usize * curves..(i as usize + 1) * curves])
+                        .copied()
+                        .collect()
+                };
                 Cluster {
-                    far_rows: far_rows(&proto, &model.weights),
+                    far_proto: Sequence {
+                        curves,
+                        values: rows(&proto.values),
+                        derivs: rows(&proto.derivs),
+                    },
+                    far_rows: far,
                     proto,
                     mean: g.mean.clone(),
                     inv_var: g.variance.iter().map(|&v| 1.0 / v).collect(),
@@ -785,7 +799,7 @@ impl Classifier {
                 let raw = target * (n + m) as f32 * 1.001;
                 let lb = lb_keogh_rows_below(
                     &mut self.envelope,
-                    &c.proto,
+                    &c.far_proto,
                     &self.seq,
                     self.warper.layout(),
                     band,

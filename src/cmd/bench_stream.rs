@@ -397,9 +397,7 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
     let declared = synth::skeleton().channel_names();
     let cfg = RecognizerConfig {
         budget: a.budget,
-        hop: a
-            .hop_seconds
-            .map(|s| ((s * a.fps).round() as usize).max(1)),
+        hop: a.hop_seconds.map(|s| ((s * a.fps).round() as usize).max(1)),
         ..RecognizerConfig::default()
     };
     let template = Recognizer::new(model, &cfg).map_err(anyhow::Error::msg)?;

@@ -267,9 +267,12 @@ pub fn lb_keogh_rows(
 /// discards such prototypes needs. After stopping early [`CandidateEnvelope::rest`] is
 /// empty.
 ///
-/// Rows are summed in `order` (a permutation of `a`'s rows; empty: first to last). The
-/// bound is the same in any order, but stopping early comes sooner when the rows likely
-/// to cost most come first (for a prototype, its rows far from rest).
+/// Rows are summed in `order`, a permutation of the prototype's rows (empty: first to
+/// last), and `a` holds them in that order: its row `r` is the prototype's row `order[r]`
+/// (derivatives included), so the pass reads `a` front to back. The bound is the same in
+/// any order, but stopping early comes sooner when the rows likely to cost most come
+/// first (for a prototype, its rows far from rest). [`CandidateEnvelope::rest`] is
+/// indexed by the prototype's rows.
 ///
 /// # Panics
 /// As [`lb_keogh_rows`], or when `order` is neither empty nor one index per row of `a`.
@@ -464,7 +467,7 @@ fn sum<M: Measure>(
             order[r] as usize
         };
         let t = centre[i];
-        let (at, ai) = (t as usize * c, i * c);
+        let (at, ai) = (t as usize * c, r * c);
         let (vl, vh) = (&vlo[at..at + c], &vhi[at..at + c]);
         let (dl, dh) = (&dlo[at..at + c], &dhi[at..at + c]);
         let (av, ad) = (&a.values[ai..ai + c], &a.derivs[ai..ai + c]);
@@ -633,13 +636,17 @@ mod tests {
             env.reset(&b);
             let full = lb_keogh_rows(&mut env, &a, &b, &layout, k, kind);
             let rest = env.rest().to_vec();
-            // A permutation of the rows from the seed.
+            // A permutation of the rows from the seed, and A's rows stored in that order.
             let mut order: Vec<u32> = (0..n as u32).collect();
             let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
             for i in (1..n).rev() {
                 x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
                 order.swap(i, (x >> 33) as usize % (i + 1));
             }
+            let rows = |v: &[f32]| -> Vec<f32> {
+                order.iter().flat_map(|&i| v[i as usize * c..(i as usize + 1) * c].to_vec()).collect()
+            };
+            let a = Sequence { curves: c, values: rows(&a.values), derivs: rows(&a.derivs) };
             let all = lb_keogh_rows_below(&mut env, &a, &b, &layout, k, kind, f32::INFINITY, &order);
             prop_assert!((all as f64 - full as f64).abs() <= 1e-5 * (full as f64).max(1.0), "{} {}", all, full);
             prop_assert_eq!(env.rest(), &rest[..]);
