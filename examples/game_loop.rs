@@ -2,11 +2,12 @@
 //! from the game loop, triggering on gestures. No sockets, no threads, no allocation per frame.
 //!
 //! ```text
-//! cargo run --release --example game_loop [-- models/default.json]
+//! cargo run --release --example game_loop [-- [models/default.json] [--budget CELLS]]
 //! ```
 //!
 //! Without a model file argument it trains a small model on synthetic gestures first (a few
-//! seconds), so it runs on a fresh clone. The "player" is a generated take of gestures with rest
+//! seconds), so it runs on a fresh clone. `--budget` caps the recogniser's work per tick
+//! (`RecognizerConfig::budget`, in cells): what a game with a fixed frame budget sets. The "player" is a generated take of gestures with rest
 //! between them, standing in for the engine's skeleton pose each tick.
 
 use motionwarp::model::Model;
@@ -17,8 +18,18 @@ use motionwarp::train::{self, TrainConfig};
 use std::time::Instant;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let model = match std::env::args().nth(1) {
-        Some(path) => Model::load(&path)?,
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let budget = match args.iter().position(|a| a == "--budget") {
+        Some(i) => {
+            let v = args.get(i + 1).ok_or("--budget needs a number of cells")?;
+            let b = v.parse::<u64>().map_err(|e| format!("--budget {v}: {e}"))?;
+            args.drain(i..i + 2);
+            Some(b)
+        }
+        None => None,
+    };
+    let model = match args.first() {
+        Some(path) => Model::load(path)?,
         None => {
             eprintln!("training a small model on synthetic gestures…");
             let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
@@ -32,7 +43,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
 
     // Construction allocates (ring, classifier scratch); `push` never does.
-    let mut player = Recognizer::new(&model, &RecognizerConfig::default())?;
+    let config = RecognizerConfig {
+        budget,
+        ..RecognizerConfig::default()
+    };
+    let mut player = Recognizer::new(&model, &config)?;
+    // A second player would be `player.another()`: same model data, its own state.
     // The game's skeleton may name and order its channels differently: map by name once.
     let pose_source = synth::skeleton();
     let mut feed = Feed::new(&model.channels);
@@ -84,12 +100,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let q = |p: f64| tick_us[((p * tick_us.len() as f64) as usize).min(tick_us.len() - 1)];
     println!(
         "recogniser cost per tick: p50 {:.1} µs, p99 {:.0} µs, max {:.0} µs \
-         (a round of {} candidate windows runs every {} ticks)",
+         (a round of {} candidate windows runs every {} ticks; {} rounds dropped for the budget)",
         q(0.5),
         q(0.99),
         tick_us[tick_us.len() - 1],
         player.lengths().len(),
-        player.timing().hop
+        player.timing().hop,
+        player.dropped_rounds()
     );
     Ok(())
 }
