@@ -626,8 +626,11 @@ impl Classifier {
         }
     }
 
-    /// Starts [`Classifier::accepted_above`] on `frames` raw frames, to be finished by
-    /// [`Classifier::resume`] a budget at a time (its answer is the same, bit for bit).
+    /// Starts the bounded search a spotter asks for on `frames` raw frames: its answer is
+    /// `Some((cluster, score))` exactly when [`Classifier::decide`] would accept the motion
+    /// with a score above `floor`, else `None` (a spotter keeps only the best accepted
+    /// window of a round, which lets the search skip more, still exactly). It is finished by
+    /// [`Classifier::resume`] a budget at a time, with the same answer bit for bit.
     /// `Ready` when it needed no search (or pruning is off, or the scoring has no bounds:
     /// then the whole classification ran here). A search still in progress is dropped.
     pub fn begin_above(
