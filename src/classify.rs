@@ -352,29 +352,54 @@ impl Classifier {
                 }
             })
             .collect();
-        Ok(Classifier {
+        Ok(Classifier::assemble(
             map,
-            channels: model.channels.clone(),
-            labels: model.clusters.iter().map(|g| g.label.clone()).collect(),
-            frame_time: model.frame_time,
-            weights: model.weights.clone(),
+            model.channels.clone(),
+            model.clusters.iter().map(|g| g.label.clone()).collect(),
+            model.frame_time,
+            model.weights.clone(),
+            Arc::new(clusters),
+            Warper::new(model.warp, layout),
+            model.scoring,
+        ))
+    }
+
+    /// A classifier over the given model data with fresh buffers and default settings.
+    #[allow(clippy::too_many_arguments)] // the read-only parts of a classifier
+    fn assemble(
+        map: FeatureMap,
+        channels: Vec<String>,
+        labels: Vec<String>,
+        frame_time: f32,
+        weights: Vec<f32>,
+        clusters: Arc<Vec<Cluster>>,
+        warper: Warper,
+        scoring: Scoring,
+    ) -> Classifier {
+        let k = clusters.len();
+        Classifier {
+            map,
+            channels,
+            labels,
+            frame_time,
+            weights,
+            clusters,
             envelope: CandidateEnvelope::new(),
-            rest: vec![Vec::new(); model.clusters.len()],
-            clusters: Arc::new(clusters),
-            warper: Warper::new(model.warp, layout),
+            rest: vec![Vec::new(); k],
+            warper,
             feat: Vec::new(),
             seq: Sequence::default(),
             warp: Warp::default(),
             raw: Vec::new(),
-            scoring: model.scoring,
+            scoring,
             open_set: true,
             pruning: true,
             pruned: 0,
-            order: Vec::with_capacity(model.clusters.len()),
+            order: Vec::with_capacity(k),
             job: None,
-            hint: vec![0.0; model.clusters.len()],
-            visit: Vec::with_capacity(model.clusters.len()),
-        })
+            hint: vec![0.0; k],
+            visit: Vec::with_capacity(k),
+        }
     }
 
     /// Another classifier of the same model, sharing this one's prototypes, means and
@@ -383,29 +408,19 @@ impl Classifier {
     /// performers of a 60-prototype model: ≈ 200 MB instead of 4 MB, and a cache that
     /// holds none of it). Settings (open set, pruning) are copied; counters start at 0.
     pub fn share(&self) -> Classifier {
-        Classifier {
-            map: self.map.clone(),
-            channels: self.channels.clone(),
-            labels: self.labels.clone(),
-            frame_time: self.frame_time,
-            weights: self.weights.clone(),
-            clusters: Arc::clone(&self.clusters),
-            envelope: CandidateEnvelope::new(),
-            rest: vec![Vec::new(); self.clusters.len()],
-            warper: Warper::new(*self.warper.config(), self.warper.layout().clone()),
-            feat: Vec::new(),
-            seq: Sequence::default(),
-            warp: Warp::default(),
-            raw: Vec::new(),
-            scoring: self.scoring,
-            open_set: self.open_set,
-            pruning: self.pruning,
-            pruned: 0,
-            order: Vec::with_capacity(self.clusters.len()),
-            job: None,
-            hint: vec![0.0; self.clusters.len()],
-            visit: Vec::with_capacity(self.clusters.len()),
-        }
+        let mut c = Classifier::assemble(
+            self.map.clone(),
+            self.channels.clone(),
+            self.labels.clone(),
+            self.frame_time,
+            self.weights.clone(),
+            Arc::clone(&self.clusters),
+            Warper::new(*self.warper.config(), self.warper.layout().clone()),
+            self.scoring,
+        );
+        c.open_set = self.open_set;
+        c.pruning = self.pruning;
+        c
     }
 
     /// Rejection on (the default) or off. Off, every cluster is a candidate and the
@@ -847,10 +862,13 @@ impl Classifier {
         if cluster == NO_CLUSTER {
             return Poll::Ready(None);
         }
-        let c = &self.clusters[cluster];
-        if self.open_set && (cost > c.gate || !self.motion_fits(c)) {
-            return Poll::Ready(None);
-        }
+        // The first pass admitted only clusters within their own gates.
+        debug_assert!(
+            !self.open_set || {
+                let c = &self.clusters[cluster];
+                cost <= c.gate && self.motion_fits(c)
+            }
+        );
         let score = -cost;
         Poll::Ready((score > job.floor).then_some((cluster, score)))
     }
