@@ -724,6 +724,11 @@ impl Classifier {
             cap = cap.min(widest.next_up());
         }
         self.envelope.reset(&self.seq);
+        // One envelope table for every prototype, however many radii their lengths need.
+        let band = self.warper.config().band;
+        for c in self.clusters.iter() {
+            self.envelope.cover(c.proto.frames(), band);
+        }
         // Nearest first, guessed from the last search (the windows a spotter asks about
         // one after another overlap): a near best found early makes every later bound and
         // dynamic program abandon sooner. The order changes how soon, never the answer.

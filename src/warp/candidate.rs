@@ -47,6 +47,8 @@ pub struct CandidateEnvelope {
     tables: Vec<f32>,
     /// The slot to overwrite next when all are taken.
     victim: usize,
+    /// The least radius of a table for the current candidate ([`CandidateEnvelope::cover`]).
+    floor: usize,
     /// Van Herk / Gil-Werman block prefix and suffix scratch.
     g: Vec<f32>,
     h: Vec<f32>,
@@ -81,6 +83,57 @@ impl CandidateEnvelope {
         }
         self.radii.fill(usize::MAX);
         self.victim = 0;
+        self.floor = 0;
+    }
+
+    /// Makes every later bound against this candidate use an envelope at least as wide as
+    /// prototypes of `n` frames need with band radius `radius`. A bound's envelope may be
+    /// wider than its rows need (each row's window still covers its band range, so it still
+    /// bounds, a little looser), and a classifier that covers all its prototypes first
+    /// builds one envelope table per candidate instead of one per distinct radius.
+    pub fn cover(&mut self, n: usize, radius: usize) {
+        let r = self.geometry(n, radius);
+        self.floor = self.floor.max(r);
+    }
+
+    /// The covering radius of prototypes of `n` frames against the current candidate, with
+    /// each row's window centre kept in `geometry`.
+    fn geometry(&mut self, n: usize, radius: usize) -> usize {
+        let m = self.m;
+        if self.geometry.len() >= GEOMETRIES && !self.geometry.contains_key(&(n, m, radius)) {
+            // Offline use meets many lengths: start over rather than grow without bound.
+            self.geometry.clear();
+        }
+        let band = &mut self.band;
+        let (r, _) = self.geometry.entry((n, m, radius)).or_insert_with(|| {
+            band.compute(n, m, radius);
+            // The smallest radius whose window covers every row's range, and each row's centre.
+            let r = band
+                .lo
+                .iter()
+                .zip(&band.hi)
+                .map(|(&lo, &hi)| (hi - lo).div_ceil(2) as usize)
+                .max()
+                .unwrap_or(0);
+            let centre = band
+                .lo
+                .iter()
+                .zip(&band.hi)
+                .map(|(&lo, &hi)| {
+                    let (lo, hi) = (lo as usize, hi as usize);
+                    // Against the left edge the window clips to [0, hi]; elsewhere it starts
+                    // at lo. A wider window around the same centre covers the range too.
+                    let t = if lo == 0 {
+                        hi.saturating_sub(r)
+                    } else {
+                        (lo + r).min(m - 1)
+                    };
+                    t as u32
+                })
+                .collect();
+            (r, centre)
+        });
+        *r
     }
 
     /// Per row `i` of the prototype of the last [`lb_keogh_rows`] call, a lower bound of
@@ -320,40 +373,8 @@ fn rows<M: Measure>(
     abandon_above: f32,
     order: &[u32],
 ) -> f32 {
-    if env.geometry.len() >= GEOMETRIES && !env.geometry.contains_key(&(n, m, radius)) {
-        // Offline use meets many lengths: start over rather than grow without bound.
-        env.geometry.clear();
-    }
-    let band = &mut env.band;
-    let (r, _) = env.geometry.entry((n, m, radius)).or_insert_with(|| {
-        band.compute(n, m, radius);
-        // The smallest radius whose window covers every row's range, and each row's centre.
-        let r = band
-            .lo
-            .iter()
-            .zip(&band.hi)
-            .map(|(&lo, &hi)| (hi - lo).div_ceil(2) as usize)
-            .max()
-            .unwrap_or(0);
-        let centre = band
-            .lo
-            .iter()
-            .zip(&band.hi)
-            .map(|(&lo, &hi)| {
-                let (lo, hi) = (lo as usize, hi as usize);
-                // Against the left edge the window clips to [0, hi]; elsewhere it starts at lo.
-                let t = if lo == 0 {
-                    hi.saturating_sub(r)
-                } else {
-                    (lo + r).min(m - 1)
-                };
-                t as u32
-            })
-            .collect();
-        (r, centre)
-    });
-    let r = *r;
-    let s = env.slot::<M>(b, r);
+    let r = env.geometry(n, radius);
+    let s = env.slot::<M>(b, r.max(env.floor));
     let c = env.curves;
     env.rest.clear();
     let centre = &env.geometry[&(n, m, radius)].1;
@@ -563,6 +584,12 @@ mod tests {
                 let lb = lb_keogh_rows(&mut env, &a, &b, &layout, k, kind);
                 prop_assert!(lb <= cost, "{} {}: lb {} > cost {}", kind, mode, lb, cost);
                 prop_assert!(lb >= 0.0);
+                // An envelope widened for longer prototypes bounds too, no tighter.
+                let mut wide = CandidateEnvelope::new();
+                wide.reset(&b);
+                wide.cover(3 * n + 7, k + 2);
+                let loose = lb_keogh_rows(&mut wide, &a, &b, &layout, k, kind);
+                prop_assert!(loose <= lb, "{} {}: widened {} > {}", kind, mode, loose, lb);
             }
         }
     }
