@@ -663,6 +663,7 @@ impl Classifier {
             return Poll::Ready(None);
         }
         self.map.apply_frames(raw, frames, &mut self.feat);
+        self.seq.set_values(&self.feat, self.weights.len());
         self.begin_mapped(frames, floor)
     }
 
@@ -687,18 +688,19 @@ impl Classifier {
         if frames == 0 || self.clusters.is_empty() || features.iter().any(|v| !v.is_finite()) {
             return Poll::Ready(None);
         }
-        self.feat.clear();
-        self.feat.extend_from_slice(features);
         if !self.pruning || self.scoring != Scoring::Cost {
+            self.feat.clear();
+            self.feat.extend_from_slice(features);
             let v = self.decide_mapped(frames);
             return Poll::Ready((!v.rejected && v.score > floor).then_some((v.cluster, v.score)));
         }
+        // The bounded search reads the candidate from `seq` only: one copy, not two.
+        self.seq.set_values(features, self.weights.len());
         self.begin_mapped(frames, floor)
     }
 
-    /// The motion gates and the job of a candidate in `feat`.
+    /// The motion gates and the job of the candidate in `seq`.
     fn begin_mapped(&mut self, frames: usize, floor: f32) -> Poll<Option<(usize, f32)>> {
-        self.seq.set_values(&self.feat, self.weights.len());
         // score = −norm > floor ⇔ norm < −floor.
         let mut cap = -floor;
         // An accepted winner passes its own motion gates (O(frames) once, where a bound is
@@ -706,8 +708,8 @@ impl Classifier {
         // bound is needed, and the widest gate among those that pass caps every bound.
         let motion = self.open_set.then(|| {
             (
-                crate::features::path_length(&self.feat, &self.weights),
-                crate::features::directness(&self.feat, &self.weights),
+                crate::features::path_length(&self.seq.values, &self.weights),
+                crate::features::directness(&self.seq.values, &self.weights),
             )
         });
         if let Some((pl, dir)) = motion {
@@ -868,12 +870,10 @@ impl Classifier {
             return Poll::Ready(None);
         }
         // The first pass admitted only clusters within their own gates.
-        debug_assert!(
-            !self.open_set || {
-                let c = &self.clusters[cluster];
-                cost <= c.gate && self.motion_fits(c)
-            }
-        );
+        debug_assert!(job.motion.is_none_or(|(pl, dir)| {
+            let c = &self.clusters[cluster];
+            cost <= c.gate && moves(c, pl, dir)
+        }));
         let score = -cost;
         Poll::Ready((score > job.floor).then_some((cluster, score)))
     }
