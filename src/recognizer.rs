@@ -12,9 +12,16 @@
 //! Spotting latency is therefore about `settle + hop` frames after a gesture's last frame,
 //! bounded by `max_delay`.
 //!
+//! It keeps the frames as its classifier maps them ([`WindowClassifier::map_frame`]: for the
+//! model's classifier, features, mapped once per frame rather than once per window).
+//!
 //! After construction nothing allocates (the labels are shared [`Arc<str>`]s; the classifier
-//! keeps its own scratch), and the work per frame is bounded: at most one hop of
-//! `lengths().len()` classifications.
+//! keeps its own scratch), and the work per frame is bounded: by default ⌈windows / hop⌉
+//! whole classifications (a round spread over the pushes of one hop); with
+//! [`RecognizerConfig::budget`], about that many cells of work, the searches going on at the
+//! next push (rounds the budget cannot reach are dropped, see
+//! [`Recognizer::dropped_rounds`]). [`Recognizer::another`] makes one for another performer
+//! that shares the model's read-only data.
 
 use crate::classify::{Cells, Classifier};
 #[cfg(doc)]
