@@ -85,6 +85,14 @@ pub struct Verdict {
     pub rejected: bool,
 }
 
+impl Verdict {
+    /// `Some((cluster, score))` when accepted with a score above `floor`: the answer of
+    /// the bounded search a spotter asks for ([`Classifier::begin_above`]).
+    pub fn accepted_above(&self, floor: f32) -> Option<(usize, f32)> {
+        (!self.rejected && self.score > floor).then_some((self.cluster, self.score))
+    }
+}
+
 /// Why a motion could not be classified at all.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ClassifyError {
@@ -657,7 +665,7 @@ impl Classifier {
         self.job = None;
         if !self.pruning || self.scoring != Scoring::Cost {
             let v = self.decide(raw, frames);
-            return Poll::Ready((!v.rejected && v.score > floor).then_some((v.cluster, v.score)));
+            return Poll::Ready(v.accepted_above(floor));
         }
         if frames == 0 || self.clusters.is_empty() || raw.iter().any(|v| !v.is_finite()) {
             return Poll::Ready(None);
@@ -692,7 +700,7 @@ impl Classifier {
             self.feat.clear();
             self.feat.extend_from_slice(features);
             let v = self.decide_mapped(frames);
-            return Poll::Ready((!v.rejected && v.score > floor).then_some((v.cluster, v.score)));
+            return Poll::Ready(v.accepted_above(floor));
         }
         // The bounded search reads the candidate from `seq` only: one copy, not two.
         self.seq.set_values(features, self.weights.len());
@@ -1045,7 +1053,7 @@ mod tests {
                 motion_rejected += !full.motion_fits(&full.clusters[v.cluster]) as usize;
             }
             for floor in [f32::NEG_INFINITY, v.score - 0.5, v.score, v.score + 0.5] {
-                let want = (!v.rejected && v.score > floor).then_some((v.cluster, v.score));
+                let want = v.accepted_above(floor);
                 let got = fast.accepted_above(win, frames, floor);
                 assert_eq!(
                     got.map(|(c, s)| (c, s.to_bits())),
