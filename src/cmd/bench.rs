@@ -26,6 +26,8 @@ enum BenchCommand {
     Warp(WarpArgs),
     /// Drive synthetic performers through the real spotting path (no sockets).
     Stream(super::bench_stream::StreamArgs),
+    /// Train on synthetic clips generated in memory (the real training path).
+    Train(super::bench_train::TrainArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -70,6 +72,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
         BenchCommand::Warp(a) => bench_warp(a),
         BenchCommand::Stream(a) => super::bench_stream::run(a),
+        BenchCommand::Train(a) => super::bench_train::run(a),
     }
 }
 

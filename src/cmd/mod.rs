@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 
 pub mod bench;
 pub mod bench_stream;
+pub mod bench_train;
 pub mod classify;
 pub mod demo;
 pub mod eval;
@@ -40,7 +41,7 @@ pub enum Command {
     Replay(replay::Args),
     /// Run the daemon on the shipped model against a generated stream and score it.
     Demo(demo::Args),
-    /// Benchmarks of the warping kernel and the spotting path.
+    /// Benchmarks of the warping kernel, the spotting path and training.
     Bench(bench::Args),
 }
 
