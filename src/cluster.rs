@@ -16,6 +16,9 @@
 //! and only distances involving `k` change. Each group caches its nearest other
 //! group; after a merge only groups whose nearest was `a` or `b` rescan their row, the
 //! rest compare against the new group once. 2,000 motions cluster in about a second.
+//! The group sums are kept in f64 as a strict upper triangle like δ's, `n(n−1)/2`
+//! values: with δ, `1.5 n²` floats' worth of memory while the agglomeration runs (a
+//! full square of sums was `2 n²`).
 //!
 //! The distance is not a reducible linkage (a merged group can be *closer* to a third
 //! group than either part was, because the union's average includes the tight
@@ -150,23 +153,22 @@ pub fn agglomerate(delta: &Discrepancies) -> Dendrogram {
     if n < 2 {
         return Dendrogram { n, merges };
     }
-    // Group k lives in slot k (its smallest member); `inner[k]` is S_kk, `between` is
-    // the full square of S_kl.
-    let mut between = vec![0.0f64; n * n];
-    for i in 0..n {
-        for j in i + 1..n {
-            let v = delta.get(i, j) as f64;
-            between[i * n + j] = v;
-            between[j * n + i] = v;
-        }
-    }
+    // Group k lives in slot k (its smallest member); `inner[k]` is S_kk, `between` the
+    // strict upper triangle of S_kl in δ's own layout (`n(n−1)/2` f64s: half a square,
+    // the largest buffer of training after δ itself).
+    let mut between: Vec<f64> = delta.upper.iter().map(|&v| v as f64).collect();
+    let at = |i: usize, j: usize| -> usize {
+        let (i, j) = if i < j { (i, j) } else { (j, i) };
+        debug_assert!(i < j && j < n);
+        i * (2 * n - i - 1) / 2 + (j - i - 1)
+    };
     let mut inner = vec![0.0f64; n];
     let mut size = vec![1usize; n];
     let mut alive: Vec<usize> = (0..n).collect();
     let dist = |inner: &[f64], size: &[usize], between: &[f64], a: usize, b: usize| -> f64 {
         let s = size[a] + size[b];
         let pairs = (s * (s - 1) / 2) as f64;
-        (inner[a] + inner[b] + between[a * n + b]) / pairs
+        (inner[a] + inner[b] + between[at(a, b)]) / pairs
     };
     // Nearest other group of each group: (distance, slot).
     let mut nearest = vec![(f64::INFINITY, usize::MAX); n];
@@ -201,7 +203,7 @@ pub fn agglomerate(delta: &Discrepancies) -> Dendrogram {
             }
         }
         let (d, a, b) = best;
-        let between_avg = between[a * n + b] / (size[a] * size[b]) as f64;
+        let between_avg = between[at(a, b)] / (size[a] * size[b]) as f64;
         let inner_avg =
             |k: usize| (size[k] > 1).then(|| inner[k] / (size[k] * (size[k] - 1) / 2) as f64);
         let spread = match (inner_avg(a), inner_avg(b)) {
@@ -215,14 +217,13 @@ pub fn agglomerate(delta: &Discrepancies) -> Dendrogram {
         };
         let smaller = size[a].min(size[b]);
         // Merge b into a (a < b keeps "slot = smallest member").
-        inner[a] += inner[b] + between[a * n + b];
+        inner[a] += inner[b] + between[at(a, b)];
         size[a] += size[b];
         alive.retain(|&x| x != b);
         for &l in &alive {
             if l != a {
-                let v = between[a * n + l] + between[b * n + l];
-                between[a * n + l] = v;
-                between[l * n + a] = v;
+                let v = between[at(a, l)] + between[at(b, l)];
+                between[at(a, l)] = v;
             }
         }
         merges.push(Merge {
