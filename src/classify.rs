@@ -179,7 +179,7 @@ fn nearer(best: &mut (usize, f32), i: usize, cost: f32, n: usize, m: usize, cap:
 /// The raw-cost limit for a cluster of `n` frames to be nearer than normalised cost
 /// `best` against `m` candidate frames, widened by a few ulps so f32 rounding of the
 /// division can never make a skipped cluster the nearer one.
-fn raw_limit(best: f32, n: usize, m: usize) -> f32 {
+pub(crate) fn raw_limit(best: f32, n: usize, m: usize) -> f32 {
     if best.is_finite() {
         best * (n + m) as f32 * (1.0 + 4.0 * f32::EPSILON)
     } else {

@@ -15,7 +15,11 @@
 //!    decide, min would hide it), divided by `n_a + n_b` (the longest possible
 //!    warping path), so clips of different lengths compare on a per-step scale. For
 //!    clips of one length the division is a constant factor that leaves the
-//!    clustering exactly the paper's. Memory: `N(N−1)/2` floats.
+//!    clustering exactly the paper's. Memory: `N(N−1)/2` floats, filled in place row
+//!    by row (no list of pairs). Clustering averages every exact δ, so no lower bound
+//!    can skip a pair; each one costs two full warps. Without labels 2,000 clips of
+//!    ~72 frames × 68 curves (`motionwarp bench train`) are 2 million pairs, 147 CPU
+//!    seconds: about two minutes on a shared 2-core machine.
 //! 3. **Clustering** ([`crate::cluster`]): average-of-union agglomeration, stopping at
 //!    `D_max`; without `dmax` it is chosen per clustered group, before the first merge
 //!    of two groups that are clearly apart ([`crate::cluster::Dendrogram::auto_dmax`]).
@@ -36,7 +40,10 @@
 //!      of those nearest costs floors the gate of all the label's clusters: that is how
 //!      far a clip in a style no cluster saw lies from the label's models. Measured on
 //!      bandai (leave one style out): gates from members alone rejected 234 of 300
-//!      unseen-style clips; with the floor, `cross_margin` 1.5 rejects 5 and 1.75 none;
+//!      unseen-style clips; with the floor, `cross_margin` 1.5 rejects 5 and 1.75 none.
+//!      Finding each clip's nearest other-cluster prototype is a minimum, so its warps
+//!      are abandoned once they cannot beat the best so far (visited nearest δ first),
+//!      with the same result bit for bit ([`FitOptions::prune`]);
 //!    - energy gate: the candidate's path length in feature space
 //!      ([`crate::features::path_length`]) over the prototype's must be at least the least
 //!      such ratio seen in training (members, and the label's clips nearest to it from
@@ -67,6 +74,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
 
 /// How priors `P(G_i)` are set.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
@@ -295,6 +303,54 @@ struct GroupCut {
     info: DmaxInfo,
 }
 
+/// How [`fit_with`] does its work, without changing what it computes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FitOptions {
+    /// Abandon warps of the cross-style nearest-prototype search that cannot beat the
+    /// best so far (the model is the same bit for bit either way; off only to measure or
+    /// test that).
+    pub prune: bool,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        FitOptions { prune: true }
+    }
+}
+
+/// Wall-clock seconds of each step of [`fit_with`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct FitSeconds {
+    /// Features of every clip.
+    pub prepare: f64,
+    /// The δ matrix.
+    pub delta: f64,
+    /// Agglomeration and the cut.
+    pub cluster: f64,
+    /// Prototypes, members warped onto them, Gaussians and leave-one-out scores.
+    pub models: f64,
+    /// The cross-style gate floors (nearest other-cluster prototype of every clip).
+    pub cross: f64,
+}
+
+/// What [`fit_with`] did: the work, its memory and where the time went.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct FitStats {
+    /// Pairs of the δ matrix (each warped both ways).
+    pub pairs: usize,
+    /// Bytes of the δ matrices (`4 · N(N−1)/2` without labels).
+    pub delta_bytes: usize,
+    /// Bytes of the largest group's agglomeration sums (f64, `8 · n(n−1)/2`), held
+    /// next to the δ matrices while that group clusters.
+    pub cluster_bytes: usize,
+    /// Prototypes the cross-style search had to compare clips with.
+    pub cross_candidates: u64,
+    /// Of those, the ones whose warp was abandoned (they could not be the nearest).
+    pub cross_abandoned: u64,
+    /// Seconds per step.
+    pub seconds: FitSeconds,
+}
+
 /// Trains a model.
 ///
 /// `labels`, when given, has one class label per clip and clustering stays inside
@@ -306,6 +362,17 @@ pub fn fit(
     cfg: &TrainConfig,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Model, TrainError> {
+    fit_with(clips, labels, cfg, &FitOptions::default(), progress).map(|(m, _)| m)
+}
+
+/// [`fit`] with [`FitOptions`], also returning what the training did ([`FitStats`]).
+pub fn fit_with(
+    clips: &[Motion],
+    labels: Option<&[String]>,
+    cfg: &TrainConfig,
+    opts: &FitOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<(Model, FitStats), TrainError> {
     if clips.is_empty() {
         return Err(TrainError::NoClips);
     }
@@ -358,7 +425,10 @@ pub fn fit(
     let names = map.names().to_vec();
     let weights = curve_weights(&names, &cfg.joint_weights);
     let layout = Layout::new(&names, cfg.warp.mode, Some(&weights));
+    let mut stats = FitStats::default();
+    let clock = Instant::now();
     let seqs = prepare(clips, &channels, &map, &first)?;
+    stats.seconds.prepare = clock.elapsed().as_secs_f64();
 
     // Groups to cluster: one per label (sorted), or everything.
     let groups: Vec<(Option<String>, Vec<usize>)> = match labels {
@@ -374,36 +444,55 @@ pub fn fit(
         None => vec![(None, (0..clips.len()).collect())],
     };
 
-    // Every within-group pair, warped both ways, on all cores.
-    let jobs: Vec<(usize, usize)> = groups
+    // Every within-group pair, warped both ways, on all cores. Each group's triangle is
+    // allocated once and its rows are filled in place, one row per task (the row's A is
+    // reused across its pairs): no list of pairs, so the δ floats are all the memory
+    // that grows with the pairs. Every exact cost is needed (clustering averages them),
+    // so no lower bound can skip a pair here.
+    let clock = Instant::now();
+    let mut triangles: Vec<Vec<f32>> = groups
         .iter()
-        .flat_map(|(_, m)| Discrepancies::pairs(m.len()).map(|(a, b)| (m[a], m[b])))
+        .map(|(_, m)| vec![0.0f32; m.len() * m.len().saturating_sub(1) / 2])
         .collect();
-    let total = jobs.len();
+    let total: usize = triangles.iter().map(Vec::len).sum();
+    let mut rows: Vec<(&[usize], usize, &mut [f32])> = Vec::with_capacity(clips.len());
+    for ((_, m), t) in groups.iter().zip(&mut triangles) {
+        let mut left = &mut t[..];
+        for i in 0..m.len() {
+            let (row, tail) = std::mem::take(&mut left).split_at_mut(m.len() - 1 - i);
+            rows.push((m, i, row));
+            left = tail;
+        }
+    }
     let done = AtomicUsize::new(0);
     progress(0, total);
-    let values: Vec<f32> = jobs
-        .par_iter()
-        .map_init(
-            || Warper::new(cfg.warp, layout.clone()),
-            |w, &(a, b)| {
-                let (sa, sb) = (&seqs[a], &seqs[b]);
+    rows.into_par_iter().for_each_init(
+        || Warper::new(cfg.warp, layout.clone()),
+        |w, (m, i, row)| {
+            let sa = &seqs[m[i]];
+            for (v, &j) in row.iter_mut().zip(&m[i + 1..]) {
+                let sb = &seqs[j];
                 let ab = w.cost(sa, sb);
                 let ba = w.cost(sb, sa);
-                let d = normalised_cost(0.5 * (ab + ba), sa.frames(), sb.frames());
+                *v = normalised_cost(0.5 * (ab + ba), sa.frames(), sb.frames());
                 progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
-                d
-            },
-        )
-        .collect();
+            }
+        },
+    );
+    stats.pairs = total;
+    stats.delta_bytes = total * std::mem::size_of::<f32>();
+    stats.cluster_bytes = triangles
+        .iter()
+        .map(|t| t.len() * std::mem::size_of::<f64>())
+        .max()
+        .unwrap_or(0);
+    stats.seconds.delta = clock.elapsed().as_secs_f64();
 
+    let clock = Instant::now();
     let mut cuts = Vec::with_capacity(groups.len());
-    let mut offset = 0;
-    for (label, members) in groups {
+    for ((label, members), upper) in groups.into_iter().zip(triangles) {
         let n = members.len();
-        let k = n * n.saturating_sub(1) / 2;
-        let delta = Discrepancies::from_upper(n, values[offset..offset + k].to_vec());
-        offset += k;
+        let delta = Discrepancies::from_upper(n, upper);
         let den = agglomerate(&delta);
         let (dmax, auto) = match cfg.dmax {
             Some(d) => (d, false),
@@ -432,6 +521,9 @@ pub fn fit(
         });
     }
 
+    stats.seconds.cluster = clock.elapsed().as_secs_f64();
+
+    let clock = Instant::now();
     let mut built = build_generic_models(&cuts, &seqs, cfg, &layout, names.len());
     // Each clip's path length and directness, once: a clip is a member and may also be
     // another cluster's cross-style neighbour.
@@ -453,7 +545,11 @@ pub fn fit(
             .collect();
         b.directness = b.members.iter().map(|&m| motion[m].1).collect();
     }
-    cross_cluster_gates(&mut built, &seqs, &motion, cfg, &layout);
+    stats.seconds.models = clock.elapsed().as_secs_f64();
+    let clock = Instant::now();
+    (stats.cross_candidates, stats.cross_abandoned) =
+        cross_cluster_gates(&mut built, &cuts, &seqs, &motion, cfg, opts, &layout);
+    stats.seconds.cross = clock.elapsed().as_secs_f64();
     finish_thresholds(&mut built, cfg);
 
     let k = built.len();
@@ -494,7 +590,7 @@ pub fn fit(
         })
         .collect();
 
-    Ok(Model {
+    let model = Model {
         schema_version: SCHEMA_VERSION,
         channels,
         features: cfg.features.clone(),
@@ -526,7 +622,8 @@ pub fn fit(
                 "joint_weights": cfg.joint_weights,
             }),
         },
-    })
+    };
+    Ok((model, stats))
 }
 
 /// A generic model under construction.
@@ -740,13 +837,18 @@ fn build_generic_models(
 /// that prototype joins the prototype's energy ratios. Without labels the clusters are
 /// the classes themselves and nothing is widened (the costs between them are what must
 /// be rejected).
+///
+/// Finding the nearest is a minimum, searched exactly with early abandoning (see
+/// [`nearest_prototype`]). Returns (prototypes compared, of which abandoned).
 fn cross_cluster_gates(
     built: &mut [Built],
+    cuts: &[GroupCut],
     seqs: &[Sequence],
     motion: &[(f32, f32)],
     cfg: &TrainConfig,
+    opts: &FitOptions,
     layout: &Layout,
-) {
+) -> (u64, u64) {
     let mut by_label: BTreeMap<String, Vec<usize>> = BTreeMap::new();
     for (i, b) in built.iter().enumerate() {
         if let Some(l) = &b.label {
@@ -761,29 +863,40 @@ fn cross_cluster_gates(
             jobs.extend(built[k].members.iter().map(|&x| (g, x, k)));
         }
     }
+    // Each clip's clustered group and index in that group's δ: a label's clusters come
+    // from one group, so δ of a clip and another cluster's prototype is at hand.
+    let mut local = vec![(usize::MAX, usize::MAX); seqs.len()];
+    for (c, cut) in cuts.iter().enumerate() {
+        for (l, &x) in cut.members.iter().enumerate() {
+            local[x] = (c, l);
+        }
+    }
     let shared: &[Built] = built;
-    let nearest: Vec<(f32, usize)> = jobs
+    let nearest: Vec<((f32, usize), u64)> = jobs
         .par_iter()
         .map_init(
-            || Warper::new(cfg.warp, layout.clone()),
-            |w, &(g, x, own)| {
-                groups[g]
-                    .iter()
-                    .filter(|&&k| k != own)
-                    .map(|&k| {
-                        let p = &seqs[shared[k].proto];
-                        let c = w.cost(p, &seqs[x]);
-                        (normalised_cost(c, p.frames(), seqs[x].frames()), k)
-                    })
-                    .fold(
-                        (f32::INFINITY, usize::MAX),
-                        |a, b| if b.0 < a.0 { b } else { a },
-                    )
+            || (Warper::new(cfg.warp, layout.clone()), Vec::new()),
+            |(w, protos), &(g, x, own)| {
+                let (c, lx) = local[x];
+                protos.clear();
+                protos.extend(groups[g].iter().filter(|&&k| k != own).map(|&k| {
+                    let p = shared[k].proto;
+                    debug_assert_eq!(local[p].0, c, "a label's clusters share one δ");
+                    Candidate {
+                        key: k,
+                        seq: &seqs[p],
+                        hint: cuts[c].delta.get(lx, local[p].1),
+                    }
+                }));
+                nearest_prototype(w, protos, &seqs[x], opts.prune)
             },
         )
         .collect();
     let mut floor = vec![0.0f32; groups.len()];
-    for (&(g, x, _), &(c, k)) in jobs.iter().zip(&nearest) {
+    let (mut candidates, mut abandoned) = (0u64, 0u64);
+    for (&(g, x, _), &((c, k), a)) in jobs.iter().zip(&nearest) {
+        candidates += groups[g].len() as u64 - 1;
+        abandoned += a;
         floor[g] = floor[g].max(c);
         let (e, d) = motion[x];
         let r = energy_ratio(e, built[k].energy);
@@ -798,6 +911,62 @@ fn cross_cluster_gates(
             b.cost_base = Some(b.cost_base.map_or(f, |c| c.max(f)));
         }
     }
+    (candidates, abandoned)
+}
+
+/// A prototype [`nearest_prototype`] compares a clip with.
+struct Candidate<'a> {
+    /// What the search returns for it (a cluster index; ties go to the smallest).
+    key: usize,
+    seq: &'a Sequence,
+    /// The clip's δ to it: the mean of both warping directions, a good guess of the cost
+    /// searched for, so visiting the least first makes the best so far tight early.
+    hint: f32,
+}
+
+/// The least normalised cost of warping `x` onto one of `protos` ([`Warper::cost`] with
+/// the prototype as A), and that prototype's key; ties go to the smallest key;
+/// `(∞, usize::MAX)` when nothing is finite. Also returns how many warps were abandoned.
+///
+/// With `prune` the prototypes are visited in the order of their hints, and each warp is
+/// abandoned once its cost is certain to exceed the raw cost that would tie the best
+/// normalised cost so far ([`crate::classify::raw_limit`], which allows for the
+/// division's rounding). Such a prototype can be neither nearer nor tied, and a warp
+/// that completes returns the exact cost, so the answer is that of warping every one in
+/// full, bit for bit (`tests/train_bounds.rs`). The LB_Keogh bounds the classifier also
+/// uses were measured here and dropped: a label's prototypes lie so close to each other
+/// that the bound ruled out about one in forty and cost more time than it saved.
+fn nearest_prototype(
+    w: &mut Warper,
+    protos: &mut [Candidate],
+    x: &Sequence,
+    prune: bool,
+) -> ((f32, usize), u64) {
+    let m = x.frames();
+    let mut best = (f32::INFINITY, usize::MAX);
+    let mut abandoned = 0u64;
+    if prune {
+        protos.sort_by(|a, b| a.hint.total_cmp(&b.hint));
+    }
+    for p in protos.iter() {
+        let n = p.seq.frames();
+        let limit = if prune {
+            crate::classify::raw_limit(best.0, n, m)
+        } else {
+            f32::INFINITY
+        };
+        let Some(c) = w.cost_below(p.seq, x, limit) else {
+            abandoned += 1;
+            continue;
+        };
+        let norm = normalised_cost(c, n, m);
+        // A tie goes to the smallest key in whatever order the prototypes are visited
+        // (nothing finite leaves the key unset, as a search in key order would).
+        if norm < best.0 || (norm == best.0 && best.1 != usize::MAX && p.key < best.1) {
+            best = (norm, p.key);
+        }
+    }
+    (best, abandoned)
 }
 
 /// A candidate's energy over a prototype's (1 when the prototype does not move: the
@@ -868,5 +1037,67 @@ fn finish_thresholds(built: &mut [Built], cfg: &TrainConfig) {
         } else {
             (d * cfg.directness_margin).max(cfg.directness_floor)
         };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{rngs::StdRng, Rng, SeedableRng};
+
+    fn walk(rng: &mut StdRng, curves: usize) -> Sequence {
+        let frames = rng.gen_range(15..25);
+        let mut v = vec![0.0f32; frames * curves];
+        for c in 0..curves {
+            let mut x: f32 = rng.gen_range(-5.0..5.0);
+            for t in 0..frames {
+                x += rng.gen_range(-1.0..1.0);
+                v[t * curves + c] = x;
+            }
+        }
+        Sequence::from_values(&v, curves)
+    }
+
+    /// Whatever the hints say (here: random, so often farthest first), the pruned search
+    /// finds the full search's minimum and key bit for bit, and does abandon warps.
+    #[test]
+    fn nearest_prototype_is_exact_under_any_hint_order() {
+        let mut rng = StdRng::seed_from_u64(5);
+        let curves = 4;
+        let names: Vec<String> = (0..curves).map(|k| format!("J{}.C{k}", k / 2)).collect();
+        let mut abandoned = 0;
+        for mode in crate::warp::Mode::ALL {
+            let cfg = WarpConfig {
+                band: 4,
+                mode,
+                ..WarpConfig::default()
+            };
+            let mut w = Warper::new(cfg, Layout::new(&names, mode, None));
+            for _ in 0..40 {
+                let x = walk(&mut rng, curves);
+                let seqs: Vec<Sequence> = (0..rng.gen_range(2..7))
+                    .map(|_| walk(&mut rng, curves))
+                    .collect();
+                // A duplicate prototype makes a tie, which must go to the smaller key.
+                let dup = seqs[0].clone();
+                let mut protos: Vec<Candidate> = seqs
+                    .iter()
+                    .chain(std::iter::once(&dup))
+                    .enumerate()
+                    .map(|(k, seq)| Candidate {
+                        key: k,
+                        seq,
+                        hint: rng.gen(),
+                    })
+                    .collect();
+                let (full, none) = nearest_prototype(&mut w, &mut protos, &x, false);
+                let (pruned, a) = nearest_prototype(&mut w, &mut protos, &x, true);
+                assert_eq!(none, 0);
+                assert_eq!(full.0.to_bits(), pruned.0.to_bits(), "{mode}");
+                assert_eq!(full.1, pruned.1, "{mode}");
+                abandoned += a;
+            }
+        }
+        assert!(abandoned > 0, "no warp was abandoned");
     }
 }

@@ -8,13 +8,19 @@
 //!
 //! Reported: wall and CPU seconds (the process's user + system time, every thread), pairs
 //! of the δ matrix per second, the peak resident memory (`VmHWM`) of the whole process and
-//! what training added above the generated clips, and the δ matrix's storage against
-//! `N² × 4` bytes.
+//! what training added above the generated clips, the δ matrix's storage against
+//! `N² × 4` bytes, and the seconds of each step ([`train::FitStats`]).
+//!
+//! `--baseline-threads T` trains again on `T` threads in the same run and
+//! `--baseline-no-pruning` again without the early abandoning of the cross-style search;
+//! both
+//! fail unless the model comes out the same byte for byte, and report the ratio.
 
 use anyhow::{bail, Context};
+use motionwarp::model::Model;
 use motionwarp::motion::Motion;
 use motionwarp::synth::{self, SynthConfig};
-use motionwarp::train::{self, TrainConfig};
+use motionwarp::train::{self, FitOptions, FitStats, TrainConfig};
 use std::time::Instant;
 
 /// Arguments of `motionwarp bench train`.
@@ -38,9 +44,25 @@ pub struct TrainArgs {
     /// Frames per second of the generated clips (a take lasts about 2 s).
     #[arg(long, default_value_t = 30.0)]
     pub fps: f32,
+    /// Synthetic performers (styles) the takes are split between.
+    #[arg(long, default_value_t = 3)]
+    pub performers: usize,
+    /// `TrainConfig::auto_dmax_ratio` (default: training's own): lower values split a
+    /// label's performers into clusters of their own, which gives the cross-style search
+    /// something to do.
+    #[arg(long)]
+    pub auto_dmax_ratio: Option<f32>,
     /// Seed of the synthetic data.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Also train on this many threads in the same run (checking the model is the same)
+    /// and report the ratio of the times.
+    #[arg(long)]
+    pub baseline_threads: Option<usize>,
+    /// Also train without the cross-style search's early abandoning in the same run
+    /// (checking the model is the same) and report the ratio of that step's times.
+    #[arg(long)]
+    pub baseline_no_pruning: bool,
     /// Print one JSON object instead of a sentence.
     #[arg(long)]
     pub json: bool,
@@ -59,6 +81,7 @@ fn clips(a: &TrainArgs) -> anyhow::Result<(Vec<Motion>, Vec<String>)> {
         seed: a.seed,
         fps: a.fps,
         classes,
+        performers: a.performers,
         ..SynthConfig::default()
     });
     Ok(data.into_iter().take(a.clips).unzip())
@@ -94,75 +117,156 @@ fn process_cpu_seconds() -> Option<f64> {
     Some((utime + stime) / 100.0)
 }
 
+/// One timed training.
+struct Measured {
+    model: Model,
+    stats: FitStats,
+    threads: usize,
+    seconds: f64,
+    cpu_seconds: Option<f64>,
+    /// `VmHWM` after training (of the whole process).
+    peak: Option<u64>,
+    /// What training held at its peak above the resident size before it (when the
+    /// kernel lets the peak be reset).
+    peak_extra: Option<u64>,
+}
+
+fn measure(
+    clips: &[Motion],
+    labels: Option<&[String]>,
+    cfg: &TrainConfig,
+    threads: usize,
+    opts: &FitOptions,
+) -> anyhow::Result<Measured> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("cannot start the worker threads")?;
+    let rss_before = status_bytes("VmRSS");
+    let peak_reset = reset_peak();
+    let (t, cpu) = (Instant::now(), process_cpu_seconds());
+    let (model, stats) = pool
+        .install(|| train::fit_with(clips, labels, cfg, opts, &|_, _| {}))
+        .context("training")?;
+    let seconds = t.elapsed().as_secs_f64();
+    let cpu_seconds = process_cpu_seconds().zip(cpu).map(|(b, a)| b - a);
+    let peak = status_bytes("VmHWM");
+    let peak_extra = match (peak, rss_before, peak_reset) {
+        (Some(p), Some(r), true) => Some(p.saturating_sub(r)),
+        _ => None,
+    };
+    Ok(Measured {
+        model,
+        stats,
+        threads: pool.current_num_threads(),
+        seconds,
+        cpu_seconds,
+        peak,
+        peak_extra,
+    })
+}
+
+/// Whether two models are the same byte for byte as files (`==` on floats would take
+/// `-0.0` for `0.0`).
+fn same(a: &Model, b: &Model) -> anyhow::Result<bool> {
+    Ok(serde_json::to_string(a)? == serde_json::to_string(b)?)
+}
+
 /// Runs `motionwarp bench train`.
 pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     if a.clips < 2 || a.classes == 0 {
         bail!("--clips must be at least 2 and --classes at least 1");
     }
     let (clips, labels) = clips(&a)?;
-    let labelled = a.labels;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(a.threads)
-        .build()
-        .context("cannot start the worker threads")?;
-    let rss_before = status_bytes("VmRSS");
-    let peak_reset = reset_peak();
-    let cfg = TrainConfig::default();
-    let (t, cpu) = (Instant::now(), process_cpu_seconds());
-    let model = pool
-        .install(|| train::fit(&clips, labelled.then_some(&labels[..]), &cfg, &|_, _| {}))
-        .context("training")?;
-    let seconds = t.elapsed().as_secs_f64();
-    let cpu_seconds = process_cpu_seconds().zip(cpu).map(|(b, a)| b - a);
-    let peak = status_bytes("VmHWM");
-
-    // The pairs fit warps: within each group (one per label, or all clips).
-    let mut sizes = std::collections::BTreeMap::<&str, usize>::new();
-    for l in &labels {
-        *sizes
-            .entry(if labelled { l.as_str() } else { "" })
-            .or_default() += 1;
+    let labels = a.labels.then_some(&labels[..]);
+    let mut cfg = TrainConfig::default();
+    if let Some(r) = a.auto_dmax_ratio {
+        cfg.auto_dmax_ratio = r;
     }
-    let pairs: usize = sizes.values().map(|&n| n * (n - 1) / 2).sum();
-    let n = clips.len();
+    let r = measure(&clips, labels, &cfg, a.threads, &FitOptions::default())?;
+    let (n, pairs) = (clips.len(), r.stats.pairs);
     let frames: usize = clips.iter().map(Motion::frames).sum();
     let mut out = serde_json::json!({
         "clips": n,
         "classes": a.classes,
-        "labels": labelled,
-        "threads": pool.current_num_threads(),
+        "labels": a.labels,
+        "threads": r.threads,
         "pairs": pairs,
         "warps": 2 * pairs,
-        "seconds": seconds,
-        "pairs_per_s": pairs as f64 / seconds,
-        "clusters": model.clusters.len(),
+        "seconds": r.seconds,
+        "pairs_per_s": pairs as f64 / r.seconds,
+        "clusters": r.model.clusters.len(),
         "mean_frames": frames as f64 / n as f64,
-        "curves": model.feature_names.len(),
-        "delta_bytes": pairs * 4,
+        "curves": r.model.feature_names.len(),
+        "delta_bytes": r.stats.delta_bytes,
+        "cluster_bytes": r.stats.cluster_bytes,
         "n2_float_bytes": n * n * 4,
+        "steps_seconds": r.stats.seconds,
+        "cross_candidates": r.stats.cross_candidates,
+        "cross_abandoned": r.stats.cross_abandoned,
+        "auto_dmax_ratio": cfg.auto_dmax_ratio,
+        "performers": a.performers,
     });
-    if let Some(c) = cpu_seconds {
+    if let Some(c) = r.cpu_seconds {
         out["cpu_seconds"] = c.into();
         out["pairs_per_cpu_s"] = (pairs as f64 / c).into();
     }
-    if let Some(p) = peak {
+    if let Some(p) = r.peak {
         out["peak_rss_bytes"] = p.into();
-        if let (Some(r), true) = (rss_before, peak_reset) {
-            // What training held above the generated clips at its peak.
-            out["fit_peak_extra_bytes"] = p.saturating_sub(r).into();
+    }
+    if let Some(p) = r.peak_extra {
+        out["fit_peak_extra_bytes"] = p.into();
+    }
+    if let Some(t) = a.baseline_threads {
+        let b = measure(&clips, labels, &cfg, t, &FitOptions::default())?;
+        if !same(&b.model, &r.model)? {
+            bail!("training on {t} thread(s) gave another model");
+        }
+        out["baseline"] = serde_json::json!({
+            "threads": b.threads,
+            "seconds": b.seconds,
+            "cpu_seconds": b.cpu_seconds,
+            "speedup": b.seconds / r.seconds,
+        });
+    }
+    if a.baseline_no_pruning {
+        let b = measure(
+            &clips,
+            labels,
+            &cfg,
+            a.threads,
+            &FitOptions { prune: false },
+        )?;
+        out["no_pruning"] = serde_json::json!({
+            "seconds": b.seconds,
+            "cross_seconds": b.stats.seconds.cross,
+            "cross_speedup": b.stats.seconds.cross / r.stats.seconds.cross,
+        });
+        if !same(&b.model, &r.model)? {
+            bail!("training without pruning gave another model");
         }
     }
     if a.json {
         println!("{out}");
     } else {
         println!(
-            "{n} clips ({}), {pairs} pairs on {} thread(s): {seconds:.2} s, {:.0} pairs/s, {} clusters, peak {:.1} MiB",
-            if labelled { "labelled" } else { "unlabelled" },
-            out["threads"],
-            pairs as f64 / seconds,
-            model.clusters.len(),
-            peak.unwrap_or(0) as f64 / (1 << 20) as f64,
+            "{n} clips ({}), {pairs} pairs on {} thread(s): {:.2} s, {:.0} pairs/s, {} clusters, peak {:.1} MiB",
+            if a.labels { "labelled" } else { "unlabelled" },
+            r.threads,
+            r.seconds,
+            pairs as f64 / r.seconds,
+            r.model.clusters.len(),
+            r.peak.unwrap_or(0) as f64 / (1 << 20) as f64,
         );
+        if let Some(b) = out.get("baseline") {
+            println!("on {} thread(s): {:.2}× slower", b["threads"], b["speedup"]);
+        }
+        if let Some(b) = out.get("no_pruning") {
+            println!(
+                "cross-style gates without pruning: {:.2}× slower",
+                b["cross_speedup"]
+            );
+        }
     }
     Ok(())
 }
