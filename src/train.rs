@@ -17,7 +17,8 @@
 //!    clips of one length the division is a constant factor that leaves the
 //!    clustering exactly the paper's. Memory: `N(N−1)/2` floats, filled in place row
 //!    by row (no list of pairs). Clustering averages every exact δ, so no lower bound
-//!    can skip a pair; each one costs two full warps. Without labels 2,000 clips of
+//!    can skip a pair; each one costs two full warps (one when both clips have the same
+//!    length: then both directions cost the same bit for bit). Without labels 2,000 clips of
 //!    ~72 frames × 68 curves (`motionwarp bench train`) are 2 million pairs, 147 CPU
 //!    seconds: about two minutes on a shared 2-core machine.
 //! 3. **Clustering** ([`crate::cluster`]): average-of-union agglomeration, stopping at
@@ -336,8 +337,10 @@ pub struct FitSeconds {
 /// What [`fit_with`] did: the work, its memory and where the time went.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct FitStats {
-    /// Pairs of the δ matrix (each warped both ways).
+    /// Pairs of the δ matrix.
     pub pairs: usize,
+    /// Warps the δ matrix took: two per pair, one for a pair of equal lengths.
+    pub warps: usize,
     /// Bytes of the δ matrices (`4 · N(N−1)/2` without labels).
     pub delta_bytes: usize,
     /// Bytes of the largest group's agglomeration sums (f64, `8 · n(n−1)/2`), held
@@ -465,6 +468,8 @@ pub fn fit_with(
         }
     }
     let done = AtomicUsize::new(0);
+    // Pairs of unequal lengths, which need the warp back too.
+    let back = AtomicUsize::new(0);
     progress(0, total);
     rows.into_par_iter().for_each_init(
         || Warper::new(cfg.warp, layout.clone()),
@@ -473,13 +478,23 @@ pub fn fit_with(
             for (v, &j) in row.iter_mut().zip(&m[i + 1..]) {
                 let sb = &seqs[j];
                 let ab = w.cost(sa, sb);
-                let ba = w.cost(sb, sa);
+                // For equal lengths the band is symmetric and every element cost and step
+                // of the dynamic program is symmetric in A and B, so the warp back costs
+                // the same bit for bit (`tests::equal_lengths_warp_symmetrically` checks
+                // this on the kernel in use): one warp instead of two.
+                let ba = if sa.frames() == sb.frames() {
+                    ab
+                } else {
+                    back.fetch_add(1, Ordering::Relaxed);
+                    w.cost(sb, sa)
+                };
                 *v = normalised_cost(0.5 * (ab + ba), sa.frames(), sb.frames());
                 progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
             }
         },
     );
     stats.pairs = total;
+    stats.warps = total + back.into_inner();
     stats.delta_bytes = total * std::mem::size_of::<f32>();
     stats.cluster_bytes = triangles
         .iter()
@@ -1047,6 +1062,10 @@ mod tests {
 
     fn walk(rng: &mut StdRng, curves: usize) -> Sequence {
         let frames = rng.gen_range(15..25);
+        walk_of(rng, frames, curves)
+    }
+
+    fn walk_of(rng: &mut StdRng, frames: usize, curves: usize) -> Sequence {
         let mut v = vec![0.0f32; frames * curves];
         for c in 0..curves {
             let mut x: f32 = rng.gen_range(-5.0..5.0);
@@ -1099,5 +1118,41 @@ mod tests {
             }
         }
         assert!(abandoned > 0, "no warp was abandoned");
+    }
+
+    /// What the δ matrix's one-warp shortcut rests on: for equal lengths, warping B onto A
+    /// costs what warping A onto B costs, bit for bit, in every mode and measure, on the
+    /// kernel this build runs.
+    #[test]
+    fn equal_lengths_warp_symmetrically() {
+        let mut rng = StdRng::seed_from_u64(9);
+        for curves in [1usize, 3, 4, 17, 68] {
+            let names: Vec<String> = (0..curves).map(|k| format!("J{}.C{k}", k / 3)).collect();
+            for mode in crate::warp::Mode::ALL {
+                for measure in crate::measure::MeasureKind::ALL {
+                    for band in [1usize, 4, 12] {
+                        let cfg = WarpConfig {
+                            band,
+                            mode,
+                            measure,
+                        };
+                        let weights: Vec<f32> =
+                            (0..curves).map(|_| rng.gen_range(0.5..2.0)).collect();
+                        let mut w = Warper::new(cfg, Layout::new(&names, mode, Some(&weights)));
+                        for _ in 0..20 {
+                            let n = rng.gen_range(2..90);
+                            let a = walk_of(&mut rng, n, curves);
+                            let b = walk_of(&mut rng, n, curves);
+                            let (ab, ba) = (w.cost(&a, &b), w.cost(&b, &a));
+                            assert_eq!(
+                                ab.to_bits(),
+                                ba.to_bits(),
+                                "{curves} curves, {mode}, {measure:?}, band {band}, {n} frames"
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 }

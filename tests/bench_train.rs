@@ -29,12 +29,22 @@ fn unlabelled_training_warps_every_pair_in_n_squared_floats() {
     assert_eq!(j["labels"], false);
     assert_eq!(int(&j, "clips"), 41);
     assert_eq!(int(&j, "pairs"), 41 * 40 / 2);
-    assert_eq!(int(&j, "warps"), 41 * 40);
+    // Two warps a pair, one when both clips have the same length.
+    let warps = int(&j, "warps");
+    assert!(warps > 41 * 40 / 2 && warps <= 41 * 40, "{j}");
     assert_eq!(int(&j, "delta_bytes"), 4 * int(&j, "pairs"));
     assert_eq!(int(&j, "cluster_bytes"), 8 * int(&j, "pairs"));
     assert!(int(&j, "delta_bytes") <= int(&j, "n2_float_bytes"));
     assert_eq!(int(&j["baseline"], "threads"), 1);
     assert!(j["steps_seconds"]["delta"].as_f64().unwrap() > 0.0, "{j}");
+}
+
+#[test]
+fn clips_of_one_length_take_one_warp_a_pair() {
+    let j = bench(&["--clips", "20", "--classes", "4", "--frames", "50"]);
+    assert_eq!(int(&j, "pairs"), 20 * 19 / 2);
+    assert_eq!(int(&j, "warps"), int(&j, "pairs"));
+    assert_eq!(j["mean_frames"].as_f64(), Some(50.0));
 }
 
 #[test]

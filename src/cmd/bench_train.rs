@@ -44,6 +44,10 @@ pub struct TrainArgs {
     /// Frames per second of the generated clips (a take lasts about 2 s).
     #[arg(long, default_value_t = 30.0)]
     pub fps: f32,
+    /// Cut or pad (holding the last frame) every clip to this many frames, as recordings
+    /// of a fixed length are: then every pair takes one warp instead of two.
+    #[arg(long)]
+    pub frames: Option<usize>,
     /// Synthetic performers (styles) the takes are split between.
     #[arg(long, default_value_t = 3)]
     pub performers: usize,
@@ -84,7 +88,25 @@ fn clips(a: &TrainArgs) -> anyhow::Result<(Vec<Motion>, Vec<String>)> {
         performers: a.performers,
         ..SynthConfig::default()
     });
-    Ok(data.into_iter().take(a.clips).unzip())
+    Ok(data
+        .into_iter()
+        .take(a.clips)
+        .map(|(m, l)| match a.frames {
+            Some(f) => (fixed_length(&m, f), l),
+            None => (m, l),
+        })
+        .unzip())
+}
+
+/// `m` cut to `frames` frames, or padded by holding its last frame.
+fn fixed_length(m: &Motion, frames: usize) -> Motion {
+    let c = m.curves();
+    let mut values: Vec<f32> = m.values.iter().copied().take(frames * c).collect();
+    let last = m.frame(m.frames() - 1).to_vec();
+    while values.len() < frames * c {
+        values.extend_from_slice(&last);
+    }
+    Motion::new(m.names.clone(), m.frame_time, m.source.clone(), values)
 }
 
 /// A `kB` field of `/proc/self/status` (`VmHWM`, `VmRSS`), in bytes, if readable.
@@ -174,8 +196,8 @@ fn same(a: &Model, b: &Model) -> anyhow::Result<bool> {
 
 /// Runs `motionwarp bench train`.
 pub fn run(a: TrainArgs) -> anyhow::Result<()> {
-    if a.clips < 2 || a.classes == 0 {
-        bail!("--clips must be at least 2 and --classes at least 1");
+    if a.clips < 2 || a.classes == 0 || a.frames == Some(0) {
+        bail!("--clips must be at least 2, --classes and --frames at least 1");
     }
     let (clips, labels) = clips(&a)?;
     let labels = a.labels.then_some(&labels[..]);
@@ -192,7 +214,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         "labels": a.labels,
         "threads": r.threads,
         "pairs": pairs,
-        "warps": 2 * pairs,
+        "warps": r.stats.warps,
         "seconds": r.seconds,
         "pairs_per_s": pairs as f64 / r.seconds,
         "clusters": r.model.clusters.len(),
@@ -206,6 +228,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         "cross_abandoned": r.stats.cross_abandoned,
         "auto_dmax_ratio": cfg.auto_dmax_ratio,
         "performers": a.performers,
+        "frames": a.frames,
     });
     if let Some(c) = r.cpu_seconds {
         out["cpu_seconds"] = c.into();
