@@ -36,6 +36,8 @@ fn unlabelled_training_warps_every_pair_in_n_squared_floats() {
     assert_eq!(int(&j, "cluster_bytes"), 8 * int(&j, "pairs"));
     assert!(int(&j, "delta_bytes") <= int(&j, "n2_float_bytes"));
     assert_eq!(int(&j["baseline"], "threads"), 1);
+    let workers = j["worker_cpu_seconds"].as_array().unwrap();
+    assert_eq!(workers.len() as u64, int(&j, "threads"), "{j}");
     assert!(j["steps_seconds"]["delta"].as_f64().unwrap() > 0.0, "{j}");
 }
 

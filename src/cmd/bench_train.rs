@@ -6,7 +6,9 @@
 //! to `N`. With `--labels` training clusters inside each label, so only pairs of one label
 //! are warped; without (the default, the hard case) all `N(N−1)/2` pairs are.
 //!
-//! Reported: wall and CPU seconds (the process's user + system time, every thread), pairs
+//! Reported: wall and CPU seconds (the process's user + system time, every thread, and
+//! each worker thread's own, whose equal shares show the work spread over the cores even
+//! when a shared machine does not give them all), pairs
 //! of the δ matrix per second, the peak resident memory (`VmHWM`) of the whole process and
 //! what training added above the generated clips, the δ matrix's storage against
 //! `N² × 4` bytes, and the seconds of each step ([`train::FitStats`]).
@@ -128,15 +130,24 @@ fn reset_peak() -> bool {
     std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
-/// User + system CPU seconds of the whole process, every thread (`/proc/self/stat`, in
-/// the 100 Hz ticks Linux reports there).
-fn process_cpu_seconds() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
+/// User + system CPU seconds of the calling thread (`/proc/thread-self/stat`).
+fn thread_cpu_seconds() -> Option<f64> {
+    stat_cpu_seconds(&std::fs::read_to_string("/proc/thread-self/stat").ok()?)
+}
+
+/// User + system seconds from a `stat` file's text (the 100 Hz ticks Linux reports).
+fn stat_cpu_seconds(s: &str) -> Option<f64> {
     // The command name may hold spaces: fields count from after its closing parenthesis.
     let rest = &s[s.rfind(')')? + 2..];
     let f: Vec<&str> = rest.split_whitespace().collect();
     let (utime, stime): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
     Some((utime + stime) / 100.0)
+}
+
+/// User + system CPU seconds of the whole process, every thread (`/proc/self/stat`, in
+/// the 100 Hz ticks Linux reports there).
+fn process_cpu_seconds() -> Option<f64> {
+    stat_cpu_seconds(&std::fs::read_to_string("/proc/self/stat").ok()?)
 }
 
 /// One timed training.
@@ -146,6 +157,9 @@ struct Measured {
     threads: usize,
     seconds: f64,
     cpu_seconds: Option<f64>,
+    /// CPU seconds each worker thread spent training: equal shares mean the work was
+    /// spread over the threads, whatever else the machine was running.
+    worker_cpu_seconds: Vec<Option<f64>>,
     /// `VmHWM` after training (of the whole process).
     peak: Option<u64>,
     /// What training held at its peak above the resident size before it (when the
@@ -166,12 +180,19 @@ fn measure(
         .context("cannot start the worker threads")?;
     let rss_before = status_bytes("VmRSS");
     let peak_reset = reset_peak();
+    let workers_before = pool.broadcast(|_| thread_cpu_seconds());
     let (t, cpu) = (Instant::now(), process_cpu_seconds());
     let (model, stats) = pool
         .install(|| train::fit_with(clips, labels, cfg, opts, &|_, _| {}))
         .context("training")?;
     let seconds = t.elapsed().as_secs_f64();
     let cpu_seconds = process_cpu_seconds().zip(cpu).map(|(b, a)| b - a);
+    let worker_cpu_seconds = pool
+        .broadcast(|_| thread_cpu_seconds())
+        .into_iter()
+        .zip(workers_before)
+        .map(|(b, a)| b.zip(a).map(|(b, a)| b - a))
+        .collect();
     let peak = status_bytes("VmHWM");
     let peak_extra = match (peak, rss_before, peak_reset) {
         (Some(p), Some(r), true) => Some(p.saturating_sub(r)),
@@ -183,6 +204,7 @@ fn measure(
         threads: pool.current_num_threads(),
         seconds,
         cpu_seconds,
+        worker_cpu_seconds,
         peak,
         peak_extra,
     })
@@ -233,7 +255,10 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     if let Some(c) = r.cpu_seconds {
         out["cpu_seconds"] = c.into();
         out["pairs_per_cpu_s"] = (pairs as f64 / c).into();
+        // Cores kept busy on average: below `threads` when the machine is shared.
+        out["cores_used"] = (c / r.seconds).into();
     }
+    out["worker_cpu_seconds"] = r.worker_cpu_seconds.clone().into();
     if let Some(p) = r.peak {
         out["peak_rss_bytes"] = p.into();
     }
@@ -249,6 +274,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             "threads": b.threads,
             "seconds": b.seconds,
             "cpu_seconds": b.cpu_seconds,
+            "worker_cpu_seconds": b.worker_cpu_seconds,
             "speedup": b.seconds / r.seconds,
         });
     }
