@@ -477,6 +477,13 @@ fn sum<M: Measure>(
     e.clear();
     e.resize(padded, 0.0);
     let w = &w[..c];
+    let whole = c / LANES * LANES;
+    // Weights of the last lane `[c − LANES, c)`: zero where it overlaps whole lanes.
+    let mut tail_w = [0.0f32; LANES];
+    if c >= LANES {
+        let overlap = LANES - (c - whole);
+        tail_w[overlap..].copy_from_slice(&w[whole..]);
+    }
     let mut total = 0.0f64;
     let n = centre.len();
     rows.clear();
@@ -492,13 +499,27 @@ fn sum<M: Measure>(
         let (vl, vh) = (&vlo[at..at + c], &vhi[at..at + c]);
         let (dl, dh) = (&dlo[at..at + c], &dhi[at..at + c]);
         let (av, ad) = (&a.values[ai..ai + c], &a.derivs[ai..ai + c]);
-        let e = &mut e[..c];
-        for k in 0..c {
-            let dv = if uv { gap(av[k], vl[k], vh[k]) } else { 0.0 };
-            let dd = if ud { gap(ad[k], dl[k], dh[k]) } else { 0.0 };
-            e[k] = w[k] * M::elem(0.0, 0.0, dv, dd);
-        }
-        let row = lanes_sum(e);
+        let row = if c >= LANES {
+            // Whole lanes of fixed width (so they vectorise), then one lane ending at `c`
+            // that overlaps the last whole one, with the overlap's weights zeroed.
+            let mut acc = [0.0f32; LANES];
+            let x = [av, vl, vh, ad, dl, dh];
+            for k0 in (0..whole).step_by(LANES) {
+                lane_add::<M>(&mut acc, &x, k0, w[k0..k0 + LANES].try_into().unwrap());
+            }
+            if whole < c {
+                lane_add::<M>(&mut acc, &x, c - LANES, &tail_w);
+            }
+            acc.iter().sum()
+        } else {
+            let e = &mut e[..c];
+            for k in 0..c {
+                let dv = if uv { gap(av[k], vl[k], vh[k]) } else { 0.0 };
+                let dd = if ud { gap(ad[k], dl[k], dh[k]) } else { 0.0 };
+                e[k] = w[k] * M::elem(0.0, 0.0, dv, dd);
+            }
+            lanes_sum(e)
+        };
         rows[i] = row;
         total += row as f64;
         if total > abandon_above {
@@ -508,6 +529,22 @@ fn sum<M: Measure>(
         }
     }
     total
+}
+
+/// `acc[l] += w[l] · M(gaps of A to B's envelope)` at curve `k0 + l`; `x` holds A's
+/// values, the value envelope's min and max, A's derivatives and theirs, from curve 0.
+/// A function of its own, not a closure: a closure is not inlined into the caller's
+/// `target_feature` and then runs without AVX (measured 8× slower).
+#[inline(always)]
+fn lane_add<M: Measure>(acc: &mut [f32; LANES], x: &[&[f32]; 6], k0: usize, w: &[f32; LANES]) {
+    let (uv, ud) = uses::<M>();
+    let lane = |i: usize| -> &[f32; LANES] { x[i][k0..k0 + LANES].try_into().unwrap() };
+    let (av, vl, vh, ad, dl, dh) = (lane(0), lane(1), lane(2), lane(3), lane(4), lane(5));
+    for l in 0..LANES {
+        let dv = if uv { gap(av[l], vl[l], vh[l]) } else { 0.0 };
+        let dd = if ud { gap(ad[l], dl[l], dh[l]) } else { 0.0 };
+        acc[l] += w[l] * M::elem(0.0, 0.0, dv, dd);
+    }
 }
 
 /// Sum of `x` in 8 lanes, the padding past `x.len()` to a whole lane being zero.
