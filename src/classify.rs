@@ -840,7 +840,8 @@ impl Classifier {
                     raw,
                     &c.far_rows,
                 );
-                *budget = budget.saturating_sub(n as Cells * curves);
+                // Charged for the rows it summed: most bounds stop after a fraction.
+                *budget = budget.saturating_sub(self.envelope.rows_summed() as Cells * curves);
                 let lb = crate::train::normalised_cost(lb, n, m);
                 if !verify {
                     self.hint[i] = lb;

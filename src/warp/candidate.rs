@@ -59,6 +59,8 @@ pub struct CandidateEnvelope {
     geometry: std::collections::HashMap<(usize, usize, usize), (usize, Vec<u32>)>,
     /// One row's element bounds.
     elems: Vec<f32>,
+    /// Rows the last bound summed before it stopped.
+    summed: usize,
     /// Per row of the last prototype: its bound, then (in place) the bound of the rows
     /// after it.
     rest: Vec<f32>,
@@ -141,6 +143,12 @@ impl CandidateEnvelope {
     /// [`Warper::cost_below_rest`](super::Warper::cost_below_rest).
     pub fn rest(&self) -> &[f32] {
         &self.rest
+    }
+
+    /// How many rows of the prototype the last [`lb_keogh_rows_below`] summed (all of
+    /// them unless it stopped early): the work it did, for a caller keeping a budget.
+    pub fn rows_summed(&self) -> usize {
+        self.summed
     }
 
     /// The slot holding B's table of radius `r`, built when missing.
@@ -378,7 +386,7 @@ fn rows<M: Measure>(
     let c = env.curves;
     env.rest.clear();
     let centre = &env.geometry[&(n, m, radius)].1;
-    let total = match isa() {
+    let (total, summed) = match isa() {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `isa()` returns Avx2/Avx512 only when the CPU has AVX2 and FMA.
         Isa::Avx2 | Isa::Avx512 => unsafe {
@@ -408,6 +416,7 @@ fn rows<M: Measure>(
             order,
         ),
     };
+    env.summed = summed;
     if env.rest.len() < n {
         // Stopped early: no bound for the rows after each row.
         env.rest.clear();
@@ -436,7 +445,7 @@ unsafe fn sum_avx2<M: Measure>(
     rows: &mut Vec<f32>,
     abandon_above: f64,
     order: &[u32],
-) -> f64 {
+) -> (f64, usize) {
     sum::<M>(tab, m, c, a, centre, w, e, rows, abandon_above, order)
 }
 
@@ -448,10 +457,24 @@ fn gap(x: f32, lo: f32, hi: f32) -> f32 {
 
 const LANES: usize = 8;
 
+/// A lower bound of `M` at gaps `dv`, `dd`: the measure itself, except that VDDTW-sum's
+/// `sqrt(dv² + dd²)` is bounded by the octagon `max(dv, dd, (dv + dd)/√2)` (at least
+/// 0.92 of it, no square root: a bound runs a square root per curve per row, the one
+/// slow instruction of its loop).
+#[inline(always)]
+fn gap_elem<M: Measure>(dv: f32, dd: f32) -> f32 {
+    match M::KIND {
+        MeasureKind::VddtwSum => {
+            greater(greater(dv, dd), (dv + dd) * std::f32::consts::FRAC_1_SQRT_2)
+        }
+        _ => M::elem(0.0, 0.0, dv, dd),
+    }
+}
+
 /// Σ over rows `i` of A and curves `k` of `w_k · M(gaps of A[i,k] to B's envelope at
 /// centre[i])`: rows summed in f32 across 8 lanes (each stored at its index in `rows`,
 /// which is left shorter than `centre` when stopped early), then in f64 in `order`
-/// (empty: first to last), until the total exceeds `abandon_above`.
+/// (empty: first to last), until the total exceeds `abandon_above`; with the rows summed.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // the flat inputs of one hot loop
 fn sum<M: Measure>(
@@ -465,7 +488,7 @@ fn sum<M: Measure>(
     rows: &mut Vec<f32>,
     abandon_above: f64,
     order: &[u32],
-) -> f64 {
+) -> (f64, usize) {
     let (uv, ud) = uses::<M>();
     let mc = m * c;
     let (vlo, rest) = tab.split_at(mc);
@@ -525,10 +548,10 @@ fn sum<M: Measure>(
         if total > abandon_above {
             // Shorter than `centre`: the caller sees it stopped.
             rows.truncate(r.min(n - 1));
-            break;
+            return (total, r + 1);
         }
     }
-    total
+    (total, n)
 }
 
 /// `acc[l] += w[l] · M(gaps of A to B's envelope)` at curve `k0 + l`; `x` holds A's
@@ -543,7 +566,7 @@ fn lane_add<M: Measure>(acc: &mut [f32; LANES], x: &[&[f32]; 6], k0: usize, w: &
     for l in 0..LANES {
         let dv = if uv { gap(av[l], vl[l], vh[l]) } else { 0.0 };
         let dd = if ud { gap(ad[l], dl[l], dh[l]) } else { 0.0 };
-        acc[l] += w[l] * M::elem(0.0, 0.0, dv, dd);
+        acc[l] += w[l] * gap_elem::<M>(dv, dd);
     }
 }
 
