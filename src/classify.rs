@@ -51,7 +51,9 @@
 use crate::features::FeatureMap;
 use crate::model::{Model, Scoring};
 use crate::motion::Motion;
-use crate::warp::bounds::{lb_keogh_rows_below, CandidateEnvelope};
+use crate::warp::bounds::{
+    lb_keogh_blocks_below, lb_keogh_rows_below, CandidateEnvelope, RowBlocks,
+};
 use crate::warp::{Layout, Rows, Sequence, Warp, Warper};
 use std::sync::Arc;
 use std::task::Poll;
@@ -139,17 +141,16 @@ fn moves(c: &Cluster, pl: f32, dir: f32) -> bool {
     energy_fits_with(c, || pl) && dir <= c.directness_max
 }
 
-/// The rows of `proto` ordered by how far they are from its first and last frames (the
-/// poses a gesture starts and ends at) plus how fast they move, farthest first; ties in
-/// row order.
-fn far_rows(proto: &Sequence, weights: &[f32]) -> Vec<u32> {
+/// How far each row of `proto` is from its first and last frames (the poses a gesture
+/// starts and ends at) plus how fast it moves.
+fn farness(proto: &Sequence, weights: &[f32]) -> Vec<f32> {
     let (n, c) = (proto.frames(), proto.curves);
     if n == 0 {
         return Vec::new();
     }
     let v = &proto.values;
     let (first, last) = (&v[..c], &v[(n - 1) * c..]);
-    let far: Vec<f32> = (0..n)
+    (0..n)
         .map(|i| {
             let (x, d) = (&v[i * c..(i + 1) * c], &proto.derivs[i * c..(i + 1) * c]);
             (0..c)
@@ -158,7 +159,12 @@ fn far_rows(proto: &Sequence, weights: &[f32]) -> Vec<u32> {
                 })
                 .sum()
         })
-        .collect();
+        .collect()
+}
+
+/// The rows of `proto` ordered by [`farness`], farthest first; ties in row order.
+fn far_rows(far: &[f32]) -> Vec<u32> {
+    let n = far.len();
     let mut rows: Vec<u32> = (0..n as u32).collect();
     rows.sort_by(|&a, &b| far[b as usize].total_cmp(&far[a as usize]).then(a.cmp(&b)));
     rows
@@ -203,6 +209,8 @@ struct Cluster {
     /// the prototype with its rows in that order, so that pass reads memory in order.
     far_rows: Vec<u32>,
     far_proto: Sequence,
+    /// The prototype in blocks of rows, farthest first: the bounded search's first test.
+    blocks: RowBlocks,
     mean: Vec<f32>,
     inv_var: Vec<f32>,
     /// `log P(G_i)/W_i + Σ w_c·(−½ ln 2πv)/W_i`: the score of a perfect fit.
@@ -333,7 +341,8 @@ impl Classifier {
                     .map(|(&v, &w)| w as f64 * -0.5 * (2.0 * std::f64::consts::PI * v as f64).ln())
                     .sum();
                 let proto = Sequence::from_values(&g.prototype, curves);
-                let far = far_rows(&proto, &model.weights);
+                let rank = farness(&proto, &model.weights);
+                let far = far_rows(&rank);
                 let rows = |v: &[f32]| -> Vec<f32> {
                     far.iter()
                         .flat_map(|&i| &v[i as usize * curves..(i as usize + 1) * curves])
@@ -341,6 +350,7 @@ impl Classifier {
                         .collect()
                 };
                 Cluster {
+                    blocks: RowBlocks::new(&proto, &rank),
                     far_proto: Sequence {
                         curves,
                         values: rows(&proto.values),
@@ -830,6 +840,27 @@ impl Classifier {
             if !bounded {
                 // Stop clear of the target, so the lowered partial bound still exceeds it.
                 let raw = target * (n + m) as f32 * 1.001;
+                // Blocks of rows first: most clusters are ruled out there, at a fraction
+                // of the rows' work.
+                let lb = lb_keogh_blocks_below(
+                    &mut self.envelope,
+                    &c.blocks,
+                    &self.seq,
+                    self.warper.layout(),
+                    band,
+                    measure,
+                    raw,
+                );
+                *budget = budget.saturating_sub(self.envelope.rows_summed() as Cells * curves);
+                let lb = crate::train::normalised_cost(lb, n, m);
+                if lb > target {
+                    if !verify {
+                        self.hint[i] = lb;
+                    }
+                    self.pruned += 1;
+                    k += 1;
+                    continue;
+                }
                 let lb = lb_keogh_rows_below(
                     &mut self.envelope,
                     &c.far_proto,

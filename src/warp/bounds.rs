@@ -52,7 +52,9 @@
 //! sums; the returned f32 never exceeds the cost the kernel returns.
 
 use super::band::Band;
-pub use super::candidate::{lb_keogh_rows, lb_keogh_rows_below, CandidateEnvelope};
+pub use super::candidate::{
+    lb_keogh_blocks_below, lb_keogh_rows, lb_keogh_rows_below, CandidateEnvelope, RowBlocks, BLOCK,
+};
 use super::{Layout, Sequence};
 use crate::measure::{Measure, MeasureKind};
 

@@ -47,8 +47,10 @@ pub struct CandidateEnvelope {
     tables: Vec<f32>,
     /// The slot to overwrite next when all are taken.
     victim: usize,
-    /// The least radius of a table for the current candidate ([`CandidateEnvelope::cover`]).
+    /// The least radius of a table for the current candidate ([`CandidateEnvelope::cover`]),
+    /// for rows and for blocks of rows.
     floor: usize,
+    block_floor: usize,
     /// Van Herk / Gil-Werman block prefix and suffix scratch.
     g: Vec<f32>,
     h: Vec<f32>,
@@ -56,10 +58,10 @@ pub struct CandidateEnvelope {
     /// Per (prototype frames, candidate frames, band radius): the covering radius and
     /// the window centre of every row. Kept across candidates: a recogniser's few
     /// window lengths meet the same prototypes every round.
-    geometry: std::collections::HashMap<(usize, usize, usize), (usize, Vec<u32>)>,
+    geometry: std::collections::HashMap<(usize, usize, usize), Geometry>,
     /// One row's element bounds.
     elems: Vec<f32>,
-    /// Rows the last bound summed before it stopped.
+    /// Rows (or blocks) the last bound summed before it stopped.
     summed: usize,
     /// Per row of the last prototype: its bound, then (in place) the bound of the rows
     /// after it.
@@ -86,6 +88,7 @@ impl CandidateEnvelope {
         self.radii.fill(usize::MAX);
         self.victim = 0;
         self.floor = 0;
+        self.block_floor = 0;
     }
 
     /// Makes every later bound against this candidate use an envelope at least as wide as
@@ -94,12 +97,14 @@ impl CandidateEnvelope {
     /// bounds, a little looser), and a classifier that covers all its prototypes first
     /// builds one envelope table per candidate instead of one per distinct radius.
     pub fn cover(&mut self, n: usize, radius: usize) {
-        let r = self.geometry(n, radius);
-        self.floor = self.floor.max(r);
+        self.geometry(n, radius);
+        let g = &self.geometry[&(n, self.m, radius)];
+        self.floor = self.floor.max(g.r);
+        self.block_floor = self.block_floor.max(g.block_r);
     }
 
     /// The covering radius of prototypes of `n` frames against the current candidate, with
-    /// each row's window centre kept in `geometry`.
+    /// each row's (and block's) window centre kept in `geometry`.
     fn geometry(&mut self, n: usize, radius: usize) -> usize {
         let m = self.m;
         if self.geometry.len() >= GEOMETRIES && !self.geometry.contains_key(&(n, m, radius)) {
@@ -107,35 +112,29 @@ impl CandidateEnvelope {
             self.geometry.clear();
         }
         let band = &mut self.band;
-        let (r, _) = self.geometry.entry((n, m, radius)).or_insert_with(|| {
+        let g = self.geometry.entry((n, m, radius)).or_insert_with(|| {
             band.compute(n, m, radius);
-            // The smallest radius whose window covers every row's range, and each row's centre.
-            let r = band
+            let ranges: Vec<(usize, usize)> = band
                 .lo
                 .iter()
                 .zip(&band.hi)
-                .map(|(&lo, &hi)| (hi - lo).div_ceil(2) as usize)
-                .max()
-                .unwrap_or(0);
-            let centre = band
-                .lo
-                .iter()
-                .zip(&band.hi)
-                .map(|(&lo, &hi)| {
-                    let (lo, hi) = (lo as usize, hi as usize);
-                    // Against the left edge the window clips to [0, hi]; elsewhere it starts
-                    // at lo. A wider window around the same centre covers the range too.
-                    let t = if lo == 0 {
-                        hi.saturating_sub(r)
-                    } else {
-                        (lo + r).min(m - 1)
-                    };
-                    t as u32
-                })
+                .map(|(&lo, &hi)| (lo as usize, hi as usize))
                 .collect();
-            (r, centre)
+            let (r, centre) = covering(&ranges, m);
+            // A block's range is the union of its rows' (they are monotone in the row).
+            let blocks: Vec<(usize, usize)> = ranges
+                .chunks(BLOCK)
+                .map(|b| (b[0].0, b[b.len() - 1].1))
+                .collect();
+            let (block_r, block_centre) = covering(&blocks, m);
+            Geometry {
+                r,
+                centre,
+                block_r,
+                block_centre,
+            }
         });
-        *r
+        g.r
     }
 
     /// Per row `i` of the prototype of the last [`lb_keogh_rows`] call, a lower bound of
@@ -177,6 +176,45 @@ impl CandidateEnvelope {
         self.radii[s] = r;
         s
     }
+}
+
+/// Rows of a prototype summarised together by [`RowBlocks`].
+pub const BLOCK: usize = 4;
+
+/// Where one prototype length meets the current candidate length.
+#[derive(Clone, Debug)]
+struct Geometry {
+    /// The least radius whose window covers every row's band range.
+    r: usize,
+    /// Each row's window centre.
+    centre: Vec<u32>,
+    /// The same for blocks of [`BLOCK`] rows (the union of their ranges).
+    block_r: usize,
+    block_centre: Vec<u32>,
+}
+
+/// The smallest radius whose window covers each of `ranges` (column ranges of a candidate
+/// of `m` frames), and each range's window centre.
+fn covering(ranges: &[(usize, usize)], m: usize) -> (usize, Vec<u32>) {
+    let r = ranges
+        .iter()
+        .map(|&(lo, hi)| (hi - lo).div_ceil(2))
+        .max()
+        .unwrap_or(0);
+    let centre = ranges
+        .iter()
+        .map(|&(lo, hi)| {
+            // Against the left edge the window clips to [0, hi]; elsewhere it starts
+            // at lo. A wider window around the same centre covers the range too.
+            let t = if lo == 0 {
+                hi.saturating_sub(r)
+            } else {
+                (lo + r).min(m - 1)
+            };
+            t as u32
+        })
+        .collect();
+    (r, centre)
 }
 
 #[inline(always)]
@@ -369,6 +407,149 @@ pub fn lb_keogh_rows_below(
     crate::with_measure!(measure, M => rows::<M>(env, a, b, layout, radius, n, m, abandon_above, order))
 }
 
+/// A prototype summarised in blocks of [`BLOCK`] consecutive rows: per block and curve the
+/// range of its values and derivatives, the blocks in the order a bound sums them. A
+/// block bound ([`lb_keogh_blocks_below`]) costs one row's work for [`BLOCK`] rows, and
+/// frames of motion sampled at 120 fps change little over a block, so it is nearly as
+/// tight: a cheap first test before the row bound.
+#[derive(Clone, Debug, Default)]
+pub struct RowBlocks {
+    frames: usize,
+    curves: usize,
+    /// Block indices in summing order.
+    order: Vec<u32>,
+    vlo: Vec<f32>,
+    vhi: Vec<f32>,
+    dlo: Vec<f32>,
+    dhi: Vec<f32>,
+    /// Rows in each block, in summing order (the last block may be short).
+    count: Vec<f32>,
+}
+
+impl RowBlocks {
+    /// The blocks of `a`, summed in the order of the largest `rank` first, `rank` being
+    /// given per row of `a` (e.g. how far the row is from rest) and added up per block.
+    ///
+    /// # Panics
+    /// When `rank` is not one number per row of `a`.
+    pub fn new(a: &Sequence, rank: &[f32]) -> Self {
+        let (n, c) = (a.frames(), a.curves);
+        assert_eq!(rank.len(), n, "one rank per row");
+        let blocks = n.div_ceil(BLOCK);
+        let key: Vec<f32> = rank.chunks(BLOCK).map(|r| r.iter().sum()).collect();
+        let mut order: Vec<u32> = (0..blocks as u32).collect();
+        order.sort_by(|&x, &y| key[y as usize].total_cmp(&key[x as usize]).then(x.cmp(&y)));
+        let mut out = RowBlocks {
+            frames: n,
+            curves: c,
+            order,
+            ..RowBlocks::default()
+        };
+        for &b in &out.order {
+            let rows = b as usize * BLOCK..((b as usize + 1) * BLOCK).min(n);
+            out.count.push(rows.len() as f32);
+            for (x, lo, hi) in [
+                (&a.values, &mut out.vlo, &mut out.vhi),
+                (&a.derivs, &mut out.dlo, &mut out.dhi),
+            ] {
+                let at = lo.len();
+                lo.extend_from_slice(&x[rows.start * c..(rows.start + 1) * c]);
+                hi.extend_from_slice(&x[rows.start * c..(rows.start + 1) * c]);
+                for i in rows.clone().skip(1) {
+                    for k in 0..c {
+                        let v = x[i * c + k];
+                        lo[at + k] = lesser(lo[at + k], v);
+                        hi[at + k] = greater(hi[at + k], v);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Frames of the prototype.
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+}
+
+/// A lower bound of the same costs as [`lb_keogh_rows_below`] from the blocks of the
+/// prototype, one row's work per block: every row of a block lies in the block's ranges
+/// and its band range in the union of the block's, so the gap of the block's range to
+/// B's envelope over that union, times the block's rows, bounds the block's rows. Stops
+/// once the sum exceeds `abandon_above`, like the row bound; leaves
+/// [`CandidateEnvelope::rest`] empty. [`CandidateEnvelope::rows_summed`] then tells the
+/// blocks summed.
+///
+/// # Panics
+/// As [`lb_keogh_rows`].
+pub fn lb_keogh_blocks_below(
+    env: &mut CandidateEnvelope,
+    a: &RowBlocks,
+    b: &Sequence,
+    layout: &Layout,
+    radius: usize,
+    measure: MeasureKind,
+    abandon_above: f32,
+) -> f32 {
+    assert!(
+        b.frames() == env.m && b.curves == env.curves,
+        "the candidate envelope was reset with another candidate"
+    );
+    assert_eq!(a.curves, env.curves, "A has the wrong number of curves");
+    assert_eq!(
+        layout.curves(),
+        env.curves,
+        "the layout has the wrong number of curves"
+    );
+    let (n, m) = (a.frames, env.m);
+    if n == 0 || m == 0 {
+        env.summed = 0;
+        return 0.0;
+    }
+    crate::with_measure!(measure, M => blocks::<M>(env, a, b, layout, radius, abandon_above))
+}
+
+fn blocks<M: Measure>(
+    env: &mut CandidateEnvelope,
+    a: &RowBlocks,
+    b: &Sequence,
+    layout: &Layout,
+    radius: usize,
+    abandon_above: f32,
+) -> f32 {
+    let (n, m, c) = (a.frames, env.m, env.curves);
+    env.geometry(n, radius);
+    let r = env.geometry[&(n, m, radius)].block_r;
+    let s = env.slot::<M>(b, r.max(env.block_floor));
+    let side = Side {
+        vlo: &a.vlo,
+        vhi: &a.vhi,
+        dlo: &a.dlo,
+        dhi: &a.dhi,
+        count: Some(&a.count),
+    };
+    let centre = &env.geometry[&(n, m, radius)].block_centre;
+    let tab = &env.tables[s * 4 * m * c..(s + 1) * 4 * m * c];
+    let (total, summed) = dispatch::<M>(
+        tab,
+        m,
+        c,
+        side,
+        centre,
+        &layout.weights,
+        &mut env.elems,
+        // Per-block sums are of no use later; `rest`'s storage, sized by the row bounds,
+        // holds them meanwhile.
+        &mut env.rest,
+        abandon_above as f64,
+        &a.order,
+    );
+    env.rest.clear();
+    env.summed = summed;
+    lower_by_margin(total, n, m, c)
+}
+
 #[allow(clippy::too_many_arguments)]
 fn rows<M: Measure>(
     env: &mut CandidateEnvelope,
@@ -385,37 +566,28 @@ fn rows<M: Measure>(
     let s = env.slot::<M>(b, r.max(env.floor));
     let c = env.curves;
     env.rest.clear();
-    let centre = &env.geometry[&(n, m, radius)].1;
-    let (total, summed) = match isa() {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `isa()` returns Avx2/Avx512 only when the CPU has AVX2 and FMA.
-        Isa::Avx2 | Isa::Avx512 => unsafe {
-            sum_avx2::<M>(
-                &env.tables[s * 4 * m * c..(s + 1) * 4 * m * c],
-                m,
-                c,
-                a,
-                centre,
-                &layout.weights,
-                &mut env.elems,
-                &mut env.rest,
-                abandon_above as f64,
-                order,
-            )
-        },
-        _ => sum::<M>(
-            &env.tables[s * 4 * m * c..(s + 1) * 4 * m * c],
-            m,
-            c,
-            a,
-            centre,
-            &layout.weights,
-            &mut env.elems,
-            &mut env.rest,
-            abandon_above as f64,
-            order,
-        ),
+    let centre = &env.geometry[&(n, m, radius)].centre;
+    // A row is a block of one frame: its value is both ends of its interval.
+    let side = Side {
+        vlo: &a.values,
+        vhi: &a.values,
+        dlo: &a.derivs,
+        dhi: &a.derivs,
+        count: None,
     };
+    let tab = &env.tables[s * 4 * m * c..(s + 1) * 4 * m * c];
+    let (total, summed) = dispatch::<M>(
+        tab,
+        m,
+        c,
+        side,
+        centre,
+        &layout.weights,
+        &mut env.elems,
+        &mut env.rest,
+        abandon_above as f64,
+        order,
+    );
     env.summed = summed;
     if env.rest.len() < n {
         // Stopped early: no bound for the rows after each row.
@@ -431,14 +603,25 @@ fn rows<M: Measure>(
     lower_by_margin(total, n, m, c)
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
+/// A prototype's side of a bound: per item (a row, or a block of rows) and curve, the
+/// interval its values and derivatives lie in, item-major in the order the bound sums
+/// them; `count` rows per item (`None`: one).
+#[derive(Clone, Copy)]
+struct Side<'a> {
+    vlo: &'a [f32],
+    vhi: &'a [f32],
+    dlo: &'a [f32],
+    dhi: &'a [f32],
+    count: Option<&'a [f32]>,
+}
+
+/// [`sum`] on the best instruction set this CPU has.
 #[allow(clippy::too_many_arguments)] // the flat inputs of one hot loop
-unsafe fn sum_avx2<M: Measure>(
+fn dispatch<M: Measure>(
     tab: &[f32],
     m: usize,
     c: usize,
-    a: &Sequence,
+    a: Side,
     centre: &[u32],
     w: &[f32],
     e: &mut Vec<f32>,
@@ -446,13 +629,38 @@ unsafe fn sum_avx2<M: Measure>(
     abandon_above: f64,
     order: &[u32],
 ) -> (f64, usize) {
-    sum::<M>(tab, m, c, a, centre, w, e, rows, abandon_above, order)
+    match isa() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `isa()` returns Avx2/Avx512 only when the CPU has AVX2 and FMA.
+        Isa::Avx2 | Isa::Avx512 => unsafe {
+            sum_avx2::<M>(tab, m, c, a, centre, w, e, rows, abandon_above, order)
+        },
+        _ => sum::<M, false>(tab, m, c, a, centre, w, e, rows, abandon_above, order),
+    }
 }
 
-/// Distance of `x` to `[lo, hi]` (0 inside), branch-free.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)] // the flat inputs of one hot loop
+unsafe fn sum_avx2<M: Measure>(
+    tab: &[f32],
+    m: usize,
+    c: usize,
+    a: Side,
+    centre: &[u32],
+    w: &[f32],
+    e: &mut Vec<f32>,
+    rows: &mut Vec<f32>,
+    abandon_above: f64,
+    order: &[u32],
+) -> (f64, usize) {
+    sum::<M, true>(tab, m, c, a, centre, w, e, rows, abandon_above, order)
+}
+
+/// Distance of the interval `[alo, ahi]` to `[lo, hi]` (0 where they meet), branch-free.
 #[inline(always)]
-fn gap(x: f32, lo: f32, hi: f32) -> f32 {
-    greater(greater(x - hi, lo - x), 0.0)
+fn gap(alo: f32, ahi: f32, lo: f32, hi: f32) -> f32 {
+    greater(greater(alo - hi, lo - ahi), 0.0)
 }
 
 const LANES: usize = 8;
@@ -471,17 +679,18 @@ fn gap_elem<M: Measure>(dv: f32, dd: f32) -> f32 {
     }
 }
 
-/// Σ over rows `i` of A and curves `k` of `w_k · M(gaps of A[i,k] to B's envelope at
-/// centre[i])`: rows summed in f32 across 8 lanes (each stored at its index in `rows`,
-/// which is left shorter than `centre` when stopped early), then in f64 in `order`
-/// (empty: first to last), until the total exceeds `abandon_above`; with the rows summed.
+/// Σ over items `r` of A (rows, or blocks of rows: `a`) and curves `k` of
+/// `count · w_k · M(gaps of A's interval to B's envelope at centre[order[r]])`: each item
+/// summed in f32 across 8 lanes (stored at its index `order[r]` in `rows`, which is left
+/// shorter than `centre` when stopped early), then in f64 in `order` (empty: first to
+/// last), until the total exceeds `abandon_above`; with the items summed.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // the flat inputs of one hot loop
-fn sum<M: Measure>(
+fn sum<M: Measure, const AVX: bool>(
     tab: &[f32],
     m: usize,
     c: usize,
-    a: &Sequence,
+    a: Side,
     centre: &[u32],
     w: &[f32],
     e: &mut Vec<f32>,
@@ -494,8 +703,7 @@ fn sum<M: Measure>(
     let (vlo, rest) = tab.split_at(mc);
     let (vhi, rest) = rest.split_at(mc);
     let (dlo, dhi) = rest.split_at(mc);
-    // Element bounds go through a buffer padded to whole lanes: a plain map over curves
-    // vectorises, where a reduction in the same loop does not.
+    // Fewer curves than a lane: element bounds go through a buffer padded to a lane.
     let padded = c.div_ceil(LANES) * LANES;
     e.clear();
     e.resize(padded, 0.0);
@@ -519,14 +727,27 @@ fn sum<M: Measure>(
         };
         let t = centre[i];
         let (at, ai) = (t as usize * c, r * c);
+        let (alo, ahi) = (&a.vlo[ai..ai + c], &a.vhi[ai..ai + c]);
+        let (blo, bhi) = (&a.dlo[ai..ai + c], &a.dhi[ai..ai + c]);
         let (vl, vh) = (&vlo[at..at + c], &vhi[at..at + c]);
         let (dl, dh) = (&dlo[at..at + c], &dhi[at..at + c]);
-        let (av, ad) = (&a.values[ai..ai + c], &a.derivs[ai..ai + c]);
-        let row = if c >= LANES {
+        let x = [alo, ahi, vl, vh, blo, bhi, dl, dh];
+        #[cfg(target_arch = "x86_64")]
+        let avx = AVX && c >= LANES;
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx = false;
+        let mut row = if avx {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `AVX` is set only by `sum_avx2`, called once AVX2 and FMA are known.
+            unsafe {
+                row_avx2::<M>(&x, c, w, &tail_w)
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            unreachable!()
+        } else if c >= LANES {
             // Whole lanes of fixed width (so they vectorise), then one lane ending at `c`
             // that overlaps the last whole one, with the overlap's weights zeroed.
             let mut acc = [0.0f32; LANES];
-            let x = [av, vl, vh, ad, dl, dh];
             for k0 in (0..whole).step_by(LANES) {
                 lane_add::<M>(&mut acc, &x, k0, w[k0..k0 + LANES].try_into().unwrap());
             }
@@ -536,13 +757,24 @@ fn sum<M: Measure>(
             acc.iter().sum()
         } else {
             let e = &mut e[..c];
-            for k in 0..c {
-                let dv = if uv { gap(av[k], vl[k], vh[k]) } else { 0.0 };
-                let dd = if ud { gap(ad[k], dl[k], dh[k]) } else { 0.0 };
-                e[k] = w[k] * M::elem(0.0, 0.0, dv, dd);
+            for (k, e) in e.iter_mut().enumerate() {
+                let dv = if uv {
+                    gap(alo[k], ahi[k], vl[k], vh[k])
+                } else {
+                    0.0
+                };
+                let dd = if ud {
+                    gap(blo[k], bhi[k], dl[k], dh[k])
+                } else {
+                    0.0
+                };
+                *e = w[k] * gap_elem::<M>(dv, dd);
             }
             lanes_sum(e)
         };
+        if let Some(count) = a.count {
+            row *= count[r];
+        }
         rows[i] = row;
         total += row as f64;
         if total > abandon_above {
@@ -554,19 +786,89 @@ fn sum<M: Measure>(
     (total, n)
 }
 
-/// `acc[l] += w[l] · M(gaps of A to B's envelope)` at curve `k0 + l`; `x` holds A's
-/// values, the value envelope's min and max, A's derivatives and theirs, from curve 0.
-/// A function of its own, not a closure: a closure is not inlined into the caller's
-/// `target_feature` and then runs without AVX (measured 8× slower).
+/// One item's sum (see [`sum`]) in AVX2 registers, `c ≥ LANES` curves: whole lanes,
+/// then the lane ending at `c` with `tail_w` (zero on the overlap). The portable
+/// [`lane_add`] computes the same; LLVM vectorises it for six inputs but not for the
+/// eight of an interval (measured 1.5× slower), so this instruction set has it spelled out.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn row_avx2<M: Measure>(x: &[&[f32]; 8], c: usize, w: &[f32], tail_w: &[f32; LANES]) -> f32 {
+    use std::arch::x86_64::*;
+    let (uv, ud) = uses::<M>();
+    let whole = c / LANES * LANES;
+    let zero = _mm256_setzero_ps();
+    let mut acc = zero;
+    let mut k0 = 0;
+    loop {
+        let (at, wv) = if k0 < whole {
+            (k0, _mm256_loadu_ps(w.as_ptr().add(k0)))
+        } else if k0 == whole && whole < c {
+            (c - LANES, _mm256_loadu_ps(tail_w.as_ptr()))
+        } else {
+            break;
+        };
+        // SAFETY (loads): every slice of `x` holds `c` floats and `at + LANES ≤ c`.
+        let ld = |i: usize| _mm256_loadu_ps(x[i].as_ptr().add(at));
+        let gap = |alo: __m256, ahi: __m256, lo: __m256, hi: __m256| {
+            _mm256_max_ps(
+                _mm256_max_ps(_mm256_sub_ps(alo, hi), _mm256_sub_ps(lo, ahi)),
+                zero,
+            )
+        };
+        let dv = if uv {
+            gap(ld(0), ld(1), ld(2), ld(3))
+        } else {
+            zero
+        };
+        let dd = if ud {
+            gap(ld(4), ld(5), ld(6), ld(7))
+        } else {
+            zero
+        };
+        // `gap_elem` lane-wise.
+        let e = match M::KIND {
+            MeasureKind::Dtw => dv,
+            MeasureKind::Ddtw => _mm256_mul_ps(dd, dd),
+            MeasureKind::Vddtw => _mm256_mul_ps(dv, dd),
+            MeasureKind::VddtwSum => _mm256_max_ps(
+                _mm256_max_ps(dv, dd),
+                _mm256_mul_ps(
+                    _mm256_add_ps(dv, dd),
+                    _mm256_set1_ps(std::f32::consts::FRAC_1_SQRT_2),
+                ),
+            ),
+        };
+        acc = _mm256_add_ps(acc, _mm256_mul_ps(wv, e));
+        k0 += LANES;
+    }
+    let mut out = [0.0f32; LANES];
+    _mm256_storeu_ps(out.as_mut_ptr(), acc);
+    out.iter().sum()
+}
+
+/// `acc[l] += w[l] · M(gaps of A to B's envelope)` at curve `k0 + l`; `x` holds, from
+/// curve 0, A's value interval, the value envelope's min and max, then the same for
+/// the derivatives. A function of its own, not a closure: a closure is not inlined into
+/// the caller's `target_feature` and then runs without AVX (measured 8× slower).
 #[inline(always)]
-fn lane_add<M: Measure>(acc: &mut [f32; LANES], x: &[&[f32]; 6], k0: usize, w: &[f32; LANES]) {
+fn lane_add<M: Measure>(acc: &mut [f32; LANES], x: &[&[f32]; 8], k0: usize, w: &[f32; LANES]) {
     let (uv, ud) = uses::<M>();
     let lane = |i: usize| -> &[f32; LANES] { x[i][k0..k0 + LANES].try_into().unwrap() };
-    let (av, vl, vh, ad, dl, dh) = (lane(0), lane(1), lane(2), lane(3), lane(4), lane(5));
+    let (alo, ahi, vl, vh) = (lane(0), lane(1), lane(2), lane(3));
+    let (blo, bhi, dl, dh) = (lane(4), lane(5), lane(6), lane(7));
+    let (mut dv, mut dd) = ([0.0f32; LANES], [0.0f32; LANES]);
+    if uv {
+        for l in 0..LANES {
+            dv[l] = gap(alo[l], ahi[l], vl[l], vh[l]);
+        }
+    }
+    if ud {
+        for l in 0..LANES {
+            dd[l] = gap(blo[l], bhi[l], dl[l], dh[l]);
+        }
+    }
     for l in 0..LANES {
-        let dv = if uv { gap(av[l], vl[l], vh[l]) } else { 0.0 };
-        let dd = if ud { gap(ad[l], dl[l], dh[l]) } else { 0.0 };
-        acc[l] += w[l] * gap_elem::<M>(dv, dd);
+        acc[l] += w[l] * gap_elem::<M>(dv[l], dd[l]);
     }
 }
 
@@ -630,6 +932,7 @@ mod tests {
                                   k in 0usize..30,
                                   kind in prop::sample::select(MeasureKind::ALL.to_vec()),
                                   w in prop::collection::vec(0.05f32..3.0, 11),
+                                  rank in prop::collection::vec(0.0f32..1.0, 40),
                                   shift in -30.0f32..30.0) {
             let c = 11;
             let a = seq(n, c, &va);
@@ -650,7 +953,32 @@ mod tests {
                 wide.cover(3 * n + 7, k + 2);
                 let loose = lb_keogh_rows(&mut wide, &a, &b, &layout, k, kind);
                 prop_assert!(loose <= lb, "{} {}: widened {} > {}", kind, mode, loose, lb);
+                // Blocks of rows bound the cost too, no tighter than the rows (up to the
+                // f32 sums' rounding), in any order.
+                let blocks = RowBlocks::new(&a, &rank[..n]);
+                let coarse = lb_keogh_blocks_below(&mut env, &blocks, &b, &layout, k, kind, f32::INFINITY);
+                prop_assert!(coarse <= cost, "{} {}: blocks {} > cost {}", kind, mode, coarse, cost);
+                prop_assert!(coarse <= lb * (1.0 + 1e-5), "{} {}: blocks {} > rows {}", kind, mode, coarse, lb);
+                prop_assert_eq!(env.rows_summed(), n.div_ceil(BLOCK));
             }
+        }
+
+        /// The block bound with fewer curves than a lane (the padded path).
+        #[test]
+        fn blocks_bound_few_curves((n, va) in values(40, 3), (m, vb) in values(40, 3),
+                                   k in 0usize..30,
+                                   kind in prop::sample::select(MeasureKind::ALL.to_vec()),
+                                   rank in prop::collection::vec(0.0f32..1.0, 40)) {
+            let c = 3;
+            let (a, b) = (seq(n, c, &va), seq(m, c, &vb));
+            let mut env = CandidateEnvelope::new();
+            env.reset(&b);
+            let layout = Layout::new(&names(c), Mode::Independent, None);
+            let cfg = WarpConfig { measure: kind, band: k, mode: Mode::Independent };
+            let cost = Warper::new(cfg, layout.clone()).cost(&a, &b);
+            let blocks = RowBlocks::new(&a, &rank[..n]);
+            let coarse = lb_keogh_blocks_below(&mut env, &blocks, &b, &layout, k, kind, f32::INFINITY);
+            prop_assert!(coarse <= cost && coarse >= 0.0, "{}: blocks {} > cost {}", kind, coarse, cost);
         }
     }
 
