@@ -58,7 +58,9 @@ pub struct CandidateEnvelope {
     /// Per (prototype frames, candidate frames, band radius): the covering radius and
     /// the window centre of every row. Kept across candidates: a recogniser's few
     /// window lengths meet the same prototypes every round.
-    geometry: std::collections::HashMap<(usize, usize, usize), Geometry>,
+    /// (FxHash: the std SipHash of these three integers cost ~3 % of a recogniser's time,
+    /// a few lookups per prototype per window.)
+    geometry: rustc_hash::FxHashMap<(usize, usize, usize), Geometry>,
     /// One row's element bounds.
     elems: Vec<f32>,
     /// Rows (or blocks) the last bound summed before it stopped.
@@ -179,7 +181,7 @@ impl CandidateEnvelope {
 }
 
 /// Rows of a prototype summarised together by [`RowBlocks`].
-pub const BLOCK: usize = 4;
+pub const BLOCK: usize = 8;
 
 /// Where one prototype length meets the current candidate length.
 #[derive(Clone, Debug)]
