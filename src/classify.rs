@@ -262,6 +262,19 @@ pub struct Classifier {
     hint: Vec<f32>,
     /// The visiting order of the bounded search in progress.
     visit: Vec<usize>,
+    /// Per cluster, what the first pass of the search in progress found out, so the
+    /// second needs no bound or dynamic program already done.
+    known: Vec<Known>,
+}
+
+/// What the first pass of a bounded search proved about one cluster's normalised cost.
+#[derive(Clone, Copy, Debug)]
+enum Known {
+    Nothing,
+    /// Greater than this (its bound or its abandoned dynamic program passed it).
+    Above(f32),
+    /// Exactly this raw cost (its dynamic program finished).
+    Cost(f32),
 }
 
 /// A bounded search ([`Classifier::accepted_above`]) in progress: what its candidate is and
@@ -417,6 +430,7 @@ impl Classifier {
             job: None,
             hint: vec![0.0; k],
             visit: Vec::with_capacity(k),
+            known: vec![Known::Nothing; k],
         }
     }
 
@@ -757,6 +771,7 @@ impl Classifier {
         let hint = &self.hint;
         self.visit
             .sort_unstable_by(|&a, &b| hint[a].total_cmp(&hint[b]).then(a.cmp(&b)));
+        self.known.fill(Known::Nothing);
         self.job = Some(Job {
             frames,
             floor,
@@ -837,6 +852,27 @@ impl Classifier {
                 k += 1;
                 continue;
             }
+            if verify && !bounded {
+                // What the first pass proved decides as its dynamic program would: a cost
+                // above a target at least the answer's cannot be nearer; a known cost is
+                // compared as the finished program's would be.
+                match self.known[i] {
+                    Known::Above(t) if t >= best.1 => {
+                        k += 1;
+                        continue;
+                    }
+                    Known::Cost(cost) => {
+                        let was = best.0;
+                        nearer(&mut best, i, cost, n, m, f32::INFINITY);
+                        if best.0 != was {
+                            return Poll::Ready(None);
+                        }
+                        k += 1;
+                        continue;
+                    }
+                    _ => {}
+                }
+            }
             if !bounded {
                 // Stop clear of the target, so the lowered partial bound still exceeds it.
                 let raw = target * (n + m) as f32 * 1.001;
@@ -856,6 +892,7 @@ impl Classifier {
                 if lb > target {
                     if !verify {
                         self.hint[i] = lb;
+                        self.known[i] = Known::Above(target);
                     }
                     self.pruned += 1;
                     k += 1;
@@ -878,6 +915,9 @@ impl Classifier {
                     self.hint[i] = lb;
                 }
                 if lb > target {
+                    if !verify {
+                        self.known[i] = Known::Above(target);
+                    }
                     self.pruned += 1;
                     k += 1;
                     continue;
@@ -888,8 +928,17 @@ impl Classifier {
             }
             match self.dp_rows(i, raw_limit(target, n, m), &mut row, budget) {
                 Rows::Paused => continue,
-                Rows::Done(None) => self.pruned += 1,
+                Rows::Done(None) => {
+                    // Abandoned above `raw_limit(target)`: the cost exceeds `target`.
+                    if !verify {
+                        self.known[i] = Known::Above(target);
+                    }
+                    self.pruned += 1;
+                }
                 Rows::Done(Some(cost)) => {
+                    if !verify {
+                        self.known[i] = Known::Cost(cost);
+                    }
                     self.hint[i] = crate::train::normalised_cost(cost, n, m);
                     let was = best.0;
                     if verify {
@@ -1072,17 +1121,49 @@ mod tests {
                     .collect(),
             );
         }
-        let mut full = Classifier::new(&model);
-        let mut fast = Classifier::new(&model);
+        let (accepted, energy_rejected, motion_rejected, _, steps) =
+            compare_bounded(&model, &windows, ch);
+        // The comparison must be able to fail both ways, and searches must have been cut.
+        assert!(steps > 10, "{steps}");
+        assert!(accepted > 5 && accepted < windows.len(), "{accepted}");
+        assert!(energy_rejected > 0, "no window met the energy gate");
+        assert!(
+            motion_rejected > energy_rejected,
+            "no window met the directness gate alone"
+        );
+        // Gates far apart: the nearest cluster is often outside its (tight) gate while a
+        // farther one is within its (wide) gate, which only the search's second pass finds.
+        let mut skewed = model.clone();
+        for (j, g) in skewed.clusters.iter_mut().enumerate() {
+            g.cost_gate *= if j % 2 == 0 { 100.0 } else { 0.01 };
+        }
+        let (_, _, _, gate_rejected, _) = compare_bounded(&skewed, &windows, ch);
+        assert!(gate_rejected > 5, "{gate_rejected}");
+    }
+
+    /// Checks the bounded search against [`Classifier::decide`] on every window (at
+    /// several floors and budgets, from raw frames and features); returns the windows
+    /// accepted, rejected by the energy gate, by a motion gate, by the cost gate, and the
+    /// most resumptions one search took.
+    fn compare_bounded(
+        model: &Model,
+        windows: &[Vec<f32>],
+        ch: usize,
+    ) -> (usize, usize, usize, usize, usize) {
+        let mut full = Classifier::new(model);
+        let mut fast = Classifier::new(model);
         let (mut accepted, mut energy_rejected, mut motion_rejected) = (0, 0, 0);
+        let mut gate_rejected = 0;
         let (mut feat, mut steps) = (Vec::new(), 0);
-        for win in &windows {
+        for win in windows {
             let frames = win.len() / ch;
             let v = full.decide(win, frames);
             accepted += !v.rejected as usize;
             if v.rejected && v.cluster != NO_CLUSTER {
                 energy_rejected += !full.energy_fits(&full.clusters[v.cluster]) as usize;
                 motion_rejected += !full.motion_fits(&full.clusters[v.cluster]) as usize;
+                let c = &full.clusters[v.cluster];
+                gate_rejected += (full.motion_fits(c) && -v.score > c.gate) as usize;
             }
             for floor in [f32::NEG_INFINITY, v.score - 0.5, v.score, v.score + 0.5] {
                 let want = v.accepted_above(floor);
@@ -1114,13 +1195,12 @@ mod tests {
                 }
             }
         }
-        // The comparison must be able to fail both ways, and searches must have been cut.
-        assert!(steps > 10, "{steps}");
-        assert!(accepted > 5 && accepted < windows.len(), "{accepted}");
-        assert!(energy_rejected > 0, "no window met the energy gate");
-        assert!(
-            motion_rejected > energy_rejected,
-            "no window met the directness gate alone"
-        );
+        (
+            accepted,
+            energy_rejected,
+            motion_rejected,
+            gate_rejected,
+            steps,
+        )
     }
 }
