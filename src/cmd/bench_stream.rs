@@ -210,6 +210,9 @@ struct Lane {
 #[derive(Default)]
 struct Samples {
     frame_ns: Vec<u32>,
+    /// The same pushes in CPU time of the driving thread: what a push computes, without
+    /// the time another process held the core (this machine is shared).
+    frame_cpu_ns: Vec<u32>,
     round_ns: Vec<u32>,
     window_ns: Vec<u32>,
     windows: u64,
@@ -228,9 +231,27 @@ impl Take {
     }
 }
 
+/// CPU time of the calling thread in nanoseconds (`CLOCK_THREAD_CPUTIME_ID`, one system
+/// call, well under a microsecond), 0 where unavailable.
+fn thread_cpu_ns() -> u64 {
+    #[cfg(unix)]
+    {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: `ts` is a valid, writable timespec; the clock id is a constant.
+        if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
+            return ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64;
+        }
+    }
+    0
+}
+
 fn drive(lanes: &mut [Lane], streams: &[Take], frames: usize) -> Samples {
     let mut s = Samples {
         frame_ns: Vec::with_capacity(lanes.len() * frames),
+        frame_cpu_ns: Vec::with_capacity(lanes.len() * frames),
         ..Samples::default()
     };
     for t in 0..frames {
@@ -238,13 +259,16 @@ fn drive(lanes: &mut [Lane], streams: &[Take], frames: usize) -> Samples {
             let take = &streams[l.stream];
             let f = (t + l.offset) % take.frames();
             let frame = &take.values[f * take.width..(f + 1) * take.width];
-            let t0 = Instant::now();
+            let (t0, c0) = (Instant::now(), thread_cpu_ns());
             let ev = match l.feed.frame(Some(t as i64), frame) {
                 Ok(a) => l.rec.push_indexed(a.values, a.index),
                 Err(_) => None,
             };
+            let c1 = thread_cpu_ns();
             let ns = t0.elapsed().as_nanos().min(u32::MAX as u128) as u32;
             s.frame_ns.push(ns);
+            s.frame_cpu_ns
+                .push(c1.saturating_sub(c0).min(u32::MAX as u64) as u32);
             if l.rec.rounds() != l.rounds {
                 l.rounds = l.rec.rounds();
                 // A round may be spread over the pushes of a hop: its own clock sums the parts.
@@ -439,6 +463,7 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
     let mut all = Samples::default();
     for p in parts {
         all.frame_ns.extend(p.frame_ns);
+        all.frame_cpu_ns.extend(p.frame_cpu_ns);
         all.round_ns.extend(p.round_ns);
         all.window_ns.extend(p.window_ns);
         all.windows += p.windows;
@@ -478,6 +503,8 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
         "candidate_p99_us": quantile_us(&mut all.window_ns, 0.99),
         "frame_p50_us": quantile_us(&mut all.frame_ns, 0.5),
         "frame_p99_us": quantile_us(&mut all.frame_ns, 0.99),
+        "frame_cpu_p50_us": quantile_us(&mut all.frame_cpu_ns, 0.5),
+        "frame_cpu_p99_us": quantile_us(&mut all.frame_cpu_ns, 0.99),
         "performers": a.performers,
         "fps": a.fps,
         "classes": labels.len(),
