@@ -805,7 +805,7 @@ impl Classifier {
         };
         let m = job.frames;
         let (measure, band) = (self.warper.config().measure, self.warper.config().band);
-        let curves = self.weights.len() as Cells;
+
         let Stage {
             mut verify,
             mut k,
@@ -887,7 +887,7 @@ impl Classifier {
                     measure,
                     raw,
                 );
-                *budget = budget.saturating_sub(self.envelope.rows_summed() as Cells * curves);
+                *budget = budget.saturating_sub(self.envelope.work());
                 let lb = crate::train::normalised_cost(lb, n, m);
                 if lb > target {
                     if !verify {
@@ -908,8 +908,9 @@ impl Classifier {
                     raw,
                     &c.far_rows,
                 );
-                // Charged for the rows it summed: most bounds stop after a fraction.
-                *budget = budget.saturating_sub(self.envelope.rows_summed() as Cells * curves);
+                // Charged for the rows it summed (most bounds stop after a fraction) and
+                // the table it built.
+                *budget = budget.saturating_sub(self.envelope.work());
                 let lb = crate::train::normalised_cost(lb, n, m);
                 if !verify {
                     self.hint[i] = lb;

@@ -790,8 +790,10 @@ impl<C: WindowClassifier> Recognizer<C> {
             job.next += 1;
             job.windows += 1;
             begun += 1;
-            // Mapping and bounding a window costs about one cell per value.
-            *cells = cells.saturating_sub((n * self.ring.channels()) as Cells);
+            // Beginning a window (its derivatives, motion gates and the bounds' set-up)
+            // takes ≈ 2 ns per value (measured 12–27 µs for 72–120 frames of 68 curves):
+            // about six cells of a dynamic program.
+            *cells = cells.saturating_sub(6 * (n * self.ring.channels()) as Cells);
             let w = self.ring.window(n, back);
             // Only a window beating the round's best so far can matter.
             let floor = job.best.map_or(f32::NEG_INFINITY, |b| b.score);

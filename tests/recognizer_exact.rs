@@ -174,7 +174,7 @@ fn a_budget_delays_the_same_events() {
             .map(|k| (k.0, k.1, k.2, k.3, k.4))
             .collect()
     };
-    for (budget, exact) in [(1_000_000, true), (20_000, false)] {
+    for (budget, exact) in [(2_500_000, true), (20_000, false)] {
         let cfg = RecognizerConfig {
             budget: Some(budget),
             ..RecognizerConfig::default()

@@ -65,6 +65,8 @@ pub struct CandidateEnvelope {
     elems: Vec<f32>,
     /// Rows (or blocks) the last bound summed before it stopped.
     summed: usize,
+    /// Cells of table building the last bound did.
+    built: u64,
     /// Per row of the last prototype: its bound, then (in place) the bound of the rows
     /// after it.
     rest: Vec<f32>,
@@ -147,9 +149,19 @@ impl CandidateEnvelope {
     }
 
     /// How many rows of the prototype the last [`lb_keogh_rows_below`] summed (all of
-    /// them unless it stopped early): the work it did, for a caller keeping a budget.
+    /// them unless it stopped early), or blocks [`lb_keogh_blocks_below`] summed.
     pub fn rows_summed(&self) -> usize {
         self.summed
+    }
+
+    /// The work of the last bound in cells of a dynamic program (one curve of one band
+    /// cell, ≈ 0.33 ns with AVX2; see `classify::Cells`): two per curve of each row or
+    /// block it summed (measured 0.6–0.75 ns), plus the envelope table it built first when
+    /// it was the first bound to need that radius for this candidate, five per candidate
+    /// value (measured 1.6 ns: four sliding passes). A table costs as much as a few whole
+    /// bounds, so a caller keeping a budget must count it.
+    pub fn work(&self) -> u64 {
+        2 * (self.summed * self.curves) as u64 + self.built
     }
 
     /// The slot holding B's table of radius `r`, built when missing.
@@ -166,6 +178,7 @@ impl CandidateEnvelope {
             }
         };
         let (m, c) = (self.m, self.curves);
+        self.built += 5 * (m * c) as u64;
         let (uv, ud) = uses::<M>();
         let tab = &mut self.tables[s * 4 * m * c..(s + 1) * 4 * m * c];
         let (v, d) = tab.split_at_mut(2 * m * c);
@@ -400,6 +413,7 @@ pub fn lb_keogh_rows_below(
     );
     let (n, m) = (a.frames(), env.m);
     if n == 0 || m == 0 {
+        (env.summed, env.built) = (0, 0);
         return 0.0;
     }
     assert!(
@@ -506,7 +520,7 @@ pub fn lb_keogh_blocks_below(
     );
     let (n, m) = (a.frames, env.m);
     if n == 0 || m == 0 {
-        env.summed = 0;
+        (env.summed, env.built) = (0, 0);
         return 0.0;
     }
     crate::with_measure!(measure, M => blocks::<M>(env, a, b, layout, radius, abandon_above))
@@ -523,6 +537,7 @@ fn blocks<M: Measure>(
     let (n, m, c) = (a.frames, env.m, env.curves);
     env.geometry(n, radius);
     let r = env.geometry[&(n, m, radius)].block_r;
+    env.built = 0;
     let s = env.slot::<M>(b, r.max(env.block_floor));
     let side = Side {
         vlo: &a.vlo,
@@ -565,6 +580,7 @@ fn rows<M: Measure>(
     order: &[u32],
 ) -> f32 {
     let r = env.geometry(n, radius);
+    env.built = 0;
     let s = env.slot::<M>(b, r.max(env.floor));
     let c = env.curves;
     env.rest.clear();
