@@ -308,8 +308,10 @@ const NONE: Verdict = Verdict {
     rejected: true,
 };
 
-/// Work the budgeted search counts in: one element cost of one curve (a band cell of a
-/// dynamic program, a row of a lower bound, a frame of the features).
+/// Work the budgeted search counts in: one element cost of one curve in a band cell of a
+/// dynamic program; the other steps are counted in what they take in those units
+/// (measured: a curve of a bound's row or block two, an envelope table five per value,
+/// beginning a window six per value).
 pub type Cells = u64;
 
 /// Rows of a dynamic program run between two budget checks: a few microseconds of work.

@@ -253,8 +253,9 @@ pub struct RecognizerConfig {
     pub max_gap: Option<usize>,
     /// At most about this much classification work per push, in [`Cells`] (one element
     /// cost of one curve; a 1 s window at 120 fps against one prototype is ≈ 120 × 25 × 68
-    /// ≈ 200 000 cells of dynamic program in the default model, its bound at most 120 × 68;
-    /// a cell of either takes about half a nanosecond on one AVX2 core), instead of whole windows:
+    /// ≈ 200 000 cells of dynamic program in the default model, ≈ 0.33 ns each on one AVX2
+    /// core; bounds, envelope tables and window set-up are counted in the same units, as
+    /// measured), instead of whole windows:
     /// a search that does not fit goes on at the next push, so a push never costs much
     /// more than the budget (one step: a bound, or a few rows of one dynamic program).
     /// Answers are the same as without a budget, found later; only when the work of the
