@@ -6,6 +6,7 @@
 //! ([`motionwarp::warp::naive`]) on the same pairs in the same run, so the speed-up
 //! is a ratio measured under identical machine load.
 
+use super::cpu::thread_cpu_seconds;
 use anyhow::{bail, Context};
 use motionwarp::measure::MeasureKind;
 use motionwarp::warp::{self, naive, Band, Layout, Mode, Sequence, WarpConfig, Warper};
@@ -245,11 +246,4 @@ fn bench_warp(a: WarpArgs) -> anyhow::Result<()> {
         }
     }
     Ok(())
-}
-
-/// CPU time of the calling thread (Linux `/proc/thread-self/schedstat`, nanoseconds), if readable.
-fn thread_cpu_seconds() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    let ns: f64 = s.split_whitespace().next()?.parse().ok()?;
-    Some(ns * 1e-9)
 }

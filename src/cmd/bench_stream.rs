@@ -17,6 +17,7 @@
 //! Gestures last `--gesture-seconds` at `--fps` (the synthetic gestures, nominally 2 s,
 //! generated at the frame rate that makes them that long).
 
+use super::cpu::thread_cpu_ns;
 use anyhow::{bail, Context};
 use motionwarp::bvh::Selection;
 use motionwarp::model::Model;
@@ -229,23 +230,6 @@ impl Take {
     fn frames(&self) -> usize {
         self.values.len() / self.width
     }
-}
-
-/// CPU time of the calling thread in nanoseconds (`CLOCK_THREAD_CPUTIME_ID`, one system
-/// call, well under a microsecond), 0 where unavailable.
-fn thread_cpu_ns() -> u64 {
-    #[cfg(unix)]
-    {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: `ts` is a valid, writable timespec; the clock id is a constant.
-        if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
-            return ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64;
-        }
-    }
-    0
 }
 
 fn drive(lanes: &mut [Lane], streams: &[Take], frames: usize) -> Samples {

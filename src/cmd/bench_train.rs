@@ -18,6 +18,7 @@
 //! both
 //! fail unless the model comes out the same byte for byte, and report the ratio.
 
+use super::cpu::{process_cpu_seconds, thread_cpu_seconds};
 use anyhow::{bail, Context};
 use motionwarp::model::Model;
 use motionwarp::motion::Motion;
@@ -128,26 +129,6 @@ fn status_bytes(field: &str) -> Option<u64> {
 /// peak of what follows; false when the kernel refuses.
 fn reset_peak() -> bool {
     std::fs::write("/proc/self/clear_refs", "5").is_ok()
-}
-
-/// User + system CPU seconds of the calling thread (`/proc/thread-self/stat`).
-fn thread_cpu_seconds() -> Option<f64> {
-    stat_cpu_seconds(&std::fs::read_to_string("/proc/thread-self/stat").ok()?)
-}
-
-/// User + system seconds from a `stat` file's text (the 100 Hz ticks Linux reports).
-fn stat_cpu_seconds(s: &str) -> Option<f64> {
-    // The command name may hold spaces: fields count from after its closing parenthesis.
-    let rest = &s[s.rfind(')')? + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let (utime, stime): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
-    Some((utime + stime) / 100.0)
-}
-
-/// User + system CPU seconds of the whole process, every thread (`/proc/self/stat`, in
-/// the 100 Hz ticks Linux reports there).
-fn process_cpu_seconds() -> Option<f64> {
-    stat_cpu_seconds(&std::fs::read_to_string("/proc/self/stat").ok()?)
 }
 
 /// One timed training.

@@ -6,6 +6,7 @@ pub mod bench;
 pub mod bench_stream;
 pub mod bench_train;
 pub mod classify;
+mod cpu;
 pub mod demo;
 pub mod eval;
 pub mod inspect;
