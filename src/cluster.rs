@@ -16,9 +16,12 @@
 //! and only distances involving `k` change. Each group caches its nearest other
 //! group; after a merge only groups whose nearest was `a` or `b` rescan their row, the
 //! rest compare against the new group once. 2,000 motions cluster in about a second.
-//! The group sums are kept in f64 as a strict upper triangle like δ's, `n(n−1)/2`
-//! values: with δ, `1.5 n²` floats' worth of memory while the agglomeration runs (a
-//! full square of sums was `2 n²`).
+//! The sums between groups are kept as a strict upper triangle like δ's, `n(n−1)/2`
+//! f32s: with δ, `n²` floats of memory while the agglomeration runs (f64 sums were
+//! `1.5 n²`, a full square of them `2 n²`). Each merge adds two rows in f64 and rounds
+//! once when storing, so a sum carries one f32 rounding per merge it went through
+//! (relative error about `6·10⁻⁸` each); the O(n) sums inside groups stay in f64.
+//! Only merge decisions that were ties within that rounding can differ from exact sums.
 //!
 //! The distance is not a reducible linkage (a merged group can be *closer* to a third
 //! group than either part was, because the union's average includes the tight
@@ -146,17 +149,51 @@ pub struct Dendrogram {
 /// Runs the agglomeration to the end (one group) and records every merge.
 ///
 /// Ties go to the pair with the smallest indices, so the result is deterministic.
-/// Sums are kept in f64 so that thousands of additions do not drift.
+/// Sums inside groups are kept in f64 so that thousands of additions do not drift;
+/// sums between groups are added in f64 and stored as f32 (see the module docs).
 pub fn agglomerate(delta: &Discrepancies) -> Dendrogram {
+    agglomerate_stored::<f32>(delta)
+}
+
+/// How the sums between groups are stored: f32 in training; f64 (exact up to f64
+/// rounding) in the tests that check f32 changes nothing but rounding.
+trait Sum: Copy {
+    fn from_f64(v: f64) -> Self;
+    fn to_f64(self) -> f64;
+}
+
+impl Sum for f32 {
+    #[inline]
+    fn from_f64(v: f64) -> Self {
+        v as f32
+    }
+    #[inline]
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+}
+
+impl Sum for f64 {
+    #[inline]
+    fn from_f64(v: f64) -> Self {
+        v
+    }
+    #[inline]
+    fn to_f64(self) -> f64 {
+        self
+    }
+}
+
+fn agglomerate_stored<S: Sum>(delta: &Discrepancies) -> Dendrogram {
     let n = delta.len();
     let mut merges = Vec::with_capacity(n.saturating_sub(1));
     if n < 2 {
         return Dendrogram { n, merges };
     }
     // Group k lives in slot k (its smallest member); `inner[k]` is S_kk, `between` the
-    // strict upper triangle of S_kl in δ's own layout (`n(n−1)/2` f64s: half a square,
-    // the largest buffer of training after δ itself).
-    let mut between: Vec<f64> = delta.upper.iter().map(|&v| v as f64).collect();
+    // strict upper triangle of S_kl in δ's own layout. f32 like δ: `n(n−1)/2` values,
+    // as large as δ itself, and in f64 they were the largest buffer of training.
+    let mut between: Vec<S> = delta.upper.iter().map(|&v| S::from_f64(v as f64)).collect();
     let at = |i: usize, j: usize| -> usize {
         let (i, j) = if i < j { (i, j) } else { (j, i) };
         debug_assert!(i < j && j < n);
@@ -165,30 +202,26 @@ pub fn agglomerate(delta: &Discrepancies) -> Dendrogram {
     let mut inner = vec![0.0f64; n];
     let mut size = vec![1usize; n];
     let mut alive: Vec<usize> = (0..n).collect();
-    let dist = |inner: &[f64], size: &[usize], between: &[f64], a: usize, b: usize| -> f64 {
+    let dist = |inner: &[f64], size: &[usize], between: &[S], a: usize, b: usize| -> f64 {
         let s = size[a] + size[b];
         let pairs = (s * (s - 1) / 2) as f64;
-        (inner[a] + inner[b] + between[at(a, b)]) / pairs
+        (inner[a] + inner[b] + between[at(a, b)].to_f64()) / pairs
     };
     // Nearest other group of each group: (distance, slot).
     let mut nearest = vec![(f64::INFINITY, usize::MAX); n];
-    let rescan = |k: usize,
-                  alive: &[usize],
-                  inner: &[f64],
-                  size: &[usize],
-                  between: &[f64]|
-     -> (f64, usize) {
-        let mut best = (f64::INFINITY, usize::MAX);
-        for &l in alive {
-            if l != k {
-                let d = dist(inner, size, between, k, l);
-                if d < best.0 || (d == best.0 && l < best.1) {
-                    best = (d, l);
+    let rescan =
+        |k: usize, alive: &[usize], inner: &[f64], size: &[usize], between: &[S]| -> (f64, usize) {
+            let mut best = (f64::INFINITY, usize::MAX);
+            for &l in alive {
+                if l != k {
+                    let d = dist(inner, size, between, k, l);
+                    if d < best.0 || (d == best.0 && l < best.1) {
+                        best = (d, l);
+                    }
                 }
             }
-        }
-        best
-    };
+            best
+        };
     for &k in &alive {
         nearest[k] = rescan(k, &alive, &inner, &size, &between);
     }
@@ -203,7 +236,7 @@ pub fn agglomerate(delta: &Discrepancies) -> Dendrogram {
             }
         }
         let (d, a, b) = best;
-        let between_avg = between[at(a, b)] / (size[a] * size[b]) as f64;
+        let between_avg = between[at(a, b)].to_f64() / (size[a] * size[b]) as f64;
         let inner_avg =
             |k: usize| (size[k] > 1).then(|| inner[k] / (size[k] * (size[k] - 1) / 2) as f64);
         let spread = match (inner_avg(a), inner_avg(b)) {
@@ -217,13 +250,15 @@ pub fn agglomerate(delta: &Discrepancies) -> Dendrogram {
         };
         let smaller = size[a].min(size[b]);
         // Merge b into a (a < b keeps "slot = smallest member").
-        inner[a] += inner[b] + between[at(a, b)];
+        inner[a] += inner[b] + between[at(a, b)].to_f64();
         size[a] += size[b];
         alive.retain(|&x| x != b);
         for &l in &alive {
             if l != a {
-                let v = between[at(a, l)] + between[at(b, l)];
-                between[at(a, l)] = v;
+                // Added in f64, rounded once: the stored sum is the nearest f32 to the
+                // exact sum of the two stored parts.
+                let v = between[at(a, l)].to_f64() + between[at(b, l)].to_f64();
+                between[at(a, l)] = S::from_f64(v);
             }
         }
         merges.push(Merge {
@@ -475,6 +510,30 @@ mod tests {
                     assert_eq!(&got, members, "n={n} merge {k}");
                 }
             }
+        }
+    }
+
+    /// f32 sums between groups against f64 ones on matrices far larger than the naive
+    /// check can afford: the same merges in the same order, distances equal up to
+    /// rounding. Uniform random δ is the hard case (no structure, many close
+    /// distances); clustered δ is what training sees.
+    #[test]
+    fn f32_sums_merge_like_f64_sums() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+        for (n, groups) in [(300usize, 1usize), (300, 6), (600, 12)] {
+            let d = Discrepancies::from_fn(n, |i, j| {
+                let base = if i % groups == j % groups { 1.0 } else { 4.0 };
+                base + rng.gen_range(0.0f32..1.0)
+            });
+            let single = agglomerate_stored::<f32>(&d);
+            let double = agglomerate_stored::<f64>(&d);
+            let mut worst = 0.0f32;
+            for (k, (x, y)) in single.merges.iter().zip(&double.merges).enumerate() {
+                assert_eq!((x.a, x.b, x.size), (y.a, y.b, y.size), "n={n} merge {k}");
+                let rel = (x.distance - y.distance).abs() / y.distance;
+                worst = worst.max(rel);
+            }
+            assert!(worst <= 1e-6, "n={n} groups={groups}: relative {worst}");
         }
     }
 

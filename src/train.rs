@@ -16,7 +16,8 @@
 //!    warping path), so clips of different lengths compare on a per-step scale. For
 //!    clips of one length the division is a constant factor that leaves the
 //!    clustering exactly the paper's. Memory: `N(N−1)/2` floats, filled in place row
-//!    by row (no list of pairs). Clustering averages every exact δ, so no lower bound
+//!    by row (no list of pairs); clustering holds as many f32 sums between groups next
+//!    to it, so `N²` floats at the peak. Clustering averages every exact δ, so no lower bound
 //!    can skip a pair; each one costs two full warps (one when both clips have the same
 //!    length: then both directions cost the same bit for bit). Without labels 2,000 clips of
 //!    ~72 frames × 68 curves (`motionwarp bench train`) are 2 million pairs, 147 CPU
@@ -343,8 +344,8 @@ pub struct FitStats {
     pub warps: usize,
     /// Bytes of the δ matrices (`4 · N(N−1)/2` without labels).
     pub delta_bytes: usize,
-    /// Bytes of the largest group's agglomeration sums (f64, `8 · n(n−1)/2`), held
-    /// next to the δ matrices while that group clusters.
+    /// Bytes of the largest group's agglomeration sums between groups (f32,
+    /// `4 · n(n−1)/2`), held next to the δ matrices while that group clusters.
     pub cluster_bytes: usize,
     /// Prototypes the cross-style search had to compare clips with.
     pub cross_candidates: u64,
@@ -498,7 +499,7 @@ pub fn fit_with(
     stats.delta_bytes = total * std::mem::size_of::<f32>();
     stats.cluster_bytes = triangles
         .iter()
-        .map(|t| t.len() * std::mem::size_of::<f64>())
+        .map(|t| t.len() * std::mem::size_of::<f32>())
         .max()
         .unwrap_or(0);
     stats.seconds.delta = clock.elapsed().as_secs_f64();
