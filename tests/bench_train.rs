@@ -1,5 +1,6 @@
 //! `motionwarp bench train`: the JSON counts the pairs training warps, the δ storage is
-//! that many floats (at most N²), and the same-run baselines train the same model.
+//! that many floats, δ and the clustering sums together take at most N² floats, and
+//! the same-run baselines train the same model.
 
 use std::process::Command;
 
@@ -33,8 +34,10 @@ fn unlabelled_training_warps_every_pair_in_n_squared_floats() {
     let warps = int(&j, "warps");
     assert!(warps > 41 * 40 / 2 && warps <= 41 * 40, "{j}");
     assert_eq!(int(&j, "delta_bytes"), 4 * int(&j, "pairs"));
-    assert_eq!(int(&j, "cluster_bytes"), 8 * int(&j, "pairs"));
-    assert!(int(&j, "delta_bytes") <= int(&j, "n2_float_bytes"));
+    // The agglomeration's f32 sums between groups: one a pair, so δ and they together,
+    // the peak of what grows with N², stay within N² floats.
+    assert_eq!(int(&j, "cluster_bytes"), 4 * int(&j, "pairs"));
+    assert!(int(&j, "delta_bytes") + int(&j, "cluster_bytes") <= int(&j, "n2_float_bytes"));
     assert_eq!(int(&j["baseline"], "threads"), 1);
     let workers = j["worker_cpu_seconds"].as_array().unwrap();
     assert_eq!(workers.len() as u64, int(&j, "threads"), "{j}");
