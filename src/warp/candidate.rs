@@ -537,8 +537,6 @@ fn blocks<M: Measure>(
     let (n, m, c) = (a.frames, env.m, env.curves);
     env.geometry(n, radius);
     let r = env.geometry[&(n, m, radius)].block_r;
-    env.built = 0;
-    let s = env.slot::<M>(b, r.max(env.block_floor));
     let side = Side {
         vlo: &a.vlo,
         vhi: &a.vhi,
@@ -546,9 +544,45 @@ fn blocks<M: Measure>(
         dhi: &a.dhi,
         count: Some(&a.count),
     };
-    let centre = &env.geometry[&(n, m, radius)].block_centre;
+    let r = r.max(env.block_floor);
+    let total = summed::<M>(
+        env,
+        b,
+        (n, m, radius),
+        r,
+        true,
+        side,
+        layout,
+        abandon_above,
+        &a.order,
+    );
+    // Per-block sums are of no use later (`rest`'s storage held them meanwhile).
+    env.rest.clear();
+    lower_by_margin(total, n, m, c)
+}
+
+/// Sums `side` against B's envelope table of radius `r` (built first if missing) at the
+/// centres the geometry `key` keeps for rows or for `blocks`, in `order`, stopping above
+/// `abandon_above`; the per-item sums go to `env.rest` and the count to `env.summed`.
+#[allow(clippy::too_many_arguments)] // one bound's inputs
+fn summed<M: Measure>(
+    env: &mut CandidateEnvelope,
+    b: &Sequence,
+    key: (usize, usize, usize),
+    r: usize,
+    blocks: bool,
+    side: Side,
+    layout: &Layout,
+    abandon_above: f32,
+    order: &[u32],
+) -> f64 {
+    env.built = 0;
+    let s = env.slot::<M>(b, r);
+    let (m, c) = (env.m, env.curves);
+    let g = &env.geometry[&key];
+    let centre = if blocks { &g.block_centre } else { &g.centre };
     let tab = &env.tables[s * 4 * m * c..(s + 1) * 4 * m * c];
-    let (total, summed) = dispatch::<M>(
+    let (total, n) = dispatch::<M>(
         tab,
         m,
         c,
@@ -556,15 +590,12 @@ fn blocks<M: Measure>(
         centre,
         &layout.weights,
         &mut env.elems,
-        // Per-block sums are of no use later; `rest`'s storage, sized by the row bounds,
-        // holds them meanwhile.
         &mut env.rest,
         abandon_above as f64,
-        &a.order,
+        order,
     );
-    env.rest.clear();
-    env.summed = summed;
-    lower_by_margin(total, n, m, c)
+    env.summed = n;
+    total
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -579,12 +610,8 @@ fn rows<M: Measure>(
     abandon_above: f32,
     order: &[u32],
 ) -> f32 {
-    let r = env.geometry(n, radius);
-    env.built = 0;
-    let s = env.slot::<M>(b, r.max(env.floor));
+    let r = env.geometry(n, radius).max(env.floor);
     let c = env.curves;
-    env.rest.clear();
-    let centre = &env.geometry[&(n, m, radius)].centre;
     // A row is a block of one frame: its value is both ends of its interval.
     let side = Side {
         vlo: &a.values,
@@ -593,20 +620,17 @@ fn rows<M: Measure>(
         dhi: &a.derivs,
         count: None,
     };
-    let tab = &env.tables[s * 4 * m * c..(s + 1) * 4 * m * c];
-    let (total, summed) = dispatch::<M>(
-        tab,
-        m,
-        c,
+    let total = summed::<M>(
+        env,
+        b,
+        (n, m, radius),
+        r,
+        false,
         side,
-        centre,
-        &layout.weights,
-        &mut env.elems,
-        &mut env.rest,
-        abandon_above as f64,
+        layout,
+        abandon_above,
         order,
     );
-    env.summed = summed;
     if env.rest.len() < n {
         // Stopped early: no bound for the rows after each row.
         env.rest.clear();
