@@ -182,6 +182,15 @@ fn nearer(best: &mut (usize, f32), i: usize, cost: f32, n: usize, m: usize, cap:
     }
 }
 
+/// Whether cluster `i` at raw cost `cost` is nearer than the answer `best` of a bounded
+/// search's first pass (then it becomes `best`): a cluster outside its gates is nearest,
+/// and the window is rejected.
+fn outranks(best: &mut (usize, f32), i: usize, cost: f32, n: usize, m: usize) -> bool {
+    let was = best.0;
+    nearer(best, i, cost, n, m, f32::INFINITY);
+    best.0 != was
+}
+
 /// The raw-cost limit for a cluster of `n` frames to be nearer than normalised cost
 /// `best` against `m` candidate frames, widened by a few ulps so f32 rounding of the
 /// division can never make a skipped cluster the nearer one.
@@ -807,7 +816,6 @@ impl Classifier {
         };
         let m = job.frames;
         let (measure, band) = (self.warper.config().measure, self.warper.config().band);
-
         let Stage {
             mut verify,
             mut k,
@@ -864,9 +872,7 @@ impl Classifier {
                         continue;
                     }
                     Known::Cost(cost) => {
-                        let was = best.0;
-                        nearer(&mut best, i, cost, n, m, f32::INFINITY);
-                        if best.0 != was {
+                        if outranks(&mut best, i, cost, n, m) {
                             return Poll::Ready(None);
                         }
                         k += 1;
@@ -943,11 +949,8 @@ impl Classifier {
                         self.known[i] = Known::Cost(cost);
                     }
                     self.hint[i] = crate::train::normalised_cost(cost, n, m);
-                    let was = best.0;
                     if verify {
-                        nearer(&mut best, i, cost, n, m, f32::INFINITY);
-                        if best.0 != was {
-                            // A cluster outside its gates is nearest: the window is rejected.
+                        if outranks(&mut best, i, cost, n, m) {
                             return Poll::Ready(None);
                         }
                     } else if job.motion.is_none() || self.hint[i] <= self.clusters[i].gate {
