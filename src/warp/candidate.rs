@@ -101,22 +101,20 @@ impl CandidateEnvelope {
     /// bounds, a little looser), and a classifier that covers all its prototypes first
     /// builds one envelope table per candidate instead of one per distinct radius.
     pub fn cover(&mut self, n: usize, radius: usize) {
-        self.geometry(n, radius);
-        let g = &self.geometry[&(n, self.m, radius)];
-        self.floor = self.floor.max(g.r);
-        self.block_floor = self.block_floor.max(g.block_r);
+        let g = self.geometry(n, radius);
+        let (r, block_r) = (g.r, g.block_r);
+        self.floor = self.floor.max(r);
+        self.block_floor = self.block_floor.max(block_r);
     }
-
-    /// The covering radius of prototypes of `n` frames against the current candidate, with
-    /// each row's (and block's) window centre kept in `geometry`.
-    fn geometry(&mut self, n: usize, radius: usize) -> usize {
+    /// Where prototypes of `n` frames meet the current candidate (kept in `geometry`).
+    fn geometry(&mut self, n: usize, radius: usize) -> &Geometry {
         let m = self.m;
         if self.geometry.len() >= GEOMETRIES && !self.geometry.contains_key(&(n, m, radius)) {
             // Offline use meets many lengths: start over rather than grow without bound.
             self.geometry.clear();
         }
         let band = &mut self.band;
-        let g = self.geometry.entry((n, m, radius)).or_insert_with(|| {
+        self.geometry.entry((n, m, radius)).or_insert_with(|| {
             band.compute(n, m, radius);
             let ranges: Vec<(usize, usize)> = band
                 .lo
@@ -137,8 +135,7 @@ impl CandidateEnvelope {
                 block_r,
                 block_centre,
             }
-        });
-        g.r
+        })
     }
 
     /// Per row `i` of the prototype of the last [`lb_keogh_rows`] call, a lower bound of
@@ -535,8 +532,7 @@ fn blocks<M: Measure>(
     abandon_above: f32,
 ) -> f32 {
     let (n, m, c) = (a.frames, env.m, env.curves);
-    env.geometry(n, radius);
-    let r = env.geometry[&(n, m, radius)].block_r;
+    let r = env.geometry(n, radius).block_r;
     let side = Side {
         vlo: &a.vlo,
         vhi: &a.vhi,
@@ -610,7 +606,7 @@ fn rows<M: Measure>(
     abandon_above: f32,
     order: &[u32],
 ) -> f32 {
-    let r = env.geometry(n, radius).max(env.floor);
+    let r = env.geometry(n, radius).r.max(env.floor);
     let c = env.curves;
     // A row is a block of one frame: its value is both ends of its interval.
     let side = Side {
