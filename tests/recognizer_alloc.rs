@@ -6,7 +6,7 @@ use std::sync::atomic::Ordering;
 
 #[path = "common/counting_alloc.rs"]
 mod counting_alloc;
-use counting_alloc::{Counting, ALLOCS, ARMED};
+use counting_alloc::{arm, Counting, ALLOCS};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -69,7 +69,7 @@ fn push_allocates_nothing_after_construction() {
         ([0.0, 0.0], 60),
         ([1.0, 1.0], 40),
     ];
-    ARMED.store(true, Ordering::SeqCst);
+    arm(true);
     let mut index = 0i64;
     for _ in 0..3 {
         for (frame, n) in plan {
@@ -87,7 +87,7 @@ fn push_allocates_nothing_after_construction() {
     while let Some(e) = rec.flush() {
         events.push(e);
     }
-    ARMED.store(false, Ordering::SeqCst);
+    arm(false);
     assert_eq!(
         ALLOCS.load(Ordering::SeqCst),
         0,
@@ -95,9 +95,9 @@ fn push_allocates_nothing_after_construction() {
     );
     // The counter must be able to fail: the loop did real work.
     assert!(events.len() >= 6, "{events:?}");
-    ARMED.store(true, Ordering::SeqCst);
+    arm(true);
     let v: Vec<u8> = Vec::with_capacity(1);
-    ARMED.store(false, Ordering::SeqCst);
+    arm(false);
     drop(v);
     assert_eq!(
         ALLOCS.load(Ordering::SeqCst),

@@ -10,7 +10,7 @@ use std::sync::atomic::Ordering;
 
 #[path = "common/counting_alloc.rs"]
 mod counting_alloc;
-use counting_alloc::{Counting, ALLOCS, ARMED};
+use counting_alloc::{arm, Counting, ALLOCS};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -36,7 +36,7 @@ fn push_with_a_trained_model_allocates_nothing_after_construction() {
     let w = take.skeleton.channel_count();
     let mut rec = Recognizer::new(&model, &RecognizerConfig::default()).unwrap();
     let mut events = Vec::with_capacity(64);
-    ARMED.store(true, Ordering::SeqCst);
+    arm(true);
     for t in 0..take.frames {
         if let Ok(f) = feed.frame(Some(t as i64), &take.values[t * w..(t + 1) * w]) {
             if let Some(e) = rec.push_indexed(f.values, f.index) {
@@ -44,7 +44,7 @@ fn push_with_a_trained_model_allocates_nothing_after_construction() {
             }
         }
     }
-    ARMED.store(false, Ordering::SeqCst);
+    arm(false);
     assert_eq!(
         ALLOCS.load(Ordering::SeqCst),
         0,
