@@ -320,7 +320,7 @@ const NONE: Verdict = Verdict {
 /// Work the budgeted search counts in: one element cost of one curve in a band cell of a
 /// dynamic program; the other steps are counted in what they take in those units
 /// (measured: a curve of a bound's row or block two, an envelope table five per value,
-/// beginning a window six per value).
+/// beginning a window five per value).
 pub type Cells = u64;
 
 /// Rows of a dynamic program run between two budget checks: a few microseconds of work.
@@ -728,7 +728,9 @@ impl Classifier {
             "feature window"
         );
         self.job = None;
-        if frames == 0 || self.clusters.is_empty() || features.iter().any(|v| !v.is_finite()) {
+        // A fold without early exit vectorises; `any` did not (a window is 10⁴ values).
+        let bad = features.iter().fold(false, |bad, v| bad | !v.is_finite());
+        if frames == 0 || self.clusters.is_empty() || bad {
             return Poll::Ready(None);
         }
         if !self.pruning || self.scoring != Scoring::Cost {
@@ -750,10 +752,9 @@ impl Classifier {
         // O(frames) per cluster): when no cluster's pass (rest, a piece of a gesture) no
         // bound is needed, and the widest gate among those that pass caps every bound.
         let motion = self.open_set.then(|| {
-            (
-                crate::features::path_length(&self.seq.values, &self.weights),
-                crate::features::directness(&self.seq.values, &self.weights),
-            )
+            let v = &self.seq.values;
+            let pl = crate::features::path_length(v, &self.weights);
+            (pl, crate::features::directness_over(v, &self.weights, pl))
         });
         if let Some((pl, dir)) = motion {
             let widest = self

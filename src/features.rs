@@ -512,8 +512,13 @@ pub fn path_length(values: &[f32], weights: &[f32]) -> f32 {
 /// that returns to where it started (raise a hand and lower it, a stride) is near 0; a
 /// shift from one posture to another, the transition between two gestures, is near 1.
 pub fn directness(values: &[f32], weights: &[f32]) -> f32 {
+    directness_over(values, weights, path_length(values, weights))
+}
+
+/// [`directness`] given the motion's [`path_length`] `path`, for a caller that has it
+/// already (one pass over the frames instead of two).
+pub fn directness_over(values: &[f32], weights: &[f32], path: f32) -> f32 {
     let c = weights.len();
-    let path = path_length(values, weights);
     if c == 0 || path <= 0.0 {
         return 0.0;
     }

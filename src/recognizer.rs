@@ -792,9 +792,9 @@ impl<C: WindowClassifier> Recognizer<C> {
             job.windows += 1;
             begun += 1;
             // Beginning a window (its derivatives, motion gates and the bounds' set-up)
-            // takes ≈ 2 ns per value (measured 12–27 µs for 72–120 frames of 68 curves):
-            // about six cells of a dynamic program.
-            *cells = cells.saturating_sub(6 * (n * self.ring.channels()) as Cells);
+            // takes ≈ 1.5 ns per value (measured over a 30 s bench stream; mostly the path
+            // length, a sum in frame order): about five cells of a dynamic program.
+            *cells = cells.saturating_sub(5 * (n * self.ring.channels()) as Cells);
             let w = self.ring.window(n, back);
             // Only a window beating the round's best so far can matter.
             let floor = job.best.map_or(f32::NEG_INFINITY, |b| b.score);

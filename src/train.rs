@@ -68,7 +68,7 @@
 //!    δ to the nearest other clip).
 
 use crate::cluster::{agglomerate, medoid, Discrepancies};
-use crate::features::{directness, path_length, FeatureConfig, FeatureError, FeatureMap};
+use crate::features::{directness_over, path_length, FeatureConfig, FeatureError, FeatureMap};
 use crate::model::{DmaxInfo, GenericModel, Model, Scoring, TrainingInfo, SCHEMA_VERSION};
 use crate::motion::Motion;
 use crate::warp::{Layout, Sequence, Warp, WarpConfig, Warper};
@@ -546,10 +546,8 @@ pub fn fit_with(
     let motion: Vec<(f32, f32)> = seqs
         .iter()
         .map(|s| {
-            (
-                path_length(&s.values, &layout.weights),
-                directness(&s.values, &layout.weights),
-            )
+            let pl = path_length(&s.values, &layout.weights);
+            (pl, directness_over(&s.values, &layout.weights, pl))
         })
         .collect();
     for b in &mut built {
