@@ -2,6 +2,9 @@
 //! that many floats, δ and the clustering sums together take at most N² floats, and
 //! the same-run baselines train the same model.
 
+#[path = "common/cli.rs"]
+mod cli;
+use cli::succeeded;
 use std::process::Command;
 
 const BIN: &str = env!("CARGO_BIN_EXE_motionwarp");
@@ -12,11 +15,7 @@ fn bench(extra: &[&str]) -> serde_json::Value {
         .args(extra)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     serde_json::from_slice(&out.stdout).unwrap()
 }
 

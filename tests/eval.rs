@@ -1,6 +1,9 @@
 //! The 1-NN baseline and leave-one-group-out on synthetic curves, and on a subset of
 //! the real Bandai clips when `../shared/data` is present.
 
+#[path = "common/cli.rs"]
+mod cli;
+use cli::succeeded;
 use motionwarp::eval::{self, CostNorm};
 use motionwarp::measure::MeasureKind;
 use motionwarp::motion::Motion;
@@ -160,11 +163,7 @@ fn real_data_leave_one_style_out_knn_is_far_above_chance() {
         .args(files.iter().map(|f| dir.join(f)))
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["clips"], 100);
     assert_eq!(v["folds"].as_object().unwrap().len(), 5);
@@ -220,11 +219,7 @@ fn model_leave_one_performer_out_on_synthetic_clips() {
         .arg(&data)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["method"], "model");
     assert_eq!(v["clips"], 18);

@@ -1,7 +1,10 @@
 //! `motionwarp inspect` and `motionwarp synth` from the command line, and the issue's
 //! "Done when": `inspect --json` agrees with an independent BVH header reader.
 
+#[path = "common/cli.rs"]
+mod cli;
 use assert_cmd::Command;
+use cli::succeeded;
 use std::path::{Path, PathBuf};
 
 fn motionwarp() -> Command {
@@ -75,11 +78,7 @@ fn inspect_json(files: &[PathBuf]) -> Vec<serde_json::Value> {
         .args(files)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     String::from_utf8(out.stdout)
         .unwrap()
         .lines()

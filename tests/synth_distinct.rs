@@ -1,6 +1,9 @@
 //! The 20 distinct synthetic classes (the 7 gestures and 13 composites of them): names,
 //! learnability on a performer never trained on, and `motionwarp bench stream` spotting them.
 
+#[path = "common/cli.rs"]
+mod cli;
+use cli::succeeded;
 use motionwarp::bvh::Selection;
 use motionwarp::classify::Classifier;
 use motionwarp::synth::{self, StreamConfig, SynthConfig, CLASSES};
@@ -137,11 +140,7 @@ fn bench(extra: &[&str]) -> serde_json::Value {
         .args(extra)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     serde_json::from_slice(&out.stdout).unwrap()
 }
 

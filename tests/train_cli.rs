@@ -1,6 +1,9 @@
 //! `motionwarp train` and `motionwarp classify` as users run them.
 
+#[path = "common/cli.rs"]
+mod cli;
 use assert_cmd::Command;
+use cli::succeeded;
 use motionwarp::model::Model;
 use motionwarp::synth::{self, SynthConfig};
 use std::path::Path;
@@ -135,11 +138,7 @@ fn labels_csv_problems_are_named() {
     // With the missing row added, training works and labels come from `kind`.
     std::fs::write(&csv, format!("{text}99,d/bow_004.bvh,x,bow\n")).unwrap();
     let out = run("kind");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     let m = Model::load(&model).unwrap();
     let mut labels: Vec<&str> = m.labels().collect();
     labels.dedup();
@@ -156,11 +155,7 @@ fn unlabelled_training_names_clusters() {
         .arg(&model)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     let m = Model::load(&model).unwrap();
     assert!(m.labels().all(|l| l.starts_with("cluster-")));
     assert_eq!(m.clusters.len(), 2, "{:?}", m.training.dmax);
