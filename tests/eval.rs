@@ -144,6 +144,8 @@ fn real_data_leave_one_style_out_knn_is_far_above_chance() {
         .arg("--labels")
         .arg(dir.join("labels.csv"))
         .args([
+            "--label-column",
+            "content",
             "--hold-out-column",
             "style",
             "--measure",

@@ -33,7 +33,7 @@ for c in "${configs[@]}"; do
             set --
             [ "$dmax" = auto ] || set -- "$@" --train-set "dmax=$dmax"
             [ "$floor" = default ] || set -- "$@" --train-set "variance_floor=$floor"
-            nice -n 5 "$BIN" eval --model "$model" --labels "$DATA/labels.csv" --hold-out-column style \
+            nice -n 5 "$BIN" eval --model "$model" --labels "$DATA/labels.csv" --label-column content --hold-out-column style \
                 --json "$@" "$DATA" >>"$OUT"
             tail -n 1 "$OUT" | cut -c1-160
         done
@@ -46,7 +46,7 @@ for extra in "variance_floor=1000" "variance_floor=10000" "dmax=1e9 variance_flo
     "variance_floor=1000 cost_margin=3 score_margin=4" "dmax=1e9 variance_floor=100 cost_margin=3 score_margin=4"; do
     set --
     for o in $extra; do set -- "$@" --train-set "$o"; done
-    nice -n 5 "$BIN" eval --model "$model" --labels "$DATA/labels.csv" --hold-out-column style \
+    nice -n 5 "$BIN" eval --model "$model" --labels "$DATA/labels.csv" --label-column content --hold-out-column style \
         --json "$@" "$DATA" >>"$OUT"
     tail -n 1 "$OUT" | cut -c1-160
 done

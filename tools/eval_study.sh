@@ -21,7 +21,7 @@ run() {
     # Skip configurations already measured (the study can be resumed).
     local key="$*"
     if [ -f "$OUT.done" ] && grep -qxF -- "$key" "$OUT.done"; then return; fi
-    nice -n 5 "$BIN" eval --knn --labels "$DATA/labels.csv" --hold-out-column style \
+    nice -n 5 "$BIN" eval --knn --labels "$DATA/labels.csv" --label-column content --hold-out-column style \
         --json "$@" "$DATA" >>"$OUT"
     echo "$key" >>"$OUT.done"
     tail -n 1 "$OUT" | cut -c1-200
@@ -55,7 +55,7 @@ followup() {
             run --rotation quaternion --heading "$heading" --mode dependent --measure "$measure" --band 8 \
                 --norm length --downsample "$DS"
         done
-        run --rotation quaternion --root-position --heading first-frame --mode dependent --measure "$measure" \
+        run --rotation quaternion --root-position auto --heading first-frame --mode dependent --measure "$measure" \
             --band 8 --norm length --downsample "$DS"
         run --rotation wrapped --mode dependent --measure "$measure" --band 8 --norm length --downsample "$DS"
         run --rotation quaternion --keep-constant --mode dependent --measure "$measure" --band 8 \

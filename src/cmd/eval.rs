@@ -2,16 +2,16 @@
 //! matrix of labelled clips, optionally leave-one-group-out, for a model or for the
 //! 1-nearest-neighbour DTW baseline (`--knn`).
 
+use super::args::{FeatureArgs, WarpArgs};
 use anyhow::{bail, Context, Result};
 use motionwarp::bvh;
 use motionwarp::classify::Classifier;
 use motionwarp::eval::{self, Confusion, CostNorm, HoldOutReport, Weights};
-use motionwarp::features::{self, FeatureConfig, FeatureMap, Heading, Rotation};
-use motionwarp::measure::MeasureKind;
+use motionwarp::features::{self, FeatureMap};
 use motionwarp::model::Model;
 use motionwarp::motion::Motion;
 use motionwarp::train::{self, TrainConfig};
-use motionwarp::warp::{Mode, Sequence, WarpConfig, Warper};
+use motionwarp::warp::{Sequence, Warper};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -24,8 +24,8 @@ pub struct Args {
     /// Labels CSV with a header and a `file` column (a name or a path relative to the CSV).
     #[arg(long)]
     pub labels: PathBuf,
-    /// The CSV column holding the class.
-    #[arg(long, default_value = "content")]
+    /// The CSV column holding the class (`content` in the Bandai data).
+    #[arg(long, default_value = super::args::LABEL_COLUMN)]
     pub label_column: String,
     /// Leave-one-group-out on this CSV column (for example `style`): each value is
     /// held out once, the rest is the training set.
@@ -38,34 +38,16 @@ pub struct Args {
     /// warps onto most cheaply (leave-one-out without `--hold-out-column`).
     #[arg(long)]
     pub knn: bool,
-    /// Element measure for `--knn`.
-    #[arg(long, value_enum)]
-    pub measure: Option<MeasureKind>,
-    /// Sakoe-Chiba radius in frames (after `--downsample`) for `--knn`.
-    #[arg(long)]
-    pub band: Option<usize>,
-    /// Warping mode for `--knn`.
-    #[arg(long, value_enum)]
-    pub mode: Option<Mode>,
-    /// Rotation representation for `--knn`.
-    #[arg(long, value_enum)]
-    pub rotation: Option<Rotation>,
-    /// Facing-direction treatment for `--knn`.
-    #[arg(long, value_enum)]
-    pub heading: Option<Heading>,
-    /// Subtract each feature curve's mean over the clip or window (compare how motions
-    /// move, not the posture they move from).
-    #[arg(long)]
-    pub center: bool,
+    /// The warp of `--knn` (the band counts frames after `--downsample`).
+    #[command(flatten)]
+    pub warp: WarpArgs,
+    /// The feature map of `--knn`.
+    #[command(flatten)]
+    pub features: FeatureArgs,
     /// Keep joints whose channels never move (by default they are dropped: they cost
     /// time and carry nothing).
     #[arg(long)]
     pub keep_constant: bool,
-    /// Add the root position (the first joint whose position moves, `Hips` in the
-    /// Bandai clips) to the features; best with `--heading first-frame`, which makes
-    /// it relative to the clip's start.
-    #[arg(long)]
-    pub root_position: bool,
     /// Distance used by `--knn`: the raw warp cost or the cost per frame.
     #[arg(long, value_enum, default_value = "none")]
     pub norm: CostNorm,
@@ -167,26 +149,10 @@ pub fn run(args: Args) -> Result<()> {
         return run_model(&args, model);
     }
     let start = Instant::now();
-    let sel = if args.root_position {
-        bvh::Selection::rotations().with_root_position()
-    } else {
-        bvh::Selection::rotations()
-    };
+    let sel = args.features.selection();
     let data = load_dataset(&args, &sel)?;
-    let defaults = WarpConfig::default();
-    let wcfg = WarpConfig {
-        measure: args.measure.unwrap_or(defaults.measure),
-        band: args.band.unwrap_or(defaults.band),
-        mode: args.mode.unwrap_or(defaults.mode),
-    };
-    let fdef = FeatureConfig::default();
-    let mut fcfg = FeatureConfig {
-        rotation: args.rotation.unwrap_or(fdef.rotation),
-        heading: args.heading.unwrap_or(fdef.heading),
-        positions: args.root_position,
-        center: args.center,
-        ..fdef
-    };
+    let wcfg = args.warp.config();
+    let mut fcfg = args.features.config();
     if !args.keep_constant {
         fcfg.exclude_joints = features::constant_joints(&data.motions, 1e-4);
     }
@@ -242,7 +208,7 @@ pub fn run(args: Args) -> Result<()> {
             "mode": wcfg.mode.name(),
             "rotation": fcfg.rotation.name(),
             "heading": format!("{:?}", fcfg.heading),
-            "root_position": args.root_position,
+            "root_position": args.features.positions(),
             "keep_constant": args.keep_constant,
             "norm": format!("{:?}", args.norm),
             "downsample": args.downsample,

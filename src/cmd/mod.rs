@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
+mod args;
 pub mod bench;
 pub mod bench_stream;
 pub mod bench_train;

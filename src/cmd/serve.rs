@@ -52,7 +52,7 @@ pub struct Args {
     /// (measured far more precise on real capture when performers rest between gestures).
     #[arg(long, value_enum, default_value = "windows")]
     pub spotting: SpottingArg,
-    /// With `--spotting segments`: stillness that ends a movement, in seconds.
+    /// With `--spotting segments`: stillness that ends a movement, in seconds (default 0.4).
     #[arg(long)]
     pub min_rest: Option<f32>,
     /// With `--spotting segments`: a pose slower than this × the 90th percentile of the

@@ -1,13 +1,11 @@
 //! `motionwarp train`: BVH clips (+ optional labels CSV) → model file.
 
+use super::args::{FeatureArgs, WarpArgs};
 use anyhow::{bail, Context};
 use motionwarp::bvh::{self, Selection};
-use motionwarp::features::{FeatureConfig, Heading, Rotation};
-use motionwarp::measure::MeasureKind;
 use motionwarp::model::Model;
 use motionwarp::motion::Motion;
 use motionwarp::train::{self, Priors, TrainConfig};
-use motionwarp::warp::{Mode, WarpConfig};
 use rayon::prelude::*;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -27,38 +25,23 @@ pub struct Args {
     #[arg(long)]
     pub labels: Option<PathBuf>,
     /// The label column of `--labels`.
-    #[arg(long, default_value = "label")]
+    #[arg(long, default_value = super::args::LABEL_COLUMN)]
     pub label_column: String,
     /// D_max: stop merging when the closest groups' average discrepancy exceeds it
-    /// (default: automatic, at the largest jump of the merge-distance curve).
+    /// (default: automatic, cut before the first merge of two groups of at least two
+    /// clips that lie 1.6 times farther apart than they are wide).
     #[arg(long)]
     pub dmax: Option<f32>,
-    /// Element measure (default: the project default).
-    #[arg(long, value_enum)]
-    pub measure: Option<MeasureKind>,
-    /// Sakoe-Chiba band radius in frames.
-    #[arg(long)]
-    pub band: Option<usize>,
-    /// How curves share warping paths.
-    #[arg(long, value_enum)]
-    pub mode: Option<Mode>,
-    /// Rotation representation of the features.
-    #[arg(long, value_enum)]
-    pub rotation: Option<Rotation>,
-    /// Treatment of the facing direction.
-    #[arg(long, value_enum)]
-    pub heading: Option<Heading>,
-    /// Subtract each feature curve's mean over the clip or window (compare how motions
-    /// move, not the posture they move from).
-    #[arg(long)]
-    pub center: bool,
+    /// Measure, band and mode.
+    #[command(flatten)]
+    pub warp: WarpArgs,
+    /// Rotation, heading, centring and the channels to load.
+    #[command(flatten)]
+    pub features: FeatureArgs,
     /// Train on these channels only, comma-separated: `Joint.Channel` names or joint
     /// names (all rotation channels of the joint).
     #[arg(long, value_delimiter = ',')]
     pub channels: Vec<String>,
-    /// Also load the position channels of this joint (e.g. `Hips`).
-    #[arg(long)]
-    pub root_position: Option<String>,
     /// Per-joint weight `JOINT=W` (repeatable, default 1): warp-cost factor and
     /// likelihood exponent.
     #[arg(long = "joint-weight", value_parser = parse_weight)]
@@ -66,33 +49,33 @@ pub struct Args {
     /// Cluster priors.
     #[arg(long, value_enum, default_value_t = Priors::Uniform)]
     pub priors: Priors,
-    /// How candidates are scored: `cost` (nearest prototype, the default: it measured
-    /// better on unseen styles) or `likelihood` (the paper's θ).
-    #[arg(long, value_enum)]
-    pub scoring: Option<motionwarp::model::Scoring>,
+    /// How candidates are scored: `cost` (nearest prototype: it measured better on
+    /// unseen styles) or `likelihood` (the paper's θ).
+    #[arg(long, value_enum, default_value_t = TrainConfig::default().scoring)]
+    pub scoring: motionwarp::model::Scoring,
     /// Shrinkage λ of each parameter's variance toward the curve's pooled variance (0–1).
-    #[arg(long)]
-    pub variance_shrink: Option<f32>,
+    #[arg(long, default_value_t = TrainConfig::default().variance_shrink)]
+    pub variance_shrink: f32,
     /// Cost gate = this × the largest member cost onto the prototype.
-    #[arg(long)]
-    pub cost_margin: Option<f32>,
+    #[arg(long, default_value_t = TrainConfig::default().cost_margin)]
+    pub cost_margin: f32,
     /// With labels, the cost gate is at least this × the label's largest cost onto its
     /// other clusters' prototypes (the stand-in for a style never seen).
-    #[arg(long)]
-    pub cross_margin: Option<f32>,
+    #[arg(long, default_value_t = TrainConfig::default().cross_margin)]
+    pub cross_margin: f32,
     /// Energy gate: the accepted range of a candidate's path length over its prototype's
     /// is the range seen in training ÷ and × this (≥ 1).
-    #[arg(long)]
-    pub energy_margin: Option<f32>,
+    #[arg(long, default_value_t = TrainConfig::default().energy_margin)]
+    pub energy_margin: f32,
     /// Directness gate = this × the most direct training clip of the cluster (≥ 1).
-    #[arg(long)]
-    pub directness_margin: Option<f32>,
+    #[arg(long, default_value_t = TrainConfig::default().directness_margin)]
+    pub directness_margin: f32,
     /// Allowed mean squared z-score = this × the worst leave-one-out member + slack.
-    #[arg(long)]
-    pub score_margin: Option<f32>,
+    #[arg(long, default_value_t = TrainConfig::default().score_margin)]
+    pub score_margin: f32,
     /// Absolute variance floor (feature units squared).
-    #[arg(long)]
-    pub variance_floor: Option<f32>,
+    #[arg(long, default_value_t = TrainConfig::default().variance_floor)]
+    pub variance_floor: f32,
     /// Worker threads for the discrepancy matrix (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -226,10 +209,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if files.is_empty() {
         bail!("no BVH files to train on");
     }
-    let sel = match &args.root_position {
-        Some(j) => Selection::rotations().with_position_of(j),
-        None => Selection::rotations(),
-    };
+    let sel = args.features.selection();
     let loaded: Vec<Result<Motion, bvh::BvhError>> =
         files.par_iter().map(|f| bvh::load(f, &sel)).collect();
     let mut clips = Vec::with_capacity(files.len());
@@ -262,59 +242,32 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => None,
     };
 
-    let mut cfg = TrainConfig::default();
-    let d = WarpConfig::default();
-    cfg.warp = WarpConfig {
-        measure: args.measure.unwrap_or(d.measure),
-        band: args.band.unwrap_or(d.band),
-        mode: args.mode.unwrap_or(d.mode),
-    };
-    let fd = FeatureConfig::default();
-    cfg.features = FeatureConfig {
-        rotation: args.rotation.unwrap_or(fd.rotation),
-        heading: args.heading.unwrap_or(fd.heading),
-        positions: args.root_position.is_some() || fd.positions,
-        center: args.center || fd.center,
-        ..fd
+    let mut cfg = TrainConfig {
+        warp: args.warp.config(),
+        features: args.features.config(),
+        joint_weights: args.joint_weights.iter().cloned().collect(),
+        dmax: args.dmax,
+        priors: args.priors,
+        scoring: args.scoring,
+        variance_floor: args.variance_floor,
+        variance_shrink: args.variance_shrink,
+        cost_margin: args.cost_margin,
+        cross_margin: args.cross_margin,
+        energy_margin: args.energy_margin,
+        directness_margin: args.directness_margin,
+        score_margin: args.score_margin,
+        ..TrainConfig::default()
     };
     if !args.channels.is_empty() {
         let mut ch = resolve_channels(&args.channels, &clips[0])?;
-        if let Some(j) = &args.root_position {
-            for n in &clips[0].names {
-                if Motion::joint_of(n) == j && n.ends_with("position") && !ch.contains(n) {
-                    ch.push(n.clone());
-                }
+        // The root position the selection loaded comes along with the named channels.
+        for n in &clips[0].names {
+            if n.ends_with("position") && !ch.contains(n) {
+                ch.push(n.clone());
             }
-            ch.sort_by_key(|n| clips[0].index_of(n));
         }
+        ch.sort_by_key(|n| clips[0].index_of(n));
         cfg.channels = Some(ch);
-    }
-    cfg.joint_weights = args.joint_weights.iter().cloned().collect();
-    cfg.dmax = args.dmax;
-    cfg.priors = args.priors;
-    if let Some(v) = args.cost_margin {
-        cfg.cost_margin = v;
-    }
-    if let Some(v) = args.cross_margin {
-        cfg.cross_margin = v;
-    }
-    if let Some(v) = args.directness_margin {
-        cfg.directness_margin = v;
-    }
-    if let Some(v) = args.energy_margin {
-        cfg.energy_margin = v;
-    }
-    if let Some(v) = args.score_margin {
-        cfg.score_margin = v;
-    }
-    if let Some(v) = args.variance_floor {
-        cfg.variance_floor = v;
-    }
-    if let Some(v) = args.scoring {
-        cfg.scoring = v;
-    }
-    if let Some(v) = args.variance_shrink {
-        cfg.variance_shrink = v;
     }
 
     let bar = std::io::stderr().is_terminal().then(|| {
