@@ -947,7 +947,7 @@ struct Candidate<'a> {
 /// normalised cost so far ([`crate::classify::raw_limit`], which allows for the
 /// division's rounding). Such a prototype can be neither nearer nor tied, and a warp
 /// that completes returns the exact cost, so the answer is that of warping every one in
-/// full, bit for bit (`tests/train_bounds.rs`). The LB_Keogh bounds the classifier also
+/// full, bit for bit (`tests/it/train_pruning.rs`). The LB_Keogh bounds the classifier also
 /// uses were measured here and dropped: a label's prototypes lie so close to each other
 /// that the bound ruled out about one in forty and cost more time than it saved.
 fn nearest_prototype(

@@ -26,7 +26,7 @@
 //! Classes engage different joints, so they are separable, but time warping moves
 //! the oscillations of `wave` and `clap` and the jabs of `punch` out of phase, so a
 //! plain frame-by-frame Euclidean distance does not always find a take's class where
-//! DTW does (`tests/synth.rs` checks both).
+//! DTW does (`tests/it/synth.rs` checks both).
 
 mod gestures;
 

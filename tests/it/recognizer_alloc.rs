@@ -1,15 +1,10 @@
 //! The recogniser allocates nothing after construction: counted with a global allocator.
-//! One test per binary, so no other test thread allocates while counting.
+//! Only this test's thread is counted (`common::counting_alloc`), so the tests running
+//! beside it in the `it` binary cannot enter the count.
 
 use motionwarp::recognizer::{Event, Recognizer, RecognizerConfig, WindowClassifier};
-use std::sync::atomic::Ordering;
 
-#[path = "common/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::{arm, Counting, ALLOCS};
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+use crate::common::counting_alloc::{allocs, arm};
 
 /// Nearest-template classifier over per-window means of each channel, with scratch grown
 /// lazily — as a real classifier's would be — so the recogniser's warm-up is what keeps the
@@ -69,6 +64,7 @@ fn push_allocates_nothing_after_construction() {
         ([0.0, 0.0], 60),
         ([1.0, 1.0], 40),
     ];
+    let before = allocs();
     arm(true);
     let mut index = 0i64;
     for _ in 0..3 {
@@ -88,20 +84,12 @@ fn push_allocates_nothing_after_construction() {
         events.push(e);
     }
     arm(false);
-    assert_eq!(
-        ALLOCS.load(Ordering::SeqCst),
-        0,
-        "allocations on the push path"
-    );
+    assert_eq!(allocs() - before, 0, "allocations on the push path");
     // The counter must be able to fail: the loop did real work.
     assert!(events.len() >= 6, "{events:?}");
     arm(true);
     let v: Vec<u8> = Vec::with_capacity(1);
     arm(false);
     drop(v);
-    assert_eq!(
-        ALLOCS.load(Ordering::SeqCst),
-        1,
-        "the counting allocator counts"
-    );
+    assert_eq!(allocs() - before, 1, "the counting allocator counts");
 }

@@ -1,9 +1,7 @@
 //! The 20 distinct synthetic classes (the 7 gestures and 13 composites of them): names,
 //! learnability on a performer never trained on, and `motionwarp bench stream` spotting them.
 
-#[path = "common/cli.rs"]
-mod cli;
-use cli::succeeded;
+use crate::common::cli::succeeded;
 use motionwarp::bvh::Selection;
 use motionwarp::classify::Classifier;
 use motionwarp::synth::{self, StreamConfig, SynthConfig, CLASSES};

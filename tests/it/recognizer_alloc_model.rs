@@ -1,19 +1,14 @@
 //! The recogniser over a real trained model (`Classifier` with its lower bounds, envelope
-//! tables and band geometry cache) allocates nothing after construction. One test per
-//! binary, so no other test thread allocates while counting.
+//! tables and band geometry cache) allocates nothing after construction.
+//! Only this test's thread is counted (`common::counting_alloc`), so the tests running
+//! beside it in the `it` binary cannot enter the count.
 
 use motionwarp::recognizer::{Recognizer, RecognizerConfig};
 use motionwarp::stream::Feed;
 use motionwarp::synth::{self, StreamConfig, SynthConfig};
 use motionwarp::train::{self, TrainConfig};
-use std::sync::atomic::Ordering;
 
-#[path = "common/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::{arm, Counting, ALLOCS};
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+use crate::common::counting_alloc::{allocs, arm};
 
 #[test]
 fn push_with_a_trained_model_allocates_nothing_after_construction() {
@@ -36,6 +31,7 @@ fn push_with_a_trained_model_allocates_nothing_after_construction() {
     let w = take.skeleton.channel_count();
     let mut rec = Recognizer::new(&model, &RecognizerConfig::default()).unwrap();
     let mut events = Vec::with_capacity(64);
+    let before = allocs();
     arm(true);
     for t in 0..take.frames {
         if let Ok(f) = feed.frame(Some(t as i64), &take.values[t * w..(t + 1) * w]) {
@@ -45,11 +41,7 @@ fn push_with_a_trained_model_allocates_nothing_after_construction() {
         }
     }
     arm(false);
-    assert_eq!(
-        ALLOCS.load(Ordering::SeqCst),
-        0,
-        "allocations on the push path"
-    );
+    assert_eq!(allocs() - before, 0, "allocations on the push path");
     // The loop did real work: rounds ran and gestures were spotted.
     assert!(rec.rounds() > 10 && !events.is_empty(), "{events:?}");
 }

@@ -1,9 +1,7 @@
 //! The 1-NN baseline and leave-one-group-out on synthetic curves, and on a subset of
 //! the real Bandai clips when `../shared/data` is present.
 
-#[path = "common/cli.rs"]
-mod cli;
-use cli::succeeded;
+use crate::common::cli::succeeded;
 use motionwarp::eval::{self, CostNorm};
 use motionwarp::measure::MeasureKind;
 use motionwarp::motion::Motion;

@@ -1,9 +1,7 @@
 //! `motionwarp train` and `motionwarp classify` as users run them.
 
-#[path = "common/cli.rs"]
-mod cli;
+use crate::common::cli::succeeded;
 use assert_cmd::Command;
-use cli::succeeded;
 use motionwarp::model::Model;
 use motionwarp::synth::{self, SynthConfig};
 use std::path::Path;

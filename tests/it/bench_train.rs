@@ -2,9 +2,7 @@
 //! that many floats, δ and the clustering sums together take at most N² floats, and
 //! the same-run baselines train the same model.
 
-#[path = "common/cli.rs"]
-mod cli;
-use cli::succeeded;
+use crate::common::cli::succeeded;
 use std::process::Command;
 
 const BIN: &str = env!("CARGO_BIN_EXE_motionwarp");

@@ -1,10 +1,8 @@
 //! `motionwarp inspect` and `motionwarp synth` from the command line, and the issue's
 //! "Done when": `inspect --json` agrees with an independent BVH header reader.
 
-#[path = "common/cli.rs"]
-mod cli;
+use crate::common::cli::succeeded;
 use assert_cmd::Command;
-use cli::succeeded;
 use std::path::{Path, PathBuf};
 
 fn motionwarp() -> Command {

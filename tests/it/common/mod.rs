@@ -1,0 +1,4 @@
+//! Helpers shared by the integration-test modules.
+
+pub mod cli;
+pub mod counting_alloc;
