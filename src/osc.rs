@@ -33,6 +33,14 @@ pub const WEK_PERFORMER: &str = "wek";
 /// the receiving thread; no bridge nests more than once or twice.
 pub const MAX_NESTING: usize = 8;
 
+/// Longest performer name accepted, in bytes: names key the daemon's performer table and
+/// appear in its logs and events, and no rig names a performer with more.
+pub const MAX_PERFORMER_NAME: usize = 64;
+
+/// Largest frame index magnitude accepted (2^40: ~290 years at 120 fps): int64 indices
+/// beyond it are refused, so differences between indices never overflow downstream.
+pub const MAX_FRAME_INDEX: i64 = 1 << 40;
+
 /// One decoded input message.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Input {
@@ -74,6 +82,8 @@ pub enum ErrorKind {
     UnknownAddress,
     /// A known address with arguments of the wrong type or count.
     BadArguments(String),
+    /// A performer name longer than [`MAX_PERFORMER_NAME`] bytes (its length).
+    NameTooLong(usize),
 }
 
 /// A refused packet or message, naming what was refused and why.
@@ -89,13 +99,14 @@ pub struct PacketError {
 
 impl PacketError {
     /// A short stable name of the reason, for counters (`malformed`, `too_deep`,
-    /// `unknown_address`, `bad_arguments`).
+    /// `unknown_address`, `bad_arguments`, `name_too_long`).
     pub fn reason(&self) -> &'static str {
         match self.kind {
             ErrorKind::Malformed(_) => "malformed",
             ErrorKind::TooDeep => "too_deep",
             ErrorKind::UnknownAddress => "unknown_address",
             ErrorKind::BadArguments(_) => "bad_arguments",
+            ErrorKind::NameTooLong(_) => "name_too_long",
         }
     }
 }
@@ -117,6 +128,10 @@ impl fmt::Display for PacketError {
                 ": unknown address (expected {SKELETON}, {FRAME} or {WEK_INPUTS})"
             ),
             ErrorKind::BadArguments(e) => write!(f, ": {e}"),
+            ErrorKind::NameTooLong(n) => write!(
+                f,
+                ": performer name of {n} bytes (at most {MAX_PERFORMER_NAME})"
+            ),
         }
     }
 }
@@ -136,7 +151,7 @@ pub fn decode(datagram: &[u8]) -> Vec<Result<Input, PacketError>> {
             kind,
         })]
     };
-    match nesting_ok(datagram, 0) {
+    match nesting_ok(datagram) {
         Ok(()) => {}
         Err(Nesting::TooDeep) => return fail(None, ErrorKind::TooDeep),
         Err(Nesting::Malformed(e)) => return fail(None, ErrorKind::Malformed(e.into())),
@@ -150,6 +165,8 @@ pub fn decode(datagram: &[u8]) -> Vec<Result<Input, PacketError>> {
     out
 }
 
+/// Recursion is safe here: [`nesting_ok`] bounded the depth to [`MAX_NESTING`] before rosc
+/// built the tree.
 fn flatten(packet: OscPacket, size: usize, out: &mut Vec<Result<Input, PacketError>>) {
     match packet {
         OscPacket::Message(m) => out.push(message(m, size)),
@@ -167,6 +184,15 @@ fn message(m: OscMessage, size: usize) -> Result<Input, PacketError> {
         size,
         kind: ErrorKind::BadArguments(why),
     };
+    if let Some(OscType::String(p)) = m.args.first() {
+        if p.len() > MAX_PERFORMER_NAME && (m.addr == SKELETON || m.addr == FRAME) {
+            return Err(PacketError {
+                address: Some(m.addr.clone()),
+                size,
+                kind: ErrorKind::NameTooLong(p.len()),
+            });
+        }
+    }
     match m.addr.as_str() {
         SKELETON => {
             let mut args = m.args.iter();
@@ -196,7 +222,10 @@ fn message(m: OscMessage, size: usize) -> Result<Input, PacketError> {
             let performer = performer_arg(m.args.first()).map_err(&bad)?;
             let index = match m.args.get(1) {
                 Some(OscType::Int(i)) => *i as i64,
-                Some(OscType::Long(i)) => *i,
+                Some(OscType::Long(i)) if i.unsigned_abs() <= MAX_FRAME_INDEX as u64 => *i,
+                Some(OscType::Long(i)) => {
+                    return Err(bad(format!("frame index {i} is beyond ±{MAX_FRAME_INDEX}")))
+                }
                 Some(other) => {
                     return Err(bad(format!(
                         "frame index is {}, expected int32",
@@ -305,42 +334,62 @@ enum Nesting {
 /// Walks bundle framing and message type tags (without decoding arguments) to refuse nesting
 /// deeper than [`MAX_NESTING`] before rosc recurses into it. Framing errors it meets are left to
 /// rosc to report in full, except those that stop the walk.
-fn nesting_ok(d: &[u8], depth: usize) -> Result<(), Nesting> {
-    if depth > MAX_NESTING {
-        return Err(Nesting::TooDeep);
-    }
-    if d.starts_with(b"#bundle\0") {
-        let mut rest = d
-            .get(16..)
-            .ok_or(Nesting::Malformed("bundle shorter than its header"))?;
-        while rest.len() >= 4 {
-            let n = u32::from_be_bytes([rest[0], rest[1], rest[2], rest[3]]) as usize;
-            let elem = rest
-                .get(4..4usize.saturating_add(n))
-                .ok_or(Nesting::Malformed("bundle element longer than the bundle"))?;
-            nesting_ok(elem, depth + 1)?;
-            rest = &rest[4 + n..];
+///
+/// The walk agrees with rosc on where every element's type tags are: OSC 1.0 wants every
+/// bundle element's size to be a multiple of 4, and this refuses any other, so an element never
+/// starts off the 4-byte grid that rosc pads against (it counts padding from the datagram's
+/// start, this from each element's, and the two only agree on the grid). Offsets are taken from
+/// the datagram's start anyway, and the walk keeps its own stack, so no input depth recurses.
+fn nesting_ok(d: &[u8]) -> Result<(), Nesting> {
+    // (start, end, depth) of packets still to look at; at most MAX_NESTING + 1 bundles are open
+    // at once, but a bundle may list many siblings, so this grows with the datagram (≤ size/4).
+    let mut todo: Vec<(usize, usize, usize)> = vec![(0, d.len(), 0)];
+    while let Some((start, end, depth)) = todo.pop() {
+        if depth > MAX_NESTING {
+            return Err(Nesting::TooDeep);
         }
-        return Ok(());
-    }
-    // A message: skip the padded address, then count '[' depth in the type tag string.
-    let Some(end) = d.iter().position(|&b| b == 0) else {
-        return Ok(());
-    };
-    let tags_at = (end + 4) & !3;
-    let tags = d.get(tags_at..).unwrap_or(&[]);
-    let tags = &tags[..tags.iter().position(|&b| b == 0).unwrap_or(tags.len())];
-    let mut level = 0usize;
-    for &t in tags {
-        match t {
-            b'[' => {
-                level += 1;
-                if depth + level > MAX_NESTING {
-                    return Err(Nesting::TooDeep);
-                }
+        let p = &d[start..end];
+        if p.starts_with(b"#bundle\0") {
+            if p.len() < 16 {
+                return Err(Nesting::Malformed("bundle shorter than its header"));
             }
-            b']' => level = level.saturating_sub(1),
-            _ => {}
+            let mut at = start + 16;
+            while end - at >= 4 {
+                let n = u32::from_be_bytes([d[at], d[at + 1], d[at + 2], d[at + 3]]) as usize;
+                if !n.is_multiple_of(4) {
+                    return Err(Nesting::Malformed(
+                        "bundle element size is not a multiple of 4 (OSC 1.0)",
+                    ));
+                }
+                let elem_end = (at + 4)
+                    .checked_add(n)
+                    .filter(|&e| e <= end)
+                    .ok_or(Nesting::Malformed("bundle element longer than the bundle"))?;
+                todo.push((at + 4, elem_end, depth + 1));
+                at = elem_end;
+            }
+            continue;
+        }
+        // A message: skip the padded address, then count '[' depth in the type tag string.
+        let Some(len) = p.iter().position(|&b| b == 0) else {
+            continue;
+        };
+        // Padding to the next multiple of 4 from the datagram's start, as rosc counts it.
+        let tags_at = ((start + len + 4) & !3).min(end);
+        let tags = &d[tags_at..end];
+        let tags = &tags[..tags.iter().position(|&b| b == 0).unwrap_or(tags.len())];
+        let mut level = 0usize;
+        for &t in tags {
+            match t {
+                b'[' => {
+                    level += 1;
+                    if depth + level > MAX_NESTING {
+                        return Err(Nesting::TooDeep);
+                    }
+                }
+                b']' => level = level.saturating_sub(1),
+                _ => {}
+            }
         }
     }
     Ok(())
@@ -420,7 +469,7 @@ pub struct Label {
 /// skipped.
 pub fn decode_labels(datagram: &[u8]) -> Result<Vec<Label>, PacketError> {
     let size = datagram.len();
-    if let Err(e) = nesting_ok(datagram, 0) {
+    if let Err(e) = nesting_ok(datagram) {
         return Err(PacketError {
             address: None,
             size,
@@ -628,6 +677,70 @@ mod tests {
         m.extend(tags.as_bytes());
         m.extend(std::iter::repeat_n(0, 4 - tags.len() % 4));
         assert_eq!(decode(&m)[0].as_ref().unwrap_err().reason(), "too_deep");
+    }
+
+    /// The datagram that overflowed the receiver's stack: a bundle whose first element is 9
+    /// bytes, then an element whose type tags hold 32,700 nested arrays where rosc (padding from
+    /// the datagram's start) reads them but a walk padding from the element's start did not.
+    #[test]
+    fn unaligned_bundle_element_is_refused_not_recursed() {
+        let d = include_bytes!("../tests/corpus/osc/crash-unaligned-element-deep-arrays.bin");
+        let got = decode(d);
+        assert_eq!(got.len(), 1);
+        let e = got[0].as_ref().unwrap_err();
+        assert_eq!(e.reason(), "malformed", "{e}");
+        assert!(e.to_string().contains("multiple of 4"), "{e}");
+
+        // Any element size off the 4-byte grid is refused, even a harmless one.
+        let m = encode_frame("a", 0, &[1.0]);
+        let mut b = b"#bundle\0\0\0\0\0\0\0\0\x01".to_vec();
+        b.extend(((m.len() + 1) as u32).to_be_bytes());
+        b.extend(&m);
+        b.push(0);
+        assert_eq!(decode(&b)[0].as_ref().unwrap_err().reason(), "malformed");
+    }
+
+    /// The depth walk and rosc agree on aligned input too: arrays nested past the limit in a
+    /// message that sits inside a bundle are refused.
+    #[test]
+    fn deep_arrays_inside_a_bundle_are_refused() {
+        let mut tags = String::from(",");
+        tags.extend(std::iter::repeat_n('[', 100));
+        tags.extend(std::iter::repeat_n(']', 100));
+        let mut m = b"/xyz\0\0\0\0".to_vec();
+        m.extend(tags.as_bytes());
+        m.extend(std::iter::repeat_n(0, 4 - tags.len() % 4));
+        let mut b = b"#bundle\0\0\0\0\0\0\0\0\x01".to_vec();
+        b.extend((m.len() as u32).to_be_bytes());
+        b.extend(&m);
+        assert_eq!(decode(&b)[0].as_ref().unwrap_err().reason(), "too_deep");
+    }
+
+    #[test]
+    fn long_names_and_huge_indices_are_refused() {
+        let ok = "p".repeat(MAX_PERFORMER_NAME);
+        assert!(decode(&encode_frame(&ok, 0, &[1.0]))[0].is_ok());
+        let long = "p".repeat(MAX_PERFORMER_NAME + 1);
+        for d in [
+            encode_frame(&long, 0, &[1.0]),
+            encode_skeleton(&long, &names(1)),
+        ] {
+            let e = decode(&d).remove(0).unwrap_err();
+            assert_eq!(e.reason(), "name_too_long");
+            assert!(e.to_string().contains("65 bytes"), "{e}");
+        }
+        let m = encode_message(
+            FRAME,
+            vec![
+                OscType::String("a".into()),
+                OscType::Long(i64::MIN),
+                OscType::Float(1.0),
+            ],
+        );
+        assert_eq!(
+            decode(&m)[0].as_ref().unwrap_err().reason(),
+            "bad_arguments"
+        );
     }
 
     #[test]
