@@ -6,10 +6,11 @@
 //! ([`BvhData`]: the [`Skeleton`] and every raw channel) for inspection and for
 //! writing back with [`write()`].
 //!
-//! Parsing is done by bvh_anim 0.4 behind a strict pre-scan of our own (see `scan`),
-//! because bvh_anim panics on some malformed hierarchies, takes NaN and inf silently
-//! and reports a wrong value count without a line. Every problem is a [`BvhError`]
-//! naming the file and the 1-based line; loading never panics.
+//! Parsing is a strict one-pass tokeniser of our own (see `scan`), linear in the file:
+//! bvh_anim 0.4, used before, panics on some malformed hierarchies, takes NaN and inf
+//! silently, reports a wrong value count without a line and looks up parents in
+//! O(joints²). Every problem is a [`BvhError`] naming the file and the 1-based line;
+//! loading never panics, and no count read from the file is reserved before it is checked.
 
 mod scan;
 mod write;
@@ -135,6 +136,9 @@ pub struct Skeleton {
     joints: Vec<Joint>,
     /// Index of each joint's first channel in a frame.
     first_channel: Vec<usize>,
+    /// Joint index by name (the first of duplicate names), so lookups stay O(1) in files of
+    /// many joints.
+    by_name: std::collections::HashMap<String, usize>,
 }
 
 impl Skeleton {
@@ -145,8 +149,10 @@ impl Skeleton {
     /// the loader validates files before they get here).
     pub fn new(joints: Vec<Joint>) -> Self {
         let mut first_channel = Vec::with_capacity(joints.len());
+        let mut by_name = std::collections::HashMap::with_capacity(joints.len());
         let mut at = 0;
         for (i, j) in joints.iter().enumerate() {
+            by_name.entry(j.name.clone()).or_insert(i);
             assert!(
                 !matches!(j.parent, Some(p) if p >= i),
                 "joint {:?}: parent must come first",
@@ -158,6 +164,7 @@ impl Skeleton {
         Skeleton {
             joints,
             first_channel,
+            by_name,
         }
     }
 
@@ -168,7 +175,8 @@ impl Skeleton {
 
     /// The joint called `name` and its index.
     pub fn find(&self, name: &str) -> Option<(usize, &Joint)> {
-        self.joints.iter().enumerate().find(|(_, j)| j.name == name)
+        let &i = self.by_name.get(name)?;
+        Some((i, &self.joints[i]))
     }
 
     /// Number of channels in one frame.
@@ -321,9 +329,6 @@ pub enum ErrorKind {
     /// A root position was asked for but no joint has position channels.
     #[error("{0}")]
     NoPosition(String),
-    /// bvh_anim rejected (or disagreed with) a file the pre-scan accepted.
-    #[error("bvh_anim: {0}")]
-    Library(String),
 }
 
 /// A BVH error: the file, the 1-based line where known, and what is wrong.
@@ -536,61 +541,14 @@ pub fn read(path: &Path) -> Result<BvhData, BvhError> {
 
 /// Reads BVH text; `source` names it in errors and in [`BvhData::source`].
 pub fn read_str(text: &str, source: &str) -> Result<BvhData, BvhError> {
+    // The strict scan reads the hierarchy and every value itself, in one linear pass: a
+    // second parser would add its own O(joints²) parent lookup and its own failure modes.
     let scanned = scan::scan(text, source)?;
-    let lib = |msg: String| BvhError::whole(source, ErrorKind::Library(msg));
-
-    // The scan rejects every input we know bvh_anim to panic on; the guard keeps a
-    // panic we do not know about from taking the caller down.
-    let parsed = std::panic::catch_unwind(|| bvh_anim::from_bytes(text.as_bytes()))
-        .map_err(|_| lib("the parser panicked on this file".into()))?;
-    let bvh = parsed.map_err(|e| match e.line() {
-        // bvh_anim counts lines from 0.
-        Some(l) => BvhError::at(source, l + 1, ErrorKind::Library(e.to_string())),
-        None => lib(e.to_string()),
-    })?;
-
-    let sk = &scanned.skeleton;
-    let theirs: Vec<_> = bvh.joints().collect();
-    if theirs.len() != sk.joints().len() {
-        return Err(lib(format!(
-            "read {} joints where the hierarchy declares {}",
-            theirs.len(),
-            sk.joints().len()
-        )));
-    }
-    for (mine, their) in sk.joints().iter().zip(&theirs) {
-        let kinds: Vec<&str> = their
-            .data()
-            .channels()
-            .iter()
-            .map(|c| c.channel_type().as_str())
-            .collect();
-        let ours: Vec<&str> = mine.channels.iter().map(|c| c.name()).collect();
-        if kinds != ours {
-            return Err(lib(format!(
-                "joint {:?}: read channels {kinds:?}, the file declares {ours:?}",
-                mine.name
-            )));
-        }
-    }
-    let width = sk.channel_count();
-    let mut values = Vec::with_capacity(scanned.frames * width);
-    for f in bvh.frames() {
-        values.extend_from_slice(f.as_slice());
-    }
-    if values.len() != scanned.frames * width {
-        return Err(lib(format!(
-            "read {} values, expected {} frames × {} channels",
-            values.len(),
-            scanned.frames,
-            width
-        )));
-    }
     Ok(BvhData {
         skeleton: scanned.skeleton,
         frame_time: scanned.frame_time,
         frames: scanned.frames,
-        values,
+        values: scanned.values,
         source: source.to_string(),
     })
 }

@@ -1,9 +1,11 @@
-//! The validating pre-scan: a strict tokeniser of the whole file that builds the
-//! [`Skeleton`] and checks every frame line before bvh_anim sees the text.
+//! The BVH reader: a strict tokeniser of the whole file that builds the [`Skeleton`]
+//! and reads every frame line, in one pass linear in the file.
 //!
-//! Why it exists: bvh_anim 0.4 panics on several malformed hierarchies, accepts NaN
-//! and inf silently and reports a wrong value count without a line. Scanning first
-//! turns every such case into a [`BvhError`] that names the 1-based line.
+//! It replaced bvh_anim 0.4, which panics on several malformed hierarchies, accepts
+//! NaN and inf silently, reports a wrong value count without a line and looks parents
+//! up in O(joints²). Every malformed case is a [`BvhError`] naming the 1-based line;
+//! the rules it keeps (a leaf joint needs an End Site, `Frame Time:` spelled exactly)
+//! are the ones files written for bvh_anim already follow.
 
 use super::{BvhError, ChannelKind, ErrorKind, Joint, Skeleton};
 
@@ -12,6 +14,8 @@ pub(super) struct Scanned {
     pub skeleton: Skeleton,
     pub frames: usize,
     pub frame_time: f64,
+    /// Time-major values, `frames × skeleton.channel_count()`.
+    pub values: Vec<f32>,
 }
 
 /// One block on the hierarchy stack.
@@ -28,6 +32,9 @@ enum Pending {
     Joint(usize),
     EndSite(usize),
 }
+
+/// Channels one joint can have: X, Y and Z position and rotation.
+const MAX_JOINT_CHANNELS: usize = 6;
 
 fn parse_float(tok: &str) -> Result<f32, ErrorKind> {
     match tok.parse::<f32>() {
@@ -57,6 +64,8 @@ pub(super) fn scan(text: &str, file: &str) -> Result<Scanned, BvhError> {
     }
 
     let mut joints: Vec<Joint> = Vec::new();
+    // Joint names seen, so a file of many joints is checked for duplicates in linear time.
+    let mut names: std::collections::HashSet<String> = std::collections::HashSet::new();
     let mut stack: Vec<Block> = Vec::new();
     let mut pending = Pending::Nothing;
     let mut has_offset: Vec<bool> = Vec::new();
@@ -100,7 +109,7 @@ pub(super) fn scan(text: &str, file: &str) -> Result<Scanned, BvhError> {
                         format!("{first} {name}: text after the name (names cannot hold spaces)"),
                     ));
                 }
-                if joints.iter().any(|j| j.name == name) {
+                if !names.insert(name.clone()) {
                     return Err(header(n, format!("joint {name:?} appears twice")));
                 }
                 let parent = match stack.last() {
@@ -161,7 +170,8 @@ pub(super) fn scan(text: &str, file: &str) -> Result<Scanned, BvhError> {
                 }
                 match stack.pop() {
                     Some(Block::Joint(j)) => {
-                        // bvh_anim only records a leaf joint when its End Site closes.
+                        // A leaf joint without an End Site is malformed (BVH writers always
+                        // close a chain with one; bvh_anim, used before, lost such joints).
                         if children[j] == 0 && joints[j].end_site.is_none() {
                             return Err(header(
                                 n,
@@ -232,6 +242,16 @@ pub(super) fn scan(text: &str, file: &str) -> Result<Scanned, BvhError> {
                     Some(Ok(c)) => c,
                     _ => return Err(header(n, "CHANNELS needs a channel count".into())),
                 };
+                // Checked before anything is reserved: the count is the file's word, and a
+                // joint has at most one channel of each of the six kinds.
+                if count > MAX_JOINT_CHANNELS {
+                    return Err(header(
+                        n,
+                        format!(
+                            "CHANNELS says {count}; a joint has at most {MAX_JOINT_CHANNELS} channels"
+                        ),
+                    ));
+                }
                 let mut chans = Vec::with_capacity(count);
                 for t in toks {
                     let Some(c) = ChannelKind::parse(t) else {
@@ -304,7 +324,7 @@ pub(super) fn scan(text: &str, file: &str) -> Result<Scanned, BvhError> {
     })?;
     let frames = frames as usize;
     let (_, frame_time) = header_line("Frame Time: SECONDS (positive)", &|l| {
-        // bvh_anim wants exactly the tokens `Frame`, `Time:` and the number.
+        // Exactly the tokens `Frame`, `Time:` and the number, as other readers want.
         let t: Vec<&str> = l.split_ascii_whitespace().collect();
         match t[..] {
             ["Frame", "Time:", v] => v.parse::<f64>().ok().filter(|t| t.is_finite() && *t > 0.0),
@@ -313,6 +333,9 @@ pub(super) fn scan(text: &str, file: &str) -> Result<Scanned, BvhError> {
     })?;
 
     let mut seen = 0usize;
+    // Not reserved from the header's frame count (the file's word, checked only at the end):
+    // the vector grows with the lines actually read.
+    let mut values: Vec<f32> = Vec::new();
     while let Some((n, l)) = lines.next_nonempty() {
         if seen == frames {
             return Err(err(
@@ -328,7 +351,7 @@ pub(super) fn scan(text: &str, file: &str) -> Result<Scanned, BvhError> {
         for tok in l.split_ascii_whitespace() {
             count += 1;
             if count <= width {
-                parse_float(tok).map_err(|k| err(n, k))?;
+                values.push(parse_float(tok).map_err(|k| err(n, k))?);
             }
         }
         if count != width {
@@ -357,6 +380,7 @@ pub(super) fn scan(text: &str, file: &str) -> Result<Scanned, BvhError> {
         skeleton,
         frames,
         frame_time,
+        values,
     })
 }
 
@@ -392,5 +416,52 @@ impl<'a> Lines<'a> {
             .by_ref()
             .filter(|(_, l)| !l.trim().is_empty())
             .count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::bvh::read_str;
+    use std::fmt::Write;
+
+    const CORPUS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/corpus/bvh");
+
+    #[test]
+    fn huge_channel_counts_are_errors_naming_file_and_line() {
+        for n in ["18446744073709551615", "1000000000000"] {
+            let name = format!("crash-channels-{n}.bvh");
+            let text = std::fs::read_to_string(format!("{CORPUS}/{name}")).unwrap();
+            let e = read_str(&text, &name).unwrap_err().to_string();
+            assert!(e.contains(&format!("{name}:5:")), "{e}");
+            assert!(e.contains("at most 6"), "{e}");
+        }
+        let text = std::fs::read_to_string(format!("{CORPUS}/valid-one-joint.bvh")).unwrap();
+        let d = read_str(&text, "valid").unwrap();
+        assert_eq!((d.frames, d.values.len()), (1, 6));
+    }
+
+    /// 40,000 joints took 12 s to inspect with the quadratic lookups; read in one pass now
+    /// (no time asserted: the test would only grow slow again).
+    #[test]
+    fn many_joints_read_with_their_values() {
+        let joints = 40_000;
+        let mut t = String::from("HIERARCHY\nROOT R\n{\nOFFSET 0 0 0\nCHANNELS 1 Zrotation\n");
+        for j in 0..joints - 1 {
+            write!(t, "JOINT J{j}\n{{\nOFFSET 0 1 0\nCHANNELS 1 Xrotation\n").unwrap();
+            t.push_str("End Site\n{\nOFFSET 0 1 0\n}\n}\n");
+        }
+        t.push_str("}\nMOTION\nFrames: 2\nFrame Time: 0.01\n");
+        for f in 0..2 {
+            for c in 0..joints {
+                write!(t, "{} ", (f * joints + c) % 7).unwrap();
+            }
+            t.push('\n');
+        }
+        let d = read_str(&t, "many").unwrap();
+        assert_eq!(d.skeleton.joints().len(), joints);
+        assert_eq!(d.values.len(), 2 * joints);
+        assert_eq!(d.values[joints + 3], ((joints + 3) % 7) as f32);
+        let (i, _) = d.skeleton.find("J39000").unwrap();
+        assert_eq!(i, 39_001);
     }
 }
