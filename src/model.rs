@@ -20,6 +20,17 @@ use std::path::{Path, PathBuf};
 /// The model file format this build reads and writes.
 pub const SCHEMA_VERSION: u32 = 1;
 
+/// Shortest `frame_time` a model may have (10 kHz): the recogniser derives its hop, settle and
+/// ring sizes from it, and a tiny one (1e-45 s) makes them overflow.
+pub const MIN_FRAME_TIME: f32 = 1e-4;
+/// Longest `frame_time` a model may have (one frame per 10 s).
+pub const MAX_FRAME_TIME: f32 = 10.0;
+/// Most raw channels a model may take (a skeleton of ~1,300 joints of three rotations).
+pub const MAX_CHANNELS: usize = 4096;
+/// Most frames a prototype may have (83 s at 120 fps): windows, rings and warp scratch are
+/// sized from it.
+pub const MAX_PROTOTYPE_FRAMES: usize = 10_000;
+
 /// What a candidate's score is (see [`crate::classify`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -263,6 +274,12 @@ impl Model {
         if self.channels.is_empty() {
             return Err("`channels` is empty".into());
         }
+        if self.channels.len() > MAX_CHANNELS {
+            return Err(format!(
+                "`channels` has {} names (at most {MAX_CHANNELS})",
+                self.channels.len()
+            ));
+        }
         let map = FeatureMap::new(&self.features, &self.channels)
             .map_err(|e| format!("`features` do not fit `channels`: {e}"))?;
         if map.names() != self.feature_names.as_slice() {
@@ -272,9 +289,11 @@ impl Model {
                 map.names().len()
             ));
         }
-        if !(self.frame_time.is_finite() && self.frame_time > 0.0) {
+        if !(self.frame_time.is_finite()
+            && (MIN_FRAME_TIME..=MAX_FRAME_TIME).contains(&self.frame_time))
+        {
             return Err(format!(
-                "frame_time is {} (must be a positive number of seconds)",
+                "frame_time is {} (must be between {MIN_FRAME_TIME} and {MAX_FRAME_TIME} seconds)",
                 self.frame_time
             ));
         }
@@ -297,7 +316,18 @@ impl Model {
             if g.frames == 0 {
                 return Err(format!("{} is 0", at("frames")));
             }
-            let want = g.frames * c;
+            if g.frames > MAX_PROTOTYPE_FRAMES {
+                return Err(format!(
+                    "{} is {} (at most {MAX_PROTOTYPE_FRAMES})",
+                    at("frames"),
+                    g.frames
+                ));
+            }
+            // Cannot overflow after the two bounds above; checked anyway, so a change of
+            // either bound cannot let `frames × curves` wrap to a stored length.
+            let Some(want) = g.frames.checked_mul(c) else {
+                return Err(format!("{} × curves overflows", at("frames")));
+            };
             for (name, v) in [
                 ("prototype", &g.prototype),
                 ("mean", &g.mean),
@@ -396,5 +426,46 @@ impl Model {
             let _ = std::fs::remove_file(&tmp);
             io(e)
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CORPUS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/corpus/model");
+
+    fn load(name: &str) -> Result<Model, ModelError> {
+        Model::load(Path::new(CORPUS).join(name))
+    }
+
+    #[test]
+    fn corpus_models_that_crashed_are_refused_naming_file_and_field() {
+        for (file, field) in [
+            ("crash-frames-times-curves-wraps.json", "clusters[0].frames"),
+            ("crash-frame-time-1e-45.json", "frame_time"),
+        ] {
+            let e = load(file).unwrap_err().to_string();
+            assert!(e.contains(file) && e.contains(field), "{e}");
+        }
+        load("valid-one-cluster.json").expect("the base of the crash files is valid");
+    }
+
+    #[test]
+    fn size_fields_are_bounded() {
+        let base = load("valid-one-cluster.json").unwrap();
+        let mut m = base.clone();
+        m.clusters[0].frames = MAX_PROTOTYPE_FRAMES + 1;
+        assert!(m.validate().unwrap_err().contains("clusters[0].frames"));
+        for t in [MIN_FRAME_TIME / 2.0, MAX_FRAME_TIME * 2.0, 0.0, f32::NAN] {
+            let mut m = base.clone();
+            m.frame_time = t;
+            assert!(m.validate().unwrap_err().contains("frame_time"), "{t}");
+        }
+        let mut m = base.clone();
+        m.channels = (0..=MAX_CHANNELS)
+            .map(|i| format!("J{i}.Xrotation"))
+            .collect();
+        assert!(m.validate().unwrap_err().contains("channels"));
     }
 }
