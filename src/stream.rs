@@ -134,10 +134,14 @@ pub struct Mapping {
 impl Mapping {
     /// Maps `declared` (the sender's channel names) onto `wanted` (the model's) by name.
     pub fn new(declared: &[String], wanted: &[String]) -> Self {
-        let source = wanted
-            .iter()
-            .map(|w| declared.iter().position(|d| d == w))
-            .collect();
+        // Hashed: a skeleton message may name thousands of channels. The first of duplicate
+        // names wins, as a linear search would pick it.
+        let mut at: std::collections::HashMap<&str, usize> =
+            std::collections::HashMap::with_capacity(declared.len());
+        for (i, d) in declared.iter().enumerate() {
+            at.entry(d.as_str()).or_insert(i);
+        }
+        let source = wanted.iter().map(|w| at.get(w.as_str()).copied()).collect();
         Mapping {
             source,
             width: declared.len(),
@@ -326,7 +330,7 @@ impl Feed {
                 return Err(DropReason::Duplicate);
             }
             if index < last {
-                if last - index <= RESTART_JUMP {
+                if last.saturating_sub(index) <= RESTART_JUMP {
                     return Err(DropReason::Late);
                 }
                 restarted = true;
@@ -338,7 +342,7 @@ impl Feed {
             mapping.apply(values, &mut self.out);
         }
         self.last_index = Some(index);
-        self.next_auto = index + 1;
+        self.next_auto = index.saturating_add(1);
         Ok(Accepted {
             index,
             values: &self.out,

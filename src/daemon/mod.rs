@@ -10,6 +10,7 @@
 //! The engine is reached only through [`Engine`]: a model's raw channel names and a factory of
 //! per-performer [`Spotter`]s, so the daemon serves any [`crate::recognizer::WindowClassifier`].
 
+mod limit;
 pub mod replay;
 mod stats;
 
@@ -20,6 +21,7 @@ use crate::recognizer::{Event, Recognizer, WindowClassifier};
 use crate::stream::Feed;
 use anyhow::Context;
 use crossbeam_channel::{bounded, Receiver, Sender, TrySendError};
+use limit::{held_note, shown, LogLimit};
 use std::collections::HashMap;
 use std::hash::{Hash, Hasher};
 use std::io::Write;
@@ -277,10 +279,21 @@ impl Handle {
     }
 }
 
+/// Runs the loader with a guard: a loader that panics on a file it should have refused is an
+/// error like any other, and never takes the receiver thread down with it.
+fn load_guarded(loader: &Loader, path: &Path) -> anyhow::Result<Engine> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| loader(path))).unwrap_or_else(|_| {
+        Err(anyhow::anyhow!(
+            "{}: the model loader panicked on this file",
+            path.display()
+        ))
+    })
+}
+
 /// Loads the model, binds the socket and starts the threads; returns once listening.
 pub fn spawn(cfg: ServeConfig) -> anyhow::Result<Handle> {
     let engine = Arc::new(
-        (cfg.loader)(&cfg.model)
+        load_guarded(&cfg.loader, &cfg.model)
             .with_context(|| format!("loading the model {}", cfg.model.display()))?,
     );
     let socket = UdpSocket::bind(cfg.listen)
@@ -345,6 +358,7 @@ pub fn spawn(cfg: ServeConfig) -> anyhow::Result<Handle> {
         loader: cfg.loader.clone(),
         stats_every: cfg.stats_every,
         watch: cfg.watch,
+        bad_log: LogLimit::new(Duration::from_secs(1)),
     };
     threads.push(
         std::thread::Builder::new()
@@ -373,6 +387,7 @@ struct Receiver_ {
     loader: Loader,
     stats_every: Option<Duration>,
     watch: bool,
+    bad_log: LogLimit,
 }
 
 fn shard(performer: &str, n: usize) -> usize {
@@ -444,7 +459,7 @@ impl Receiver_ {
     }
 
     fn reload(&self) {
-        match (self.loader)(&self.model) {
+        match load_guarded(&self.loader, &self.model) {
             Ok(engine) => {
                 info!(
                     "model reloaded from {} ({})",
@@ -475,8 +490,12 @@ impl Receiver_ {
                 Err(e) => {
                     self.stats.count_packet_error(e.reason());
                     // One line per bad packet would let a broken sender flood the log.
-                    if self.stats.bad_packets_total() <= 10 {
-                        warn!("from {from}: {e} (dropped; counted in the stats)");
+                    if let Some(held) = self.bad_log.allow() {
+                        warn!(
+                            "from {from}: {} (dropped; counted in the stats){}",
+                            limit::cut(&e.to_string()),
+                            held_note(held)
+                        );
                     }
                     continue;
                 }
@@ -528,6 +547,9 @@ impl Performer {
 
 fn worker(rx: Receiver<Work>, mut engine: Arc<Engine>, events: Sender<EventRecord>, stats: &Stats) {
     let mut performers: HashMap<Arc<str>, Performer> = HashMap::new();
+    // A burst of new names must not become a burst of log lines.
+    let new_log = LogLimit::new(Duration::from_secs(1));
+    let missing_log = LogLimit::new(Duration::from_secs(1));
     let emit = |p: &Arc<str>, e: Event| {
         stats.events.inc();
         let _ = events.send(EventRecord {
@@ -539,20 +561,28 @@ fn worker(rx: Receiver<Work>, mut engine: Arc<Engine>, events: Sender<EventRecor
         match msg {
             Work::Skeleton(name, channels) => {
                 let p = performers.entry(name.clone()).or_insert_with(|| {
-                    info!(
-                        "new performer {name:?} (skeleton of {} channels)",
-                        channels.len()
-                    );
+                    if let Some(held) = new_log.allow() {
+                        info!(
+                            "new performer {} (skeleton of {} channels){}",
+                            shown(&name),
+                            channels.len(),
+                            held_note(held)
+                        );
+                    }
                     stats.performers.inc();
                     Performer::new(&engine)
                 });
                 let change = p.feed.skeleton(&channels);
                 if let Some(missing) = change.newly_missing {
-                    warn!(
-                        "performer {name:?} lacks {} of the model's channels; they read 0: {}",
-                        missing.len(),
-                        missing.join(", ")
-                    );
+                    if let Some(held) = missing_log.allow() {
+                        warn!(
+                            "performer {} lacks {} of the model's channels; they read 0: {}{}",
+                            shown(&name),
+                            missing.len(),
+                            limit::cut(&missing.join(", ")),
+                            held_note(held)
+                        );
+                    }
                 }
                 if change.changed {
                     while let Some(e) = p.spotter.flush() {
@@ -563,11 +593,26 @@ fn worker(rx: Receiver<Work>, mut engine: Arc<Engine>, events: Sender<EventRecor
                 p.declared = Some(channels);
             }
             Work::Frame(name, index, values) => {
-                let p = performers.entry(name.clone()).or_insert_with(|| {
-                    info!("new performer {name:?} (frames before any skeleton)");
+                if !performers.contains_key(&name) {
+                    // A fresh feed takes only frames of the model's width: refuse the rest
+                    // before anything is built for a name that may never send a usable frame.
+                    if values.len() != engine.channels.len() {
+                        stats.count_drop(crate::stream::DropReason::NoSkeleton);
+                        continue;
+                    }
+                    if let Some(held) = new_log.allow() {
+                        info!(
+                            "new performer {} (frames before any skeleton){}",
+                            shown(&name),
+                            held_note(held)
+                        );
+                    }
                     stats.performers.inc();
-                    Performer::new(&engine)
-                });
+                    performers.insert(name.clone(), Performer::new(&engine));
+                }
+                let Some(p) = performers.get_mut(&name) else {
+                    continue;
+                };
                 match p.feed.frame(index, &values) {
                     Ok(a) => {
                         stats.frames_taken.inc();
@@ -643,3 +688,6 @@ fn writer(
     }
     let _ = out.flush();
 }
+
+#[cfg(test)]
+mod tests;

@@ -103,6 +103,8 @@ pub struct Stats {
     pub unknown_address: Counter,
     /// Messages with wrong arguments.
     pub bad_arguments: Counter,
+    /// Messages whose performer name is longer than [`crate::osc::MAX_PERFORMER_NAME`].
+    pub name_too_long: Counter,
     /// Frames dropped: no skeleton and the wrong width.
     pub no_skeleton: Counter,
     /// Frames dropped: width differs from the declared skeleton.
@@ -130,6 +132,7 @@ impl Stats {
             "too_deep" => self.too_deep.inc(),
             "unknown_address" => self.unknown_address.inc(),
             "bad_arguments" => self.bad_arguments.inc(),
+            "name_too_long" => self.name_too_long.inc(),
             _ => self.malformed.inc(),
         };
     }
@@ -140,6 +143,7 @@ impl Stats {
             + self.too_deep.get()
             + self.unknown_address.get()
             + self.bad_arguments.get()
+            + self.name_too_long.get()
     }
 
     /// Counts a frame the feed refused.
@@ -165,6 +169,7 @@ impl Stats {
                 too_deep: self.too_deep.get(),
                 unknown_address: self.unknown_address.get(),
                 bad_arguments: self.bad_arguments.get(),
+                name_too_long: self.name_too_long.get(),
                 no_skeleton: self.no_skeleton.get(),
                 wrong_width: self.wrong_width.get(),
                 late: self.late.get(),
@@ -191,6 +196,8 @@ pub struct Dropped {
     pub unknown_address: u64,
     /// Wrong arguments.
     pub bad_arguments: u64,
+    /// Performer name too long.
+    pub name_too_long: u64,
     /// No skeleton and the wrong width.
     pub no_skeleton: u64,
     /// Width differs from the skeleton.
@@ -237,7 +244,7 @@ impl StatsSnapshot {
         info!(
             "counters: packets={} frames={} taken={} events={} performers={} \
              dropped: malformed={} too_deep={} unknown_address={} bad_arguments={} \
-             no_skeleton={} wrong_width={} late={} duplicate={} overload={} \
+             name_too_long={} no_skeleton={} wrong_width={} late={} duplicate={} overload={} \
              rounds={} round_p50_us={} round_p99_us={}",
             self.packets,
             self.frames,
@@ -248,6 +255,7 @@ impl StatsSnapshot {
             d.too_deep,
             d.unknown_address,
             d.bad_arguments,
+            d.name_too_long,
             d.no_skeleton,
             d.wrong_width,
             d.late,
