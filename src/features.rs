@@ -190,24 +190,22 @@ pub fn constant_joints(motions: &[Motion], tol: f32) -> Vec<String> {
             }
         }
     }
-    let mut out: Vec<String> = Vec::new();
-    let mut seen: Vec<&str> = Vec::new();
-    for n in names {
+    // One pass, hashed by joint: a file of many joints stays linear.
+    let mut order: Vec<&str> = Vec::new();
+    let mut still: std::collections::HashMap<&str, bool> = std::collections::HashMap::new();
+    for (n, &mv) in names.iter().zip(&moving) {
         let j = Motion::joint_of(n);
-        if seen.contains(&j) {
-            continue;
-        }
-        seen.push(j);
-        let all_still = names
-            .iter()
-            .zip(&moving)
-            .filter(|(n2, _)| Motion::joint_of(n2) == j)
-            .all(|(_, &mv)| !mv);
-        if all_still {
-            out.push(j.to_string());
-        }
+        let s = still.entry(j).or_insert_with(|| {
+            order.push(j);
+            true
+        });
+        *s &= !mv;
     }
-    out
+    order
+        .into_iter()
+        .filter(|j| still[j])
+        .map(str::to_string)
+        .collect()
 }
 
 fn parse_channel(name: &str) -> Option<(&str, bool, u8)> {
@@ -235,12 +233,15 @@ impl FeatureMap {
     pub fn new(config: &FeatureConfig, raw_names: &[String]) -> Result<FeatureMap, FeatureError> {
         let mut order: Vec<String> = Vec::new();
         let mut joints: Vec<JointMap> = Vec::new();
+        // Joint name -> index in `order`, so a skeleton of many joints maps in linear time.
+        let mut index: std::collections::HashMap<&str, usize> = std::collections::HashMap::new();
         for (i, n) in raw_names.iter().enumerate() {
             let (joint, is_rot, axis) =
                 parse_channel(n).ok_or_else(|| FeatureError::UnknownChannel(n.clone()))?;
-            let k = match order.iter().position(|j| j == joint) {
-                Some(k) => k,
+            let k = match index.get(joint) {
+                Some(&k) => k,
                 None => {
+                    index.insert(joint, order.len());
                     order.push(joint.to_string());
                     joints.push(JointMap {
                         rot: Vec::new(),
@@ -272,8 +273,10 @@ impl FeatureMap {
         let mut kept = Vec::new();
         let mut names = Vec::new();
         const AX: [&str; 3] = ["X", "Y", "Z"];
+        let excluded: std::collections::HashSet<&str> =
+            config.exclude_joints.iter().map(String::as_str).collect();
         for (j, mut jm) in order.into_iter().zip(joints) {
-            if config.exclude_joints.contains(&j) {
+            if excluded.contains(j.as_str()) {
                 continue;
             }
             if !config.positions {

@@ -199,7 +199,12 @@ fn detect() -> u8 {
         _ => 2,
     };
     #[cfg(target_arch = "x86_64")]
-    let best = if std::arch::is_x86_feature_detected!("avx512f") {
+    // Each kernel is compiled with every feature it names: test each one, not one
+    // taken to imply the others (a VM may pass AVX-512F through and mask FMA).
+    let best = if std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+    {
         3
     } else if std::arch::is_x86_feature_detected!("avx2")
         && std::arch::is_x86_feature_detected!("fma")
