@@ -11,6 +11,7 @@ mod classify_default_model;
 mod classify_real;
 mod daemon_e2e;
 mod daemon_udp;
+mod docs_check;
 mod eval;
 mod features;
 mod inspect;
