@@ -32,17 +32,29 @@ pub struct Args {
     /// Reload the model when its file changes (SIGHUP always reloads).
     #[arg(long)]
     pub watch: bool,
+    /// Most performers alive at once; a new name beyond it takes the place of one silent over
+    /// a second, or is refused (counted as performers_refused).
+    #[arg(long, default_value_t = 64)]
+    pub max_performers: usize,
+    /// Seconds of silence after which a performer is forgotten (its pending gesture is
+    /// decided first; counted as evicted).
+    #[arg(long, default_value_t = 30.0)]
+    pub idle_timeout: f64,
+    /// Only take datagrams from these source blocks (CIDR, comma-separated: 10.0.0.0/24,::1);
+    /// others are counted as not_allowed and dropped. Default: any source.
+    #[arg(long, value_delimiter = ',')]
+    pub allow: Vec<daemon::Cidr>,
     /// Seconds between counter log lines (0: never).
     #[arg(long, default_value_t = 10.0)]
     pub stats_interval: f64,
-    /// Frames between classification rounds (default: 0.1 s worth).
-    #[arg(long)]
+    /// Frames between classification rounds (default: 0.1 s worth; at most 10000).
+    #[arg(long, value_parser = frames_arg)]
     pub hop: Option<usize>,
     /// Frames without a better window before a gesture is emitted (default: 0.2 s worth).
-    #[arg(long)]
+    #[arg(long, value_parser = frames_arg)]
     pub settle: Option<usize>,
     /// Longest wait in frames from first finding a gesture to emitting it (default: 0.6 s worth).
-    #[arg(long)]
+    #[arg(long, value_parser = frames_arg)]
     pub max_delay: Option<usize>,
     /// Candidate window lengths as multiples of each prototype's length.
     #[arg(long, value_delimiter = ',', default_value = "0.7,0.85,1,1.15,1.3")]
@@ -63,6 +75,15 @@ pub struct Args {
     /// (default 2; 0 for noise-free input).
     #[arg(long)]
     pub noise_factor: Option<f32>,
+}
+
+/// A frame count flag: ring and window sizes derive from it, so it is bounded.
+fn frames_arg(s: &str) -> Result<usize, String> {
+    const MAX: usize = 10_000;
+    match s.parse::<usize>() {
+        Ok(n) if (1..=MAX).contains(&n) => Ok(n),
+        _ => Err(format!("expected a frame count from 1 to {MAX}")),
+    }
 }
 
 /// `--spotting` values.
@@ -126,6 +147,23 @@ pub fn spotting(a: &Args) -> Spotting {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     init_logging();
+    // Window lengths are prototype lengths times these: bounded like the prototypes.
+    if let Some(s) = args
+        .scales
+        .iter()
+        .find(|s| !(s.is_finite() && **s > 0.0 && **s <= 4.0))
+    {
+        anyhow::bail!("--scales {s}: each scale must be above 0 and at most 4");
+    }
+    anyhow::ensure!(
+        args.idle_timeout.is_finite() && args.idle_timeout > 0.0 && args.idle_timeout <= 1e6,
+        "--idle-timeout {}: expected a positive number of seconds",
+        args.idle_timeout
+    );
+    anyhow::ensure!(
+        args.max_performers >= 1,
+        "--max-performers must be at least 1"
+    );
     let osc_out = match &args.osc_out {
         Some(s) => Some(
             s.to_socket_addrs()
@@ -146,6 +184,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         cfg.workers = w.max(1);
     }
     cfg.watch = args.watch;
+    cfg.max_performers = args.max_performers;
+    cfg.idle_timeout = Duration::from_secs_f64(args.idle_timeout);
+    cfg.allow = args.allow.clone();
     cfg.stats_every =
         (args.stats_interval > 0.0).then(|| Duration::from_secs_f64(args.stats_interval));
 

@@ -5,15 +5,25 @@
 //! (sharded by a hash of the performer name, so one performer's frames stay in order on one
 //! thread), and one writer that serialises events to the events file and `/mocap/label`.
 //! Frames pass receiver → worker over bounded crossbeam channels; a full channel drops the frame
-//! and counts it (`overload`) rather than stalling the socket.
+//! and counts it (`overload`) rather than stalling the socket, and one performer may hold at most
+//! a quarter of a worker's queue, so a flooding sender cannot starve the others. Events pass
+//! worker → writer the same way (`events` drops): a slow or gone consumer never blocks capture.
+//!
+//! Limits, each with its counter (see `docs/daemon.md`): datagram size (the 64 KiB UDP buffer),
+//! bundle depth ([`osc::MAX_NESTING`], `too_deep`), performer name length
+//! ([`osc::MAX_PERFORMER_NAME`], `name_too_long`), live performers ([`ServeConfig::max_performers`],
+//! `performers_refused`), queue ([`ServeConfig::queue`], `overload`), sources
+//! ([`ServeConfig::allow`], `not_allowed`).
 //!
 //! The engine is reached only through [`Engine`]: a model's raw channel names and a factory of
 //! per-performer [`Spotter`]s, so the daemon serves any [`crate::recognizer::WindowClassifier`].
 
+pub mod allow;
 mod limit;
 pub mod replay;
 mod stats;
 
+pub use allow::Cidr;
 pub use stats::{Stats, StatsSnapshot};
 
 use crate::osc;
@@ -27,9 +37,10 @@ use std::hash::{Hash, Hasher};
 use std::io::Write;
 use std::net::{SocketAddr, UdpSocket};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, OnceLock};
 use std::thread::JoinHandle;
-use std::time::{Duration, SystemTime};
+use std::time::{Duration, Instant, SystemTime};
 use tracing::{info, warn};
 
 /// A per-performer spotter as the daemon drives it (object-safe view of a [`Recognizer`]).
@@ -211,7 +222,23 @@ pub struct ServeConfig {
     pub watch: bool,
     /// Frames buffered per worker before new frames are dropped as `overload`.
     pub queue: usize,
+    /// Most performers alive at once; a new name beyond it evicts the longest-silent performer
+    /// (silent over [`EVICT_WHEN_FULL_AFTER`]) or is refused (`performers_refused`).
+    pub max_performers: usize,
+    /// A performer silent this long is flushed and forgotten (`evicted`).
+    pub idle_timeout: Duration,
+    /// A performer silent this long has its pending gesture decided (`silence_flushes`); it
+    /// stays for later frames.
+    pub flush_after: Duration,
+    /// Source addresses that may send (empty: any).
+    pub allow: Vec<Cidr>,
+    /// How long after a stop the workers still classify frames queued before it; the rest
+    /// are dropped (`at_stop`) so a stop under any load takes about this long.
+    pub stop_grace: Duration,
 }
+
+/// A full performer table evicts a performer silent at least this long to make room.
+pub const EVICT_WHEN_FULL_AFTER: Duration = Duration::from_secs(1);
 
 impl ServeConfig {
     /// Defaults for everything but the model: 127.0.0.1:9000, one worker per core (at most 4),
@@ -228,6 +255,11 @@ impl ServeConfig {
             stats_every: Some(Duration::from_secs(10)),
             watch: false,
             queue: 8192,
+            max_performers: 64,
+            idle_timeout: Duration::from_secs(30),
+            flush_after: Duration::from_millis(400),
+            allow: Vec::new(),
+            stop_grace: Duration::from_millis(300),
         }
     }
 }
@@ -239,9 +271,20 @@ enum Control {
 
 enum Work {
     Skeleton(Arc<str>, Vec<String>),
-    Frame(Arc<str>, Option<i64>, Vec<f32>),
+    /// A frame, with its performer's count of frames queued (decremented when taken).
+    Frame(Arc<str>, Option<i64>, Vec<f32>, Arc<AtomicUsize>),
     Engine(Arc<Engine>),
     Shutdown,
+}
+
+/// What the threads share about limits and stopping.
+struct Shared {
+    max_performers: usize,
+    live: AtomicUsize,
+    idle_timeout: Duration,
+    flush_after: Duration,
+    /// Set once at a stop: frames met after it are dropped unclassified.
+    stop_at: OnceLock<Instant>,
 }
 
 /// A running daemon.
@@ -249,6 +292,7 @@ pub struct Handle {
     addr: SocketAddr,
     control: tokio::sync::mpsc::UnboundedSender<Control>,
     threads: Vec<JoinHandle<()>>,
+    writer: Option<(JoinHandle<()>, Receiver<()>)>,
     stats: Arc<Stats>,
 }
 
@@ -268,12 +312,25 @@ impl Handle {
         let _ = self.control.send(Control::Reload);
     }
 
-    /// Stops receiving, finishes the windows in flight, flushes the events and waits for every
-    /// thread. Returns the final counters.
+    /// Stops receiving, classifies what was queued for up to [`ServeConfig::stop_grace`]
+    /// (the rest is counted as `at_stop`), decides every pending gesture, writes the events
+    /// and waits for the threads. A writer stuck on a consumer that does not read is given
+    /// 0.5 s and then left behind (its unwritten events counted as `events`). Returns the
+    /// final counters.
     pub fn shutdown(self) -> StatsSnapshot {
         let _ = self.control.send(Control::Shutdown);
         for t in self.threads {
             let _ = t.join();
+        }
+        if let Some((t, done)) = self.writer {
+            match done.recv_timeout(Duration::from_millis(500)) {
+                Ok(()) | Err(crossbeam_channel::RecvTimeoutError::Disconnected) => {
+                    let _ = t.join();
+                }
+                Err(crossbeam_channel::RecvTimeoutError::Timeout) => {
+                    warn!("the events consumer is not reading; stopping without it");
+                }
+            }
         }
         self.stats.snapshot()
     }
@@ -302,7 +359,7 @@ pub fn spawn(cfg: ServeConfig) -> anyhow::Result<Handle> {
     let addr = socket.local_addr()?;
     let stats = Arc::new(Stats::default());
 
-    let mut out: Box<dyn Write + Send> = match &cfg.events {
+    let out: Box<dyn Write + Send> = match &cfg.events {
         EventsOut::None => Box::new(std::io::sink()),
         EventsOut::Stdout => Box::new(std::io::stdout()),
         EventsOut::File(p) => Box::new(std::io::BufWriter::new(
@@ -317,29 +374,41 @@ pub fn spawn(cfg: ServeConfig) -> anyhow::Result<Handle> {
             } else {
                 SocketAddr::from(([0u16; 8], 0))
             })?;
+            // A send that would block is a counted failure, never a stalled writer.
+            s.set_nonblocking(true)?;
             Some((s, to))
         }
         None => None,
     };
 
+    let shared = Arc::new(Shared {
+        max_performers: cfg.max_performers.max(1),
+        live: AtomicUsize::new(0),
+        idle_timeout: cfg.idle_timeout,
+        flush_after: cfg.flush_after,
+        stop_at: OnceLock::new(),
+    });
     let (ev_tx, ev_rx) = bounded::<EventRecord>(4096);
     let mut threads = Vec::new();
     let tap = cfg.tap.clone();
     let wstats = stats.clone();
-    threads.push(
-        std::thread::Builder::new()
-            .name("mw-writer".into())
-            .spawn(move || writer(ev_rx, &mut out, osc_out, tap, &wstats))?,
-    );
+    let (done_tx, done_rx) = bounded::<()>(1);
+    let writer_thread = std::thread::Builder::new()
+        .name("mw-writer".into())
+        .spawn(move || {
+            writer(ev_rx, out, osc_out, tap, wstats);
+            let _ = done_tx.send(());
+        })?;
 
     let mut work_txs = Vec::new();
     for w in 0..cfg.workers.max(1) {
         let (tx, rx) = bounded::<Work>(cfg.queue.max(16));
-        let (engine, ev_tx, stats) = (engine.clone(), ev_tx.clone(), stats.clone());
+        let (engine, ev_tx, stats, shared) =
+            (engine.clone(), ev_tx.clone(), stats.clone(), shared.clone());
         threads.push(
             std::thread::Builder::new()
                 .name(format!("mw-worker-{w}"))
-                .spawn(move || worker(rx, engine, ev_tx, &stats))?,
+                .spawn(move || Worker::new(engine, ev_tx, &stats, &shared).run(rx))?,
         );
         work_txs.push(tx);
     }
@@ -352,6 +421,10 @@ pub fn spawn(cfg: ServeConfig) -> anyhow::Result<Handle> {
         .enable_time()
         .build()?;
     let recv = Receiver_ {
+        share: (cfg.queue.max(16) / 4).max(16),
+        allow: cfg.allow.clone(),
+        shared: shared.clone(),
+        stop_grace: cfg.stop_grace,
         work: work_txs,
         stats: rstats,
         model: cfg.model.clone(),
@@ -375,12 +448,31 @@ pub fn spawn(cfg: ServeConfig) -> anyhow::Result<Handle> {
         addr,
         control: ctl_tx,
         threads,
+        writer: Some((writer_thread, done_rx)),
         stats,
     })
 }
 
+/// A performer name as the receiver interns it, with its count of frames queued.
+#[derive(Clone)]
+struct Name {
+    name: Arc<str>,
+    queued: Arc<AtomicUsize>,
+}
+
+/// Names interned before the table is cleared (senders of ever-new names cannot grow it).
+const MAX_INTERNED: usize = 4096;
+
+/// Most datagrams taken from the socket after a stop (those a flood keeps arriving are not).
+const MAX_DRAIN: usize = 4096;
+
 #[allow(non_camel_case_types)]
 struct Receiver_ {
+    /// Most frames one performer may have queued on its worker.
+    share: usize,
+    allow: Vec<Cidr>,
+    shared: Arc<Shared>,
+    stop_grace: Duration,
     work: Vec<Sender<Work>>,
     stats: Arc<Stats>,
     model: PathBuf,
@@ -419,7 +511,7 @@ impl Receiver_ {
         let mut stats_tick = tokio::time::interval_at(tokio::time::Instant::now() + period, period);
         let mut watch_tick = tokio::time::interval(Duration::from_secs(1));
         let mut seen_mtime = mtime(&self.model);
-        let mut names: HashMap<String, Arc<str>> = HashMap::new();
+        let mut names: HashMap<String, Name> = HashMap::new();
         loop {
             tokio::select! {
                 biased;
@@ -444,8 +536,13 @@ impl Receiver_ {
                 }
             }
         }
-        // Datagrams already queued in the socket were sent before the stop: take them.
-        while let Ok((n, from)) = socket.try_recv_from(&mut buf) {
+        // Datagrams already queued in the socket were sent before the stop: take them, but
+        // not the ones a flood keeps adding.
+        let _ = self.shared.stop_at.set(Instant::now() + self.stop_grace);
+        for _ in 0..MAX_DRAIN {
+            let Ok((n, from)) = socket.try_recv_from(&mut buf) else {
+                break;
+            };
             self.datagram(&buf[..n], from, &mut names);
         }
         self.stop();
@@ -482,8 +579,12 @@ impl Receiver_ {
         }
     }
 
-    fn datagram(&self, d: &[u8], from: SocketAddr, names: &mut HashMap<String, Arc<str>>) {
+    fn datagram(&self, d: &[u8], from: SocketAddr, names: &mut HashMap<String, Name>) {
         self.stats.packets.inc();
+        if !allow::allowed(&self.allow, from.ip()) {
+            self.stats.not_allowed.inc();
+            return;
+        }
         for item in osc::decode(d) {
             let input = match item {
                 Ok(i) => i,
@@ -503,22 +604,37 @@ impl Receiver_ {
             let name = match names.get(input.performer()) {
                 Some(n) => n.clone(),
                 None => {
-                    let n: Arc<str> = Arc::from(input.performer());
+                    if names.len() >= MAX_INTERNED {
+                        names.clear();
+                    }
+                    let n = Name {
+                        name: Arc::from(input.performer()),
+                        queued: Arc::new(AtomicUsize::new(0)),
+                    };
                     names.insert(input.performer().to_string(), n.clone());
                     n
                 }
             };
-            let w = &self.work[shard(&name, self.work.len())];
+            let w = &self.work[shard(&name.name, self.work.len())];
             let msg = match input {
-                osc::Input::Skeleton { channels, .. } => Work::Skeleton(name, channels),
+                osc::Input::Skeleton { channels, .. } => Work::Skeleton(name.name, channels),
                 osc::Input::Frame { index, values, .. } => {
                     self.stats.frames.inc();
-                    Work::Frame(name, index, values)
+                    // Fair share: a performer with a quarter of the queue waiting gets no more.
+                    if name.queued.load(Ordering::Relaxed) >= self.share {
+                        self.stats.overload.inc();
+                        continue;
+                    }
+                    name.queued.fetch_add(1, Ordering::Relaxed);
+                    Work::Frame(name.name, index, values, name.queued)
                 }
             };
             match w.try_send(msg) {
                 Ok(()) => {}
-                Err(TrySendError::Full(_)) => {
+                Err(TrySendError::Full(m)) => {
+                    if let Work::Frame(_, _, _, q) = m {
+                        q.fetch_sub(1, Ordering::Relaxed);
+                    }
                     self.stats.overload.inc();
                 }
                 Err(TrySendError::Disconnected(_)) => {}
@@ -532,6 +648,10 @@ struct Performer {
     spotter: Box<dyn Spotter>,
     declared: Option<Vec<String>>,
     rounds: u64,
+    /// When its last message came.
+    seen: Instant,
+    /// Its pending gesture was decided after it went silent (cleared by its next frame).
+    flushed: bool,
 }
 
 impl Performer {
@@ -541,40 +661,213 @@ impl Performer {
             spotter: (engine.make)(),
             declared: None,
             rounds: 0,
+            seen: Instant::now(),
+            flushed: false,
         }
     }
 }
 
-fn worker(rx: Receiver<Work>, mut engine: Arc<Engine>, events: Sender<EventRecord>, stats: &Stats) {
-    let mut performers: HashMap<Arc<str>, Performer> = HashMap::new();
+/// How often a worker looks for silent performers when no message comes.
+const SWEEP: Duration = Duration::from_millis(50);
+
+/// One CPU thread's performers.
+struct Worker<'a> {
+    performers: HashMap<Arc<str>, Performer>,
+    engine: Arc<Engine>,
+    events: Sender<EventRecord>,
+    stats: &'a Stats,
+    shared: &'a Shared,
     // A burst of new names must not become a burst of log lines.
-    let new_log = LogLimit::new(Duration::from_secs(1));
-    let missing_log = LogLimit::new(Duration::from_secs(1));
-    let emit = |p: &Arc<str>, e: Event| {
-        stats.events.inc();
-        let _ = events.send(EventRecord {
+    new_log: LogLimit,
+    missing_log: LogLimit,
+    refused_log: LogLimit,
+    events_log: LogLimit,
+}
+
+impl<'a> Worker<'a> {
+    fn new(
+        engine: Arc<Engine>,
+        events: Sender<EventRecord>,
+        stats: &'a Stats,
+        shared: &'a Shared,
+    ) -> Self {
+        let second = || LogLimit::new(Duration::from_secs(1));
+        Worker {
+            performers: HashMap::new(),
+            engine,
+            events,
+            stats,
+            shared,
+            new_log: second(),
+            missing_log: second(),
+            refused_log: LogLimit::new(Duration::from_secs(10)),
+            events_log: LogLimit::new(Duration::from_secs(10)),
+        }
+    }
+
+    fn run(mut self, rx: Receiver<Work>) {
+        let mut swept = Instant::now();
+        loop {
+            match rx.recv_timeout(SWEEP) {
+                Ok(Work::Shutdown) => break,
+                Ok(msg) => self.handle(msg),
+                Err(crossbeam_channel::RecvTimeoutError::Timeout) => {}
+                Err(crossbeam_channel::RecvTimeoutError::Disconnected) => break,
+            }
+            if swept.elapsed() >= SWEEP {
+                swept = Instant::now();
+                self.sweep(swept);
+            }
+        }
+        let names: Vec<Arc<str>> = self.performers.keys().cloned().collect();
+        for name in names {
+            self.flush(&name);
+        }
+    }
+
+    /// Hands one event to the writer; a full writer queue drops it (counted), it never waits.
+    fn emit(&self, p: &Arc<str>, e: Event) {
+        self.stats.events.inc();
+        let r = EventRecord {
             performer: p.clone(),
             event: e,
-        });
-    };
-    for msg in rx {
+        };
+        if let Err(TrySendError::Full(_)) = self.events.try_send(r) {
+            self.stats.events_dropped.inc();
+            if let Some(held) = self.events_log.allow() {
+                warn!(
+                    "the events consumer falls behind: events dropped (counted){}",
+                    held_note(held)
+                );
+            }
+        }
+    }
+
+    /// Decides the pending gesture of one performer.
+    fn flush(&mut self, name: &Arc<str>) {
+        let Some(p) = self.performers.get_mut(name) else {
+            return;
+        };
+        let mut out = Vec::new();
+        while let Some(e) = p.spotter.flush() {
+            out.push(e);
+        }
+        for e in out {
+            self.emit(name, e);
+        }
+    }
+
+    fn remove(&mut self, name: &Arc<str>) {
+        self.flush(name);
+        if self.performers.remove(name).is_some() {
+            self.shared.live.fetch_sub(1, Ordering::Relaxed);
+            self.stats.evicted.inc();
+        }
+    }
+
+    /// Decides the gestures of performers gone silent and forgets the idle ones.
+    fn sweep(&mut self, now: Instant) {
+        let mut idle = Vec::new();
+        let mut silent = Vec::new();
+        for (name, p) in &self.performers {
+            let quiet = now.saturating_duration_since(p.seen);
+            if quiet >= self.shared.idle_timeout {
+                idle.push(name.clone());
+            } else if quiet >= self.shared.flush_after && !p.flushed {
+                silent.push(name.clone());
+            }
+        }
+        for name in silent {
+            // Counted before the events go out, so a reader of the events sees the count.
+            self.stats.silence_flushes.inc();
+            if let Some(p) = self.performers.get_mut(&name) {
+                p.flushed = true;
+            }
+            self.flush(&name);
+        }
+        for name in idle {
+            self.remove(&name);
+        }
+    }
+
+    /// Makes room for and builds a new performer, or refuses it (counted, logged rarely). Room
+    /// is made from this worker's performers only (the table is shared, the performers are not).
+    fn admit(&mut self, name: &Arc<str>, why: &str) -> bool {
+        let max = self.shared.max_performers;
+        let take = |n: usize| (n < max).then_some(n + 1);
+        if self
+            .shared
+            .live
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, take)
+            .is_err()
+        {
+            // Full: the longest-silent performer of this worker makes room if it has been
+            // quiet a while, so names that sent one frame cannot hold the table.
+            let now = Instant::now();
+            let victim = self
+                .performers
+                .iter()
+                .map(|(n, p)| (now.saturating_duration_since(p.seen), n))
+                .filter(|(q, _)| *q >= EVICT_WHEN_FULL_AFTER)
+                .max_by_key(|(q, _)| *q)
+                .map(|(_, n)| n.clone());
+            let admitted = match victim {
+                Some(v) => {
+                    self.remove(&v);
+                    self.shared
+                        .live
+                        .fetch_update(Ordering::AcqRel, Ordering::Acquire, take)
+                        .is_ok()
+                }
+                None => false,
+            };
+            if !admitted {
+                self.stats.performers_refused.inc();
+                if let Some(held) = self.refused_log.allow() {
+                    warn!(
+                        "performer {} refused: {max} performers are live (--max-performers){}",
+                        shown(name),
+                        held_note(held)
+                    );
+                }
+                return false;
+            }
+        }
+        if let Some(held) = self.new_log.allow() {
+            info!("new performer {} ({why}){}", shown(name), held_note(held));
+        }
+        self.stats.performers.inc();
+        self.performers
+            .insert(name.clone(), Performer::new(&self.engine));
+        true
+    }
+
+    fn handle(&mut self, msg: Work) {
         match msg {
             Work::Skeleton(name, channels) => {
-                let p = performers.entry(name.clone()).or_insert_with(|| {
-                    if let Some(held) = new_log.allow() {
-                        info!(
-                            "new performer {} (skeleton of {} channels){}",
-                            shown(&name),
-                            channels.len(),
-                            held_note(held)
-                        );
-                    }
-                    stats.performers.inc();
-                    Performer::new(&engine)
-                });
+                if !self.performers.contains_key(&name)
+                    && !self.admit(&name, &format!("skeleton of {} channels", channels.len()))
+                {
+                    return;
+                }
+                let Some(p) = self.performers.get_mut(&name) else {
+                    return;
+                };
+                p.seen = Instant::now();
                 let change = p.feed.skeleton(&channels);
+                let mut out = Vec::new();
+                if change.changed {
+                    while let Some(e) = p.spotter.flush() {
+                        out.push(e);
+                    }
+                    p.spotter.reset();
+                }
+                p.declared = Some(channels);
+                for e in out {
+                    self.emit(&name, e);
+                }
                 if let Some(missing) = change.newly_missing {
-                    if let Some(held) = missing_log.allow() {
+                    if let Some(held) = self.missing_log.allow() {
                         warn!(
                             "performer {} lacks {} of the model's channels; they read 0: {}{}",
                             shown(&name),
@@ -584,41 +877,42 @@ fn worker(rx: Receiver<Work>, mut engine: Arc<Engine>, events: Sender<EventRecor
                         );
                     }
                 }
-                if change.changed {
-                    while let Some(e) = p.spotter.flush() {
-                        emit(&name, e);
-                    }
-                    p.spotter.reset();
-                }
-                p.declared = Some(channels);
             }
-            Work::Frame(name, index, values) => {
-                if !performers.contains_key(&name) {
+            Work::Frame(name, index, values, queued) => {
+                queued.fetch_sub(1, Ordering::Relaxed);
+                if self
+                    .shared
+                    .stop_at
+                    .get()
+                    .is_some_and(|&t| Instant::now() > t)
+                {
+                    self.stats.stop_dropped.inc();
+                    return;
+                }
+                if !self.performers.contains_key(&name) {
                     // A fresh feed takes only frames of the model's width: refuse the rest
                     // before anything is built for a name that may never send a usable frame.
-                    if values.len() != engine.channels.len() {
-                        stats.count_drop(crate::stream::DropReason::NoSkeleton);
-                        continue;
+                    if values.len() != self.engine.channels.len() {
+                        self.stats.count_drop(crate::stream::DropReason::NoSkeleton);
+                        return;
                     }
-                    if let Some(held) = new_log.allow() {
-                        info!(
-                            "new performer {} (frames before any skeleton){}",
-                            shown(&name),
-                            held_note(held)
-                        );
+                    if !self.admit(&name, "frames before any skeleton") {
+                        return;
                     }
-                    stats.performers.inc();
-                    performers.insert(name.clone(), Performer::new(&engine));
                 }
-                let Some(p) = performers.get_mut(&name) else {
-                    continue;
+                let stats = self.stats;
+                let Some(p) = self.performers.get_mut(&name) else {
+                    return;
                 };
+                let mut out = Vec::new();
                 match p.feed.frame(index, &values) {
                     Ok(a) => {
+                        p.seen = Instant::now();
+                        p.flushed = false;
                         stats.frames_taken.inc();
                         if a.restarted {
                             while let Some(e) = p.spotter.flush() {
-                                emit(&name, e);
+                                out.push(e);
                             }
                             p.spotter.reset();
                         }
@@ -628,62 +922,100 @@ fn worker(rx: Receiver<Work>, mut engine: Arc<Engine>, events: Sender<EventRecor
                             p.rounds = rounds;
                             stats.round_us.record(us);
                         }
-                        if let Some(e) = ev {
-                            emit(&name, e);
-                        }
+                        out.extend(ev);
                     }
                     Err(reason) => stats.count_drop(reason),
                 }
+                for e in out {
+                    self.emit(&name, e);
+                }
             }
             Work::Engine(new) => {
-                engine = new;
-                for (name, p) in performers.iter_mut() {
-                    while let Some(e) = p.spotter.flush() {
-                        emit(name, e);
-                    }
+                self.engine = new;
+                let names: Vec<Arc<str>> = self.performers.keys().cloned().collect();
+                for name in names {
+                    self.flush(&name);
+                    let Some(p) = self.performers.get_mut(&name) else {
+                        continue;
+                    };
                     let declared = p.declared.take();
-                    *p = Performer::new(&engine);
+                    *p = Performer::new(&self.engine);
                     if let Some(d) = declared {
                         let _ = p.feed.skeleton(&d);
                         p.declared = Some(d);
                     }
                 }
             }
-            Work::Shutdown => break,
-        }
-    }
-    for (name, p) in performers.iter_mut() {
-        while let Some(e) = p.spotter.flush() {
-            emit(name, e);
+            Work::Shutdown => {}
         }
     }
 }
 
+/// Events waiting for the events file or pipe before new ones are dropped (counted as
+/// `events`): the file may be a pipe nobody reads.
+const FILE_QUEUE: usize = 4096;
+
+/// Fans events out: `/mocap/label` (non-blocking UDP) and the tap at once, the events file or
+/// pipe through a queue of its own on another thread, so a slow or stuck reader of the file
+/// never holds back the other outputs.
 fn writer(
     rx: Receiver<EventRecord>,
-    out: &mut dyn Write,
+    out: Box<dyn Write + Send>,
     osc_out: Option<(UdpSocket, SocketAddr)>,
     tap: Option<Sender<EventRecord>>,
-    stats: &Stats,
+    stats: Arc<Stats>,
 ) {
+    let (file_tx, file_rx) = bounded::<String>(FILE_QUEUE);
+    let fstats = stats.clone();
+    let file = std::thread::Builder::new()
+        .name("mw-events".into())
+        .spawn(move || write_lines(file_rx, out, &fstats));
+    let osc_log = LogLimit::new(Duration::from_secs(10));
+    let file_log = LogLimit::new(Duration::from_secs(10));
     for r in rx {
-        let line = r.to_json().to_string();
-        if let Err(e) = writeln!(out, "{line}").and_then(|_| out.flush()) {
-            if stats.write_errors.inc() == 0 {
-                warn!("cannot write an event: {e}");
-            }
-        }
         if let Some((s, to)) = &osc_out {
             let e = &r.event;
             let d = osc::encode_label(&r.performer, &e.label, e.start_frame, e.end_frame, e.score);
             if let Err(err) = s.send_to(&d, to) {
-                if stats.write_errors.inc() == 0 {
-                    warn!("cannot send /mocap/label to {to}: {err}");
+                stats.write_errors.inc();
+                if let Some(held) = osc_log.allow() {
+                    warn!(
+                        "cannot send /mocap/label to {to}: {err} (counted){}",
+                        held_note(held)
+                    );
+                }
+            }
+        }
+        if file.is_ok() {
+            if let Err(TrySendError::Full(_)) = file_tx.try_send(r.to_json().to_string()) {
+                stats.events_dropped.inc();
+                if let Some(held) = file_log.allow() {
+                    warn!(
+                        "the events file or pipe is not read fast enough: events dropped \
+                         (counted){}",
+                        held_note(held)
+                    );
                 }
             }
         }
         if let Some(t) = &tap {
             let _ = t.send(r);
+        }
+    }
+    drop(file_tx);
+    if let Ok(f) = file {
+        let _ = f.join();
+    }
+}
+
+fn write_lines(rx: Receiver<String>, mut out: Box<dyn Write + Send>, stats: &Stats) {
+    let log = LogLimit::new(Duration::from_secs(10));
+    for line in rx {
+        if let Err(e) = writeln!(out, "{line}").and_then(|_| out.flush()) {
+            stats.write_errors.inc();
+            if let Some(held) = log.allow() {
+                warn!("cannot write an event: {e} (counted){}", held_note(held));
+            }
         }
     }
     let _ = out.flush();

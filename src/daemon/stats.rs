@@ -113,8 +113,22 @@ pub struct Stats {
     pub late: Counter,
     /// Frames dropped: same index as the last one taken.
     pub duplicate: Counter,
-    /// Frames dropped because a worker's queue was full.
+    /// Frames dropped because a worker's queue was full, or the performer already held its
+    /// fair share of it.
     pub overload: Counter,
+    /// Datagrams from a source outside `--allow`.
+    pub not_allowed: Counter,
+    /// New performers refused: `--max-performers` live and none silent long enough to evict.
+    pub performers_refused: Counter,
+    /// Performers evicted: silent for `--idle-timeout`, or the longest silent when the table
+    /// was full.
+    pub evicted: Counter,
+    /// Pending gestures decided because their performer's frames stopped.
+    pub silence_flushes: Counter,
+    /// Events dropped because the writer's queue was full (a slow or stuck consumer).
+    pub events_dropped: Counter,
+    /// Frames still queued when a stop's grace time ran out, dropped unclassified.
+    pub stop_dropped: Counter,
     /// Successful model reloads.
     pub reloads: Counter,
     /// Refused model reloads.
@@ -175,7 +189,14 @@ impl Stats {
                 late: self.late.get(),
                 duplicate: self.duplicate.get(),
                 overload: self.overload.get(),
+                not_allowed: self.not_allowed.get(),
+                performers_refused: self.performers_refused.get(),
+                events: self.events_dropped.get(),
+                at_stop: self.stop_dropped.get(),
             },
+            evicted: self.evicted.get(),
+            silence_flushes: self.silence_flushes.get(),
+            write_errors: self.write_errors.get(),
             reloads: self.reloads.get(),
             reloads_refused: self.reloads_refused.get(),
             rounds: self.round_us.count(),
@@ -206,8 +227,16 @@ pub struct Dropped {
     pub late: u64,
     /// Duplicate.
     pub duplicate: u64,
-    /// Worker queue full.
+    /// Worker queue full, or the performer's fair share of it.
     pub overload: u64,
+    /// Source address outside `--allow`.
+    pub not_allowed: u64,
+    /// New performers refused by `--max-performers`.
+    pub performers_refused: u64,
+    /// Events the writer could not keep up with.
+    pub events: u64,
+    /// Frames left unclassified when a stop's grace time ran out.
+    pub at_stop: u64,
 }
 
 /// The counters at one moment.
@@ -223,6 +252,12 @@ pub struct StatsSnapshot {
     pub events: u64,
     /// Performers seen.
     pub performers: u64,
+    /// Performers evicted (idle, or to make room).
+    pub evicted: u64,
+    /// Pending gestures decided because their stream stopped.
+    pub silence_flushes: u64,
+    /// Failed event writes or `/mocap/label` sends.
+    pub write_errors: u64,
     /// Dropped, by reason.
     pub dropped: Dropped,
     /// Model reloads.
@@ -242,15 +277,20 @@ impl StatsSnapshot {
     pub fn log(&self) {
         let d = &self.dropped;
         info!(
-            "counters: packets={} frames={} taken={} events={} performers={} \
+            "counters: packets={} frames={} taken={} events={} performers={} evicted={} \
+             silence_flushes={} write_errors={} \
              dropped: malformed={} too_deep={} unknown_address={} bad_arguments={} \
              name_too_long={} no_skeleton={} wrong_width={} late={} duplicate={} overload={} \
+             not_allowed={} performers_refused={} events={} at_stop={} \
              rounds={} round_p50_us={} round_p99_us={}",
             self.packets,
             self.frames,
             self.frames_taken,
             self.events,
             self.performers,
+            self.evicted,
+            self.silence_flushes,
+            self.write_errors,
             d.malformed,
             d.too_deep,
             d.unknown_address,
@@ -261,6 +301,10 @@ impl StatsSnapshot {
             d.late,
             d.duplicate,
             d.overload,
+            d.not_allowed,
+            d.performers_refused,
+            d.events,
+            d.at_stop,
             self.rounds,
             self.round_p50_us,
             self.round_p99_us

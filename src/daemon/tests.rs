@@ -117,3 +117,291 @@ fn the_datagram_that_overflowed_the_receiver_is_a_counted_drop() {
     assert_eq!((snap.packets, snap.dropped.malformed), (2, 2));
     h.shutdown();
 }
+
+/// A stand-in spotter: every frame is an event when `every_frame`; otherwise the frames since
+/// the last flush are one pending gesture that only `flush` decides. `sleep` slows each push.
+struct Probe {
+    every_frame: bool,
+    sleep: Duration,
+    first: Option<i64>,
+    last: i64,
+}
+
+fn event(label: &str, start: i64, end: i64) -> Event {
+    Event {
+        label: Arc::from(label),
+        cluster: 0,
+        start_frame: start,
+        end_frame: end,
+        score: 0.0,
+        emitted_frame: end,
+        compute_us: 0,
+    }
+}
+
+impl Spotter for Probe {
+    fn push_indexed(&mut self, _: &[f32], index: i64) -> Option<Event> {
+        std::thread::sleep(self.sleep);
+        self.last = index;
+        if self.every_frame {
+            return Some(event("frame", index, index));
+        }
+        self.first.get_or_insert(index);
+        None
+    }
+    fn flush(&mut self) -> Option<Event> {
+        self.first.take().map(|s| event("pending", s, self.last))
+    }
+    fn reset(&mut self) {
+        self.first = None;
+    }
+    fn rounds(&self) -> (u64, u32) {
+        (0, 0)
+    }
+}
+
+fn probe_loader(every_frame: bool, sleep: Duration) -> Loader {
+    Arc::new(move |_: &Path| {
+        Ok(Engine {
+            channels: vec!["J.Xrotation".into()],
+            make: Box::new(move || {
+                Box::new(Probe {
+                    every_frame,
+                    sleep,
+                    first: None,
+                    last: 0,
+                }) as Box<dyn Spotter>
+            }),
+            description: "probe".into(),
+        })
+    })
+}
+
+fn probe_config(every_frame: bool) -> (ServeConfig, crossbeam_channel::Receiver<EventRecord>) {
+    let (tx, rx) = crossbeam_channel::unbounded();
+    let mut cfg = ServeConfig::new(
+        PathBuf::from("unused"),
+        probe_loader(every_frame, Duration::ZERO),
+    );
+    cfg.listen = SocketAddr::from(([127, 0, 0, 1], 0));
+    cfg.events = EventsOut::None;
+    cfg.stats_every = None;
+    cfg.workers = 2;
+    cfg.tap = Some(tx);
+    (cfg, rx)
+}
+
+fn frame(name: &str, i: i64) -> Vec<u8> {
+    osc::encode_frame(name, i, &[0.5])
+}
+
+#[test]
+fn max_performers_refuses_counted_then_makes_room_from_the_silent() {
+    let (mut cfg, _rx) = probe_config(false);
+    cfg.max_performers = 3;
+    // One worker: a full table makes room from the silent performers of the worker the new
+    // name lands on.
+    cfg.workers = 1;
+    let h = spawn(cfg).unwrap();
+    let s = sender();
+    for i in 0..10 {
+        s.send_to(&frame(&format!("p{i}"), 0), h.local_addr())
+            .unwrap();
+    }
+    let snap = wait_for(h.stats(), |s| {
+        s.performers + s.dropped.performers_refused == 10
+    });
+    assert_eq!((snap.performers, snap.dropped.performers_refused), (3, 7));
+    // Once the three are silent past EVICT_WHEN_FULL_AFTER, a new name takes a place.
+    std::thread::sleep(EVICT_WHEN_FULL_AFTER + Duration::from_millis(200));
+    s.send_to(&frame("late", 0), h.local_addr()).unwrap();
+    let snap = wait_for(h.stats(), |s| s.performers == 4);
+    assert_eq!((snap.performers, snap.evicted), (4, 1), "{snap:?}");
+    h.shutdown();
+}
+
+#[test]
+fn a_stream_that_stops_is_decided_and_its_performer_kept_until_idle() {
+    let (mut cfg, rx) = probe_config(false);
+    cfg.idle_timeout = Duration::from_secs(3);
+    let h = spawn(cfg).unwrap();
+    let s = sender();
+    for i in 0..20 {
+        s.send_to(&frame("ana", i), h.local_addr()).unwrap();
+    }
+    let sent = Instant::now();
+    let r = rx.recv_timeout(Duration::from_secs(10)).expect("decided");
+    println!(
+        "pending gesture decided {:?} after the last frame",
+        sent.elapsed()
+    );
+    assert_eq!(
+        (&*r.event.label, r.event.start_frame, r.event.end_frame),
+        ("pending", 0, 19)
+    );
+    let snap = h.stats().snapshot();
+    assert_eq!((snap.silence_flushes, snap.evicted), (1, 0));
+    // The performer stays: later frames continue its stream and are decided again.
+    for i in 20..25 {
+        s.send_to(&frame("ana", i), h.local_addr()).unwrap();
+    }
+    let r = rx
+        .recv_timeout(Duration::from_secs(10))
+        .expect("decided again");
+    assert_eq!((r.event.start_frame, r.event.end_frame), (20, 24));
+    assert_eq!(h.stats().snapshot().performers, 1);
+    // Silent past the idle timeout: forgotten.
+    let snap = wait_for(h.stats(), |s| s.evicted == 1);
+    assert_eq!(snap.evicted, 1);
+    h.shutdown();
+}
+
+#[test]
+fn stop_under_a_flood_drops_what_is_left_counted_and_flushes_the_pending() {
+    let (mut cfg, rx) = probe_config(false);
+    cfg.loader = probe_loader(false, Duration::from_millis(1));
+    cfg.workers = 1;
+    let h = spawn(cfg).unwrap();
+    let to = h.local_addr();
+    let s = sender();
+    for i in 0..3000 {
+        s.send_to(&frame("flood", i), to).unwrap();
+    }
+    let t = Instant::now();
+    let snap = h.shutdown();
+    println!("stopped {:?} after the stop with {snap:?}", t.elapsed());
+    // 3000 frames at 1 ms each would be 3 s of work: most were dropped at the stop, counted.
+    assert!(snap.dropped.at_stop > 0, "{snap:?}");
+    assert_eq!(
+        snap.frames,
+        snap.frames_taken + snap.dropped.at_stop + snap.dropped.overload,
+        "{snap:?}"
+    );
+    let last: Vec<EventRecord> = rx.try_iter().collect();
+    assert_eq!(last.len(), 1, "the pending gesture is decided at the stop");
+}
+
+#[test]
+fn a_flooding_performer_cannot_starve_another() {
+    let (mut cfg, rx) = probe_config(true);
+    cfg.loader = probe_loader(true, Duration::from_millis(2));
+    cfg.workers = 1;
+    cfg.queue = 64;
+    let h = spawn(cfg).unwrap();
+    let to = h.local_addr();
+    let s = sender();
+    // Bursts of 100 flood frames (the worker takes one per 2 ms, so the queue of 64 is always
+    // full of them without a fair share), one quiet frame after each; the pause only lets the
+    // receiver empty the socket, whose kernel buffer would drop datagrams otherwise.
+    let bursts = 20;
+    for i in 0..100 * bursts {
+        s.send_to(&frame("flood", i), to).unwrap();
+        if i % 100 == 99 {
+            s.send_to(&frame("quiet", i / 100), to).unwrap();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+    let until = Instant::now() + Duration::from_secs(20);
+    let mut quiet = 0;
+    while quiet < bursts && Instant::now() < until {
+        if let Ok(r) = rx.recv_timeout(Duration::from_millis(100)) {
+            quiet += i64::from(&*r.performer == "quiet");
+        }
+    }
+    assert_eq!(
+        quiet,
+        bursts,
+        "every frame of the quiet performer was taken: {:?}",
+        h.stats().snapshot()
+    );
+    let snap = h.shutdown();
+    assert!(
+        snap.dropped.overload > 0,
+        "the flood hit its share: {snap:?}"
+    );
+}
+
+#[test]
+fn sources_outside_allow_are_counted_and_dropped() {
+    let (mut cfg, _rx) = probe_config(false);
+    cfg.allow = vec!["10.0.0.0/8".parse().unwrap()];
+    let h = spawn(cfg).unwrap();
+    let s = sender();
+    for i in 0..5 {
+        s.send_to(&frame("x", i), h.local_addr()).unwrap();
+    }
+    let snap = wait_for(h.stats(), |s| s.dropped.not_allowed == 5);
+    assert_eq!(
+        (snap.dropped.not_allowed, snap.frames, snap.performers),
+        (5, 0, 0)
+    );
+    h.shutdown();
+
+    let (mut cfg, _rx) = probe_config(false);
+    cfg.allow = vec!["127.0.0.0/8".parse().unwrap()];
+    let h = spawn(cfg).unwrap();
+    s.send_to(&frame("x", 0), h.local_addr()).unwrap();
+    let snap = wait_for(h.stats(), |s| s.frames_taken == 1);
+    assert_eq!((snap.dropped.not_allowed, snap.frames_taken), (0, 1));
+    h.shutdown();
+}
+
+#[test]
+fn limits_of_the_datagram_path_each_have_a_counter() {
+    let (cfg, _rx) = probe_config(false);
+    let h = spawn(cfg).unwrap();
+    let s = sender();
+    let to = h.local_addr();
+    s.send_to(&frame(&"n".repeat(osc::MAX_PERFORMER_NAME + 1), 0), to)
+        .unwrap();
+    let mut deep = frame("d", 0);
+    for _ in 0..=osc::MAX_NESTING {
+        deep = osc::encode_bundle(&[deep]);
+    }
+    s.send_to(&deep, to).unwrap();
+    let snap = wait_for(h.stats(), |s| s.packets == 2);
+    assert_eq!((snap.dropped.name_too_long, snap.dropped.too_deep), (1, 1));
+    h.shutdown();
+}
+
+#[cfg(unix)]
+#[test]
+fn a_pipe_nobody_reads_never_holds_back_the_other_outputs() {
+    use std::os::fd::AsRawFd;
+    let (read_end, write_end) = std::io::pipe().unwrap();
+    let (mut cfg, rx) = probe_config(true);
+    cfg.events = EventsOut::File(PathBuf::from(format!("/dev/fd/{}", write_end.as_raw_fd())));
+    // Also an --osc-out nobody listens on.
+    let dead = UdpSocket::bind("127.0.0.1:0").unwrap();
+    cfg.osc_out = Some(dead.local_addr().unwrap());
+    drop(dead);
+    cfg.workers = 1;
+    let h = spawn(cfg).unwrap();
+    let s = sender();
+    let n = 6000;
+    for i in 0..n {
+        s.send_to(&frame("ana", i), h.local_addr()).unwrap();
+        if i % 200 == 0 {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+    let snap = wait_for(h.stats(), |s| {
+        s.frames == n as u64 && s.frames_taken + s.dropped.overload == n as u64
+    });
+    let mut tapped = 0;
+    while rx.recv_timeout(Duration::from_secs(2)).is_ok() {
+        tapped += 1;
+    }
+    let snap2 = h.stats().snapshot();
+    assert_eq!(
+        tapped as u64, snap.frames_taken,
+        "every event reached the tap: {snap2:?}"
+    );
+    assert!(
+        snap2.dropped.events > 0,
+        "the unread pipe dropped events, counted: {snap2:?}"
+    );
+    let snap = h.shutdown();
+    println!("{snap:?}");
+    drop(read_end);
+}
