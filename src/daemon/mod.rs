@@ -1021,5 +1021,48 @@ fn write_lines(rx: Receiver<String>, mut out: Box<dyn Write + Send>, stats: &Sta
     let _ = out.flush();
 }
 
+/// Runs datagrams through the receiver's decoding and one worker's handling, in-process and
+/// without threads or sockets (what the daemon's fuzz target drives); events are discarded.
+/// Returns the counters.
+#[doc(hidden)]
+pub fn run_datagrams(engine: &Arc<Engine>, datagrams: &[&[u8]]) -> StatsSnapshot {
+    let stats = Arc::new(Stats::default());
+    let shared = Arc::new(Shared {
+        max_performers: 4,
+        live: AtomicUsize::new(0),
+        idle_timeout: Duration::from_secs(30),
+        flush_after: Duration::from_millis(400),
+        stop_at: OnceLock::new(),
+    });
+    let (tx, rx) = bounded::<Work>(64);
+    let (ev_tx, ev_rx) = bounded::<EventRecord>(1024);
+    let recv = Receiver_ {
+        share: 16,
+        allow: Vec::new(),
+        shared: shared.clone(),
+        stop_grace: Duration::ZERO,
+        work: vec![tx],
+        stats: stats.clone(),
+        model: PathBuf::new(),
+        loader: Arc::new(|p: &Path| anyhow::bail!("{}: no reloads here", p.display())),
+        stats_every: None,
+        watch: false,
+        bad_log: LogLimit::new(Duration::from_secs(1)),
+    };
+    let mut worker = Worker::new(engine.clone(), ev_tx, &stats, &shared);
+    let mut names = HashMap::new();
+    let from = SocketAddr::from(([127, 0, 0, 1], 9));
+    for d in datagrams {
+        recv.datagram(d, from, &mut names);
+        while let Ok(m) = rx.try_recv() {
+            worker.handle(m);
+        }
+        while ev_rx.try_recv().is_ok() {}
+    }
+    // Far in the future: every performer is flushed and evicted, as after an idle timeout.
+    worker.sweep(Instant::now() + Duration::from_secs(3600));
+    stats.snapshot()
+}
+
 #[cfg(test)]
 mod tests;

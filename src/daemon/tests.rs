@@ -290,14 +290,14 @@ fn a_flooding_performer_cannot_starve_another() {
     let h = spawn(cfg).unwrap();
     let to = h.local_addr();
     let s = sender();
-    // Bursts of 100 flood frames (the worker takes one per 2 ms, so the queue of 64 is always
-    // full of them without a fair share), one quiet frame after each; the pause only lets the
-    // receiver empty the socket, whose kernel buffer would drop datagrams otherwise.
-    let bursts = 20;
-    for i in 0..100 * bursts {
+    // Bursts of 30 flood frames (the worker takes one per 2 ms, so without a fair share the
+    // queue of 64 is full of them from the third burst on), one quiet frame after each; the
+    // pause only keeps the socket's kernel buffer (~270 datagrams) from dropping any.
+    let bursts = 40;
+    for i in 0..30 * bursts {
         s.send_to(&frame("flood", i), to).unwrap();
-        if i % 100 == 99 {
-            s.send_to(&frame("quiet", i / 100), to).unwrap();
+        if i % 30 == 29 {
+            s.send_to(&frame("quiet", i / 30), to).unwrap();
             std::thread::sleep(Duration::from_millis(5));
         }
     }
