@@ -31,3 +31,7 @@ pub mod osc;
 pub mod recognizer;
 pub mod segment;
 pub mod stream;
+
+// The fuzz targets' entry points (fuzz/, and their bounded runs in `cargo test`).
+#[doc(hidden)]
+pub mod fuzzing;

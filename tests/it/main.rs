@@ -14,6 +14,7 @@ mod daemon_udp;
 mod docs_check;
 mod eval;
 mod features;
+mod fuzz_stable;
 mod inspect;
 mod recognizer_alloc;
 mod recognizer_alloc_model;
