@@ -495,11 +495,8 @@ impl<C: WindowClassifier> Recognizer<C> {
         r
     }
 
-    /// Sizes the classifier's scratch buffers here rather than on the real-time path: one full
-    /// classification of the longest window (every buffer a window needs grows with its
-    /// length, so the longest sizes them for all), then the cheap bounded path once per length.
-    /// Classifying a window of every length, as before, cost a new performer ≈ 0.4 s of a
-    /// worker with a 58-cluster model; this is one window's worth.
+    /// Classifies one window of every length once, so classifier scratch buffers reach their
+    /// final size here rather than on the real-time path.
     fn warm_up(&mut self) {
         let mut kept = vec![0.0; self.ring.channels()];
         self.classifier
@@ -509,11 +506,12 @@ impl<C: WindowClassifier> Recognizer<C> {
         }
         // Rest is rejected before most of the work: the full classification of raw windows
         // sizes every buffer, the bounded path then reuses them.
-        let longest = self.lengths.last().copied().unwrap_or(0);
-        let raw = vec![0.0; self.channels * longest];
-        let _ = self.classifier.classify_window(&raw, longest);
+        let raw = vec![0.0; self.channels * self.lengths.last().copied().unwrap_or(0)];
         for i in 0..self.lengths.len() {
             let n = self.lengths[i];
+            let _ = self
+                .classifier
+                .classify_window(&raw[..n * self.channels], n);
             if self
                 .classifier
                 .begin_window(self.ring.last(n), n, f32::NEG_INFINITY)
