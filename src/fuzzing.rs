@@ -39,7 +39,11 @@ fn depth(p: &OscPacket) -> usize {
 /// rosc decode is nested no deeper than [`osc::MAX_NESTING`] (the depth walk and rosc agree).
 pub fn osc_decode(data: &[u8]) {
     let out = osc::decode(data);
-    assert!(!out.is_empty(), "every datagram yields a result");
+    // Only a bundle may hold nothing (an empty bundle is valid OSC).
+    assert!(
+        !out.is_empty() || data.starts_with(b"#bundle\0"),
+        "every datagram but an empty bundle yields a result"
+    );
     // rosc ran exactly when the depth walk passed: then it is safe to run again and check.
     let rosc_ran = out.iter().any(|r| {
         r.as_ref().map_or_else(

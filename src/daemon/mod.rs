@@ -539,11 +539,16 @@ impl Receiver_ {
         // Datagrams already queued in the socket were sent before the stop: take them, but
         // not the ones a flood keeps adding.
         let _ = self.shared.stop_at.set(Instant::now() + self.stop_grace);
-        for _ in 0..MAX_DRAIN {
-            let Ok((n, from)) = socket.try_recv_from(&mut buf) else {
-                break;
-            };
-            self.datagram(&buf[..n], from, &mut names);
+        // Through the std socket: tokio's try_recv_from answers WouldBlock until its reactor
+        // has seen the socket readable, so datagrams that came since the last poll would be
+        // left behind.
+        if let Ok(socket) = socket.into_std() {
+            for _ in 0..MAX_DRAIN {
+                let Ok((n, from)) = socket.recv_from(&mut buf) else {
+                    break;
+                };
+                self.datagram(&buf[..n], from, &mut names);
+            }
         }
         self.stop();
     }
