@@ -2,7 +2,7 @@
 //!
 //! A lower bound is a cheap number that never exceeds [`Warper::cost`](super::Warper::cost)
 //! for the same [`WarpConfig`](super::WarpConfig), lengths and [`Layout`]. The
-//! classifier uses them under the decision rule of the project (DEVELOPERS.md):
+//! classifier uses them under the decision rule of the project (docs/method.md, *Scores*):
 //! a cluster `i` is a candidate only if the warp cost of the input onto its prototype
 //! is `≤ τ_i`, its learned cost gate. Hence
 //!
