@@ -1,0 +1,239 @@
+//! LB_Keogh from the candidate's side: one set of envelopes of the candidate B serves
+//! the bounds of B against every prototype.
+//!
+//! [`lb_keogh`](super::bounds::lb_keogh) envelopes the prototype A per candidate length,
+//! which a classifier must rebuild (or store) for every prototype and every window
+//! length a recogniser tries. This bound swaps the roles: every warping path visits
+//! every row `i` of A at least once, in a column of the band's row range
+//! `[lo_i, hi_i]`, so the row costs at least the measure at the gaps of A's frame `i`
+//! to B's envelope over those columns. Summed over rows (and over curves with the
+//! layout's weights) this bounds the independent cost, hence every mode, exactly like
+//! the column form.
+//!
+//! B's envelope is kept as sliding windows of a fixed radius `r` (van Herk / Gil-Werman:
+//! three passes over B, vectorised across curves, independent of any prototype). Each
+//! row's range is covered by one window `[t − r, t + r]` (clipped to B), a superset of
+//! `[lo_i, hi_i]` of at most one extra column either side in the band's interior, so
+//! the bound stays valid and nearly as tight. A classifier builds the few radii its
+//! prototypes need once per candidate ([`CandidateEnvelope::reset`]), then each bound is
+//! one pass over the prototype's frames.
+//!
+//! # Files
+//!
+//! - this file: [`CandidateEnvelope`], the candidate's envelope tables and band geometries,
+//!   kept across prototypes and built on demand;
+//! - `geometry.rs`: where a prototype length meets the candidate length (each row's
+//!   covering window);
+//! - `sliding.rs`: the van Herk / Gil-Werman sliding min and max that build a table;
+//! - `rows.rs`: the row bound ([`lb_keogh_rows`], [`lb_keogh_rows_below`]) and the bound
+//!   of the rows after each row;
+//! - `blocks.rs`: the block bound ([`RowBlocks`], [`lb_keogh_blocks_below`]);
+//! - `sum.rs`: the summing loop both bounds share, portable; `avx2.rs`: its AVX2 form;
+//! - `tests.rs`: the bounds against the warping cost and against brute force.
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+mod blocks;
+mod geometry;
+mod rows;
+mod sliding;
+mod sum;
+#[cfg(test)]
+mod tests;
+
+pub use blocks::{lb_keogh_blocks_below, RowBlocks};
+pub use rows::{lb_keogh_rows, lb_keogh_rows_below};
+
+use super::band::Band;
+use super::kernel::uses;
+use super::Sequence;
+use crate::measure::Measure;
+use geometry::{covering, Geometry};
+use sliding::envelope;
+
+/// Radii kept at once; a model's prototypes of very different lengths may need more,
+/// which then evict the oldest.
+const SLOTS: usize = 8;
+
+/// Band geometries kept: a recogniser needs (window lengths × prototypes) of them, 600 for
+/// 60 prototypes; more than this (offline runs over clips of many lengths) starts over.
+const GEOMETRIES: usize = 16384;
+
+/// Sliding-window envelopes of one candidate B, built on demand per radius. Reuses its
+/// storage: no allocation once warmed up on the longest candidate.
+#[derive(Clone, Debug, Default)]
+pub struct CandidateEnvelope {
+    m: usize,
+    curves: usize,
+    /// Radius of each slot's table for the current candidate (`usize::MAX`: none).
+    radii: Vec<usize>,
+    /// Per slot: value min, value max, derivative min, derivative max, each
+    /// `m × curves` time-major.
+    /// `SLOTS` tables side by side, each `4 × m × curves`: one buffer, grown only when
+    /// a longer candidate arrives, so nothing allocates after the longest.
+    tables: Vec<f32>,
+    /// The slot to overwrite next when all are taken.
+    victim: usize,
+    /// The least radius of a table for the current candidate ([`CandidateEnvelope::cover`]),
+    /// for rows and for blocks of rows.
+    floor: usize,
+    block_floor: usize,
+    /// Van Herk / Gil-Werman block prefix and suffix scratch.
+    g: Vec<f32>,
+    h: Vec<f32>,
+    band: Band,
+    /// Per (prototype frames, candidate frames, band radius): the covering radius and
+    /// the window centre of every row. Kept across candidates: a recogniser's few
+    /// window lengths meet the same prototypes every round.
+    /// (FxHash: the std SipHash of these three integers cost ~3 % of a recogniser's time,
+    /// a few lookups per prototype per window.)
+    geometry: rustc_hash::FxHashMap<(usize, usize, usize), Geometry>,
+    /// One row's element bounds.
+    elems: Vec<f32>,
+    /// Rows (or blocks) the last bound summed before it stopped.
+    summed: usize,
+    /// Cells of table building the last bound did.
+    built: u64,
+    /// Per row of the last prototype: its bound, then (in place) the bound of the rows
+    /// after it.
+    rest: Vec<f32>,
+}
+
+impl CandidateEnvelope {
+    /// An empty envelope; [`CandidateEnvelope::reset`] binds it to a candidate.
+    pub fn new() -> Self {
+        CandidateEnvelope::default()
+    }
+
+    /// Binds to candidate `b`, dropping the tables of the previous one. Call it whenever
+    /// the candidate changes: [`lb_keogh_rows`] must then be given this same `b`.
+    pub fn reset(&mut self, b: &Sequence) {
+        self.m = b.frames();
+        self.curves = b.curves;
+        self.radii.resize(SLOTS, usize::MAX);
+        // Grown, never shrunk: every cell a bound reads is written by `slot` first.
+        let need = SLOTS * 4 * self.m * self.curves;
+        if self.tables.len() < need {
+            self.tables.resize(need, 0.0);
+        }
+        self.radii.fill(usize::MAX);
+        self.victim = 0;
+        self.floor = 0;
+        self.block_floor = 0;
+    }
+
+    /// Makes every later bound against this candidate use an envelope at least as wide as
+    /// prototypes of `n` frames need with band radius `radius`. A bound's envelope may be
+    /// wider than its rows need (each row's window still covers its band range, so it still
+    /// bounds, a little looser), and a classifier that covers all its prototypes first
+    /// builds one envelope table per candidate instead of one per distinct radius.
+    pub fn cover(&mut self, n: usize, radius: usize) {
+        let g = self.geometry(n, radius);
+        let (r, block_r) = (g.r, g.block_r);
+        self.floor = self.floor.max(r);
+        self.block_floor = self.block_floor.max(block_r);
+    }
+    /// Where prototypes of `n` frames meet the current candidate (kept in `geometry`).
+    fn geometry(&mut self, n: usize, radius: usize) -> &Geometry {
+        let m = self.m;
+        if self.geometry.len() >= GEOMETRIES && !self.geometry.contains_key(&(n, m, radius)) {
+            // Offline use meets many lengths: start over rather than grow without bound.
+            self.geometry.clear();
+        }
+        let band = &mut self.band;
+        self.geometry.entry((n, m, radius)).or_insert_with(|| {
+            band.compute(n, m, radius);
+            let ranges: Vec<(usize, usize)> = band
+                .lo
+                .iter()
+                .zip(&band.hi)
+                .map(|(&lo, &hi)| (lo as usize, hi as usize))
+                .collect();
+            let (r, centre) = covering(&ranges, m);
+            // A block's range is the union of its rows' (they are monotone in the row).
+            let blocks: Vec<(usize, usize)> = ranges
+                .chunks(BLOCK)
+                .map(|b| (b[0].0, b[b.len() - 1].1))
+                .collect();
+            let (block_r, block_centre) = covering(&blocks, m);
+            Geometry {
+                r,
+                centre,
+                block_r,
+                block_centre,
+            }
+        })
+    }
+
+    /// Per row `i` of the prototype of the last [`lb_keogh_rows`] call, a lower bound of
+    /// what rows `i+1..n` add to the cost of any path: for
+    /// [`Warper::cost_below_rest`](super::Warper::cost_below_rest).
+    pub fn rest(&self) -> &[f32] {
+        &self.rest
+    }
+
+    /// How many rows of the prototype the last [`lb_keogh_rows_below`] summed (all of
+    /// them unless it stopped early), or blocks [`lb_keogh_blocks_below`] summed.
+    pub fn rows_summed(&self) -> usize {
+        self.summed
+    }
+
+    /// The work of the last bound in cells of a dynamic program (one curve of one band
+    /// cell, ≈ 0.33 ns with AVX2; see `classify::Cells`): two per curve of each row or
+    /// block it summed (measured 0.6–0.75 ns), plus the envelope table it built first when
+    /// it was the first bound to need that radius for this candidate, five per candidate
+    /// value (measured 1.6 ns: four sliding passes). A table costs as much as a few whole
+    /// bounds, so a caller keeping a budget must count it.
+    pub fn work(&self) -> u64 {
+        2 * (self.summed * self.curves) as u64 + self.built
+    }
+
+    /// The slot holding B's table of radius `r`, built when missing.
+    fn slot<M: Measure>(&mut self, b: &Sequence, r: usize) -> usize {
+        if let Some(s) = self.radii.iter().position(|&x| x == r) {
+            return s;
+        }
+        let s = match self.radii.iter().position(|&x| x == usize::MAX) {
+            Some(s) => s,
+            None => {
+                let s = self.victim;
+                self.victim = (s + 1) % SLOTS;
+                s
+            }
+        };
+        let (m, c) = (self.m, self.curves);
+        self.built += 5 * (m * c) as u64;
+        let (uv, ud) = uses::<M>();
+        let tab = &mut self.tables[s * 4 * m * c..(s + 1) * 4 * m * c];
+        let (v, d) = tab.split_at_mut(2 * m * c);
+        if uv {
+            envelope(&b.values, m, c, r, &mut self.g, &mut self.h, v);
+        }
+        if ud {
+            envelope(&b.derivs, m, c, r, &mut self.g, &mut self.h, d);
+        }
+        self.radii[s] = r;
+        s
+    }
+}
+
+/// Rows of a prototype summarised together by [`RowBlocks`].
+pub const BLOCK: usize = 8;
+
+#[inline(always)]
+pub(super) fn lesser(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+#[inline(always)]
+pub(super) fn greater(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
