@@ -1,5 +1,6 @@
 //! Loading, selecting, unwrapping, validating and writing BVH files.
 
+use crate::common::data::shared_data;
 use motionwarp::bvh::{self, ErrorKind, RootPosition, Selection};
 use std::path::PathBuf;
 
@@ -433,19 +434,6 @@ fn crlf_and_blank_lines_are_fine() {
 }
 
 // ---- the shared real data ----
-
-fn shared_data() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!(
-            "SKIPPED: {} is absent (a fresh clone has no ../shared)",
-            p.display()
-        );
-        None
-    }
-}
 
 fn bvh_files(dir: &std::path::Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)

@@ -2,25 +2,12 @@
 //! bounds and early abandoning never changes a decision, and a model trained on four
 //! styles labels the fifth, with rejection on, at least as well as 1-NN over its clips.
 
+use crate::common::data::bandai;
 use motionwarp::bvh::{self, Selection};
 use motionwarp::classify::Classifier;
 use motionwarp::model::Scoring;
 use motionwarp::motion::Motion;
 use motionwarp::train::{fit, TrainConfig};
-use std::path::PathBuf;
-
-fn data() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/bandai-2");
-    if p.join("labels.csv").exists() {
-        Some(p)
-    } else {
-        eprintln!(
-            "skipped: {} is absent (real data lives outside the repository)",
-            p.display()
-        );
-        None
-    }
-}
 
 /// (motion, content, style) for takes `takes` of every class and style.
 fn load(dir: &std::path::Path, takes: &[&str]) -> Vec<(Motion, String, String)> {
@@ -39,7 +26,7 @@ fn load(dir: &std::path::Path, takes: &[&str]) -> Vec<(Motion, String, String)> 
 
 #[test]
 fn real_data_pruning_is_exact_and_unseen_style_is_labelled() {
-    let Some(dir) = data() else { return };
+    let Some(dir) = bandai() else { return };
     let clips = load(&dir, &["001", "002", "003"]);
     let held = "elderly";
     let (train, test): (Vec<_>, Vec<_>) = clips.into_iter().partition(|c| c.2 != held);
@@ -60,7 +47,7 @@ fn real_data_pruning_is_exact_and_unseen_style_is_labelled() {
 /// every clip is its own cluster, closed set).
 #[test]
 fn real_data_open_set_models_match_one_nearest_neighbour_on_unseen_styles() {
-    let Some(dir) = data() else { return };
+    let Some(dir) = bandai() else { return };
     let clips = load(&dir, &["001", "002", "003", "004", "005", "006"]);
     let mut styles: Vec<&str> = clips.iter().map(|c| c.2.as_str()).collect();
     styles.sort();

@@ -2,11 +2,11 @@
 //! the real Bandai clips when `../shared/data` is present.
 
 use crate::common::cli::succeeded;
+use crate::common::data::bandai;
 use motionwarp::eval::{self, CostNorm};
 use motionwarp::measure::MeasureKind;
 use motionwarp::motion::Motion;
 use motionwarp::warp::{Mode, Sequence, WarpConfig, Warper};
-use std::path::{Path, PathBuf};
 
 fn names() -> Vec<String> {
     vec![
@@ -107,19 +107,6 @@ fn leave_one_style_out_knn_on_synthetic_classes() {
         "{}",
         report.pooled.to_text()
     );
-}
-
-fn bandai() -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/bandai-2");
-    if p.join("labels.csv").exists() {
-        Some(p)
-    } else {
-        eprintln!(
-            "skipped: {} is absent (real Bandai clips are not in the repository)",
-            p.display()
-        );
-        None
-    }
 }
 
 #[test]

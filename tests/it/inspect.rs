@@ -2,6 +2,7 @@
 //! "Done when": `inspect --json` agrees with an independent BVH header reader.
 
 use crate::common::cli::succeeded;
+use crate::common::data::shared_data;
 use assert_cmd::Command;
 use std::path::{Path, PathBuf};
 
@@ -133,14 +134,9 @@ fn inspect_agrees_with_an_independent_reader_on_generated_files() {
 
 #[test]
 fn inspect_agrees_with_an_independent_reader_on_the_shared_data() {
-    let data = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-    if !data.is_dir() {
-        eprintln!(
-            "SKIPPED: {} is absent (a fresh clone has no ../shared)",
-            data.display()
-        );
+    let Some(data) = shared_data() else {
         return;
-    }
+    };
     let mut files: Vec<PathBuf> = std::fs::read_dir(data.join("bandai-2"))
         .unwrap()
         .map(|e| e.unwrap().path())

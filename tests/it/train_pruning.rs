@@ -3,11 +3,11 @@
 //! really abandoned warps. On synthetic clips, and on the real Bandai clips
 //! when `../shared/data` is present.
 
+use crate::common::data::bandai;
 use motionwarp::bvh::{self, Selection};
 use motionwarp::motion::Motion;
 use motionwarp::synth::{self, SynthConfig};
 use motionwarp::train::{fit_with, FitOptions, FitStats, TrainConfig};
-use std::path::PathBuf;
 
 /// Trains with and without pruning; asserts the models are the same file and the
 /// counters say what each did. Returns the pruned run's statistics.
@@ -73,14 +73,9 @@ fn synthetic_model_is_the_same_with_and_without_pruning() {
 
 #[test]
 fn real_model_is_the_same_with_and_without_pruning() {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/bandai-2");
-    if !dir.join("labels.csv").exists() {
-        eprintln!(
-            "skipped: {} is absent (real data lives outside the repository)",
-            dir.display()
-        );
+    let Some(dir) = bandai() else {
         return;
-    }
+    };
     let csv = std::fs::read_to_string(dir.join("labels.csv")).unwrap();
     let (mut clips, mut labels) = (Vec::new(), Vec::new());
     for line in csv.lines().skip(1) {

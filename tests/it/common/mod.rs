@@ -2,3 +2,4 @@
 
 pub mod cli;
 pub mod counting_alloc;
+pub mod data;
