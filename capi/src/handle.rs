@@ -1,0 +1,160 @@
+//! What an `mw_recognizer *` points to: the recogniser `serve` runs for one performer, with the
+//! same feed in front of it (channel mapping by name, duplicate/late/restart handling), in
+//! safe Rust. `lib.rs` only turns C arguments into these calls.
+
+use crate::error::Failure;
+use mw::model::Model;
+use mw::recognizer::{Event, ModelClassifier, Recognizer, RecognizerConfig};
+use mw::stream::{DropReason, Feed};
+use std::collections::VecDeque;
+use std::ffi::CString;
+use std::path::Path;
+
+/// Events a restart may release at once (a flush emits the last round's and the pending
+/// one); they wait here and come out of the following calls, so no call returns more than one.
+const QUEUE: usize = 16;
+
+/// A recogniser for one performer (opaque to C). Open one per tracked player.
+#[allow(non_camel_case_types)]
+pub struct mw_recognizer {
+    rec: Recognizer<ModelClassifier>,
+    feed: Feed,
+    /// The sender's channel order, once declared (kept to rebuild the feed after a take).
+    declared: Option<Vec<String>>,
+    /// The model's channel names, NUL-terminated for `mw_channel_name`.
+    names: Vec<CString>,
+    frame_time: f32,
+    /// Events released by a restart, not yet returned.
+    queue: VecDeque<Event>,
+    /// Set while a call runs: still set afterwards means that call panicked midway.
+    pub(crate) busy: bool,
+}
+
+impl mw_recognizer {
+    /// Loads the model at `path` and builds its recogniser; the model's own errors (missing
+    /// file, bad JSON, failed validation) name the file.
+    pub(crate) fn open(path: &Path, config: &RecognizerConfig) -> Result<Self, Failure> {
+        let model = Model::load(path).map_err(|e| Failure::Message(format!("mw_open: {e}")))?;
+        let rec = Recognizer::new(&model, config)
+            .map_err(|e| Failure::Message(format!("mw_open: {}: {e}", path.display())))?;
+        let names = model
+            .channels
+            .iter()
+            .map(|c| CString::new(c.as_str()))
+            .collect::<Result<_, _>>()
+            .map_err(|_| {
+                Failure::Message(format!(
+                    "mw_open: {}: a channel name holds a NUL byte",
+                    path.display()
+                ))
+            })?;
+        Ok(mw_recognizer {
+            rec,
+            feed: Feed::new(&model.channels),
+            declared: None,
+            names,
+            frame_time: model.frame_time,
+            queue: VecDeque::with_capacity(QUEUE),
+            busy: false,
+        })
+    }
+
+    /// The model's raw channels, in the order a frame holds them without a declaration.
+    pub(crate) fn names(&self) -> &[CString] {
+        &self.names
+    }
+
+    /// Seconds per frame the model was trained at.
+    pub(crate) fn frame_time(&self) -> f32 {
+        self.frame_time
+    }
+
+    /// Rounds skipped because a budget could not keep up (see `RecognizerConfig::budget`).
+    pub(crate) fn dropped_rounds(&self) -> u64 {
+        self.rec.dropped_rounds()
+    }
+
+    /// Declares the sender's channel order (as `/mocap/skeleton` does for `serve`); returns
+    /// how many of the model's channels it lacks (they read 0). A different order ends the
+    /// current take, as in `serve`.
+    pub(crate) fn declare(&mut self, channels: Vec<String>) -> usize {
+        let change = self.feed.skeleton(&channels);
+        if change.changed {
+            self.end_take();
+        }
+        self.declared = Some(channels);
+        self.feed
+            .mapping()
+            .map_or(0, |m| m.missing(self.feed.wanted()).len())
+    }
+
+    /// Takes one frame; at most one event comes out (others wait for the next calls).
+    /// Duplicate and late frames are dropped (`Ok(None)`), as `serve` drops them.
+    pub(crate) fn push(&mut self, frame: &[f32], index: i64) -> Result<Option<Event>, Failure> {
+        if let Some((i, &x)) = frame.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+            return Err(Failure::NotFinite(i, x));
+        }
+        let a = match self.feed.frame(Some(index), frame) {
+            Ok(a) => a,
+            Err(DropReason::NoSkeleton) => {
+                return Err(Failure::Width {
+                    got: frame.len(),
+                    want: self.names.len(),
+                    declared: false,
+                })
+            }
+            Err(DropReason::WrongWidth) => {
+                return Err(Failure::Width {
+                    got: frame.len(),
+                    want: self.declared.as_ref().map_or(0, Vec::len),
+                    declared: true,
+                })
+            }
+            Err(DropReason::Late | DropReason::Duplicate) => return Ok(self.queue.pop_front()),
+        };
+        if a.restarted {
+            // The sender restarted: what was pending is complete; no window spans the break.
+            while let Some(e) = self.rec.flush() {
+                queue(&mut self.queue, e);
+            }
+            self.rec.reset();
+        }
+        if let Some(e) = self.rec.push_indexed(a.values, a.index) {
+            queue(&mut self.queue, e);
+        }
+        Ok(self.queue.pop_front())
+    }
+
+    /// Ends the take: the next pending event, or `None` once none is left — then the
+    /// recogniser starts afresh, and the next frame may carry any index.
+    pub(crate) fn flush(&mut self) -> Option<Event> {
+        if let Some(e) = self.queue.pop_front() {
+            return Some(e);
+        }
+        let e = self.rec.flush();
+        if e.is_none() {
+            self.rec.reset();
+            self.feed = Feed::new(self.feed.wanted());
+            if let Some(d) = &self.declared {
+                self.feed.skeleton(d);
+            }
+        }
+        e
+    }
+
+    /// A new skeleton: emit what was pending into the queue and forget the stream.
+    fn end_take(&mut self) {
+        while let Some(e) = self.rec.flush() {
+            queue(&mut self.queue, e);
+        }
+        self.rec.reset();
+    }
+}
+
+/// Queues without growing: the queue's capacity is reserved at construction (a flush releases
+/// at most two events, and every call takes one out, so it never fills in practice).
+fn queue(q: &mut VecDeque<Event>, e: Event) {
+    if q.len() < q.capacity() {
+        q.push_back(e);
+    }
+}

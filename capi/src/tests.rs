@@ -1,0 +1,331 @@
+//! The ABI driven as C drives it: bad arguments, the same events as `serve`'s loop, no
+//! allocation in `mw_push`, a panic contained.
+
+use super::*;
+use mw::model::Model;
+use mw::recognizer::Recognizer;
+use mw::stream::Feed;
+use mw::synth::{self, StreamConfig};
+use std::ffi::CString;
+
+// The integration tests' counting allocator (it installs itself as this test binary's global
+// allocator); it counts per thread, so the other tests of this binary do not disturb a count.
+#[path = "../../tests/it/common/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::{allocs, arm};
+
+const MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/default.json");
+
+fn c(s: &str) -> CString {
+    CString::new(s).unwrap()
+}
+
+fn last_error() -> String {
+    unsafe { CStr::from_ptr(mw_last_error()) }
+        .to_str()
+        .unwrap()
+        .to_owned()
+}
+
+/// `call` failed (its result `failed`), with a message containing `says`.
+#[track_caller]
+fn fails<T: PartialEq + std::fmt::Debug>(got: T, failed: T, says: &str) {
+    assert_eq!(got, failed);
+    let m = last_error();
+    assert!(m.contains(says), "{m:?} should contain {says:?}");
+}
+
+fn open() -> *mut mw_recognizer {
+    let r = unsafe { mw_open(c(MODEL).as_ptr()) };
+    assert!(!r.is_null(), "{}", last_error());
+    r
+}
+
+fn blank() -> mw_event {
+    mw_event {
+        label: [0; 64],
+        start_frame: 0,
+        end_frame: 0,
+        score: 0.0,
+        emitted_frame: 0,
+    }
+}
+
+/// An event as compared: label, span, score bits, frame of emission.
+type Seen = (String, i64, i64, u32, i64);
+
+fn seen_c(e: &mw_event) -> Seen {
+    let label = unsafe { CStr::from_ptr(e.label.as_ptr()) };
+    (
+        label.to_str().unwrap().to_owned(),
+        e.start_frame,
+        e.end_frame,
+        e.score.to_bits(),
+        e.emitted_frame,
+    )
+}
+
+fn seen(e: &mw::recognizer::Event) -> Seen {
+    (
+        e.label.to_string(),
+        e.start_frame,
+        e.end_frame,
+        e.score.to_bits(),
+        e.emitted_frame,
+    )
+}
+
+#[test]
+fn opening_a_missing_or_broken_model_gives_null_and_says_why() {
+    unsafe {
+        fails(
+            mw_open(std::ptr::null()),
+            std::ptr::null_mut(),
+            "model_path is NULL",
+        );
+        fails(
+            mw_open(c("/nonexistent/model.json").as_ptr()),
+            std::ptr::null_mut(),
+            "/nonexistent/model.json",
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let broken = dir.path().join("broken.json");
+        std::fs::write(&broken, "{\"schema_version\": 1, \"channels\": [").unwrap();
+        let p = c(broken.to_str().unwrap());
+        fails(mw_open(p.as_ptr()), std::ptr::null_mut(), "broken.json");
+        // Valid JSON, not a model.
+        std::fs::write(&broken, "{\"schema_version\": 1}").unwrap();
+        fails(mw_open(p.as_ptr()), std::ptr::null_mut(), "broken.json");
+        // A model whose version this build does not read.
+        let text = std::fs::read_to_string(MODEL).unwrap();
+        let mut json: serde_json::Value = serde_json::from_str(&text).unwrap();
+        json["schema_version"] = 999.into();
+        std::fs::write(&broken, json.to_string()).unwrap();
+        fails(mw_open(p.as_ptr()), std::ptr::null_mut(), "broken.json");
+    }
+}
+
+#[test]
+fn bad_arguments_give_minus_one_or_null_and_say_why() {
+    unsafe {
+        let r = open();
+        let n = mw_channels(r);
+        assert_eq!(n, 51);
+        let mut ev = blank();
+        let frame = vec![0.0f32; n];
+        let null_r = std::ptr::null_mut();
+
+        fails(
+            mw_push(null_r, frame.as_ptr(), n, 0, &mut ev),
+            -1,
+            "r is NULL",
+        );
+        fails(
+            mw_push(r, std::ptr::null(), n, 0, &mut ev),
+            -1,
+            "frame is NULL",
+        );
+        fails(
+            mw_push(r, frame.as_ptr(), n, 0, std::ptr::null_mut()),
+            -1,
+            "out is NULL",
+        );
+        fails(
+            mw_push(r, frame.as_ptr(), n - 1, 0, &mut ev),
+            -1,
+            "frame of 50 values, but the model has 51 channels",
+        );
+        let mut nan = frame.clone();
+        nan[7] = f32::NAN;
+        fails(
+            mw_push(r, nan.as_ptr(), n, 0, &mut ev),
+            -1,
+            "value 7 is NaN",
+        );
+        fails(mw_flush(null_r, &mut ev), -1, "r is NULL");
+        fails(mw_flush(r, std::ptr::null_mut()), -1, "out is NULL");
+
+        fails(mw_channels(std::ptr::null()), 0, "mw_channels: r is NULL");
+        fails(mw_channel_name(r, n), std::ptr::null(), "channel 51 of 51");
+        fails(
+            mw_channel_name(std::ptr::null(), 0),
+            std::ptr::null(),
+            "r is NULL",
+        );
+        let first = CStr::from_ptr(mw_channel_name(r, 0)).to_str().unwrap();
+        assert_eq!(first, "Hips.Zrotation");
+        assert!((mw_frame_time(r) - 1.0 / 30.0).abs() < 1e-6);
+        fails(mw_frame_time(std::ptr::null()), 0.0, "r is NULL");
+        fails(mw_dropped_rounds(std::ptr::null()), 0, "r is NULL");
+
+        fails(mw_set_channels(r, std::ptr::null(), 3), -1, "names is NULL");
+        let a = c("Hips.Zrotation");
+        let list = [a.as_ptr(), std::ptr::null()];
+        fails(mw_set_channels(r, list.as_ptr(), 2), -1, "names[1] is NULL");
+        fails(mw_set_channels(r, list.as_ptr(), 0), -1, "n is 0");
+        fails(mw_set_channels(null_r, list.as_ptr(), 1), -1, "r is NULL");
+        // One declared channel: 50 of the model's are missing, frames are one value wide.
+        assert_eq!(mw_set_channels(r, list.as_ptr(), 1), 50);
+        fails(
+            mw_push(r, frame.as_ptr(), n, 0, &mut ev),
+            -1,
+            "frame of 51 values, but mw_set_channels declared 1 channels",
+        );
+        assert_eq!(mw_push(r, frame.as_ptr(), 1, 0, &mut ev), 0);
+        // A failed call leaves the handle usable.
+        assert_eq!(mw_push(r, frame.as_ptr(), 1, 1, &mut ev), 0);
+        mw_close(r);
+        mw_close(std::ptr::null_mut());
+    }
+}
+
+#[test]
+fn a_panic_inside_a_call_poisons_only_that_handle() {
+    unsafe {
+        let r = open();
+        let got = with_handle("mw_push", r, -1, |_| -> Result<c_int, Failure> {
+            panic!("simulated")
+        });
+        fails(got, -1, "mw_push: internal error (panic): simulated");
+        let frame = vec![0.0f32; 51];
+        let mut ev = blank();
+        fails(
+            mw_push(r, frame.as_ptr(), 51, 0, &mut ev),
+            -1,
+            "panicked in an earlier call",
+        );
+        fails(mw_flush(r, &mut ev), -1, "panicked in an earlier call");
+        mw_close(r);
+        let other = open();
+        assert_eq!(mw_push(other, frame.as_ptr(), 51, 0, &mut ev), 0);
+        mw_close(other);
+    }
+}
+
+/// A synthetic take in the sender's own channel order, and what `serve`'s per-performer loop
+/// (`daemon::worker`: feed, restart → flush + reset, `push_indexed`) emits for `indices`.
+fn take_and_serve_events(indices: &[i64]) -> (Vec<String>, Vec<Vec<f32>>, Vec<Seen>) {
+    let model = Model::load(MODEL).unwrap();
+    let (take, _) = synth::stream_data(&StreamConfig {
+        gestures: 12,
+        seed: 5,
+        fps: 1.0 / model.frame_time,
+        ..StreamConfig::default()
+    });
+    let names = take.skeleton.channel_names();
+    let w = names.len();
+    let frames: Vec<Vec<f32>> = take.values.chunks(w).map(<[f32]>::to_vec).collect();
+    assert!(frames.len() >= indices.len());
+
+    let mut feed = Feed::new(&model.channels);
+    feed.skeleton(&names);
+    let mut rec = Recognizer::new(&model, &RecognizerConfig::default()).unwrap();
+    let mut events = Vec::new();
+    for (f, &i) in frames.iter().zip(indices) {
+        if let Ok(a) = feed.frame(Some(i), f) {
+            if a.restarted {
+                while let Some(e) = rec.flush() {
+                    events.push(seen(&e));
+                }
+                rec.reset();
+            }
+            if let Some(e) = rec.push_indexed(a.values, a.index) {
+                events.push(seen(&e));
+            }
+        }
+    }
+    while let Some(e) = rec.flush() {
+        events.push(seen(&e));
+    }
+    (names, frames, events)
+}
+
+#[test]
+fn pushes_give_exactly_the_events_serve_gives() {
+    // The sender's indices: a repeat and a late frame (dropped), three lost frames (bridged),
+    // and a restart from 0 half-way.
+    let idx: Vec<i64> = (0..1200)
+        .map(|t| match t {
+            100 => 99,
+            150 => 140,
+            t if t >= 600 => t - 600,
+            t => t,
+        })
+        .filter(|i| !(200..203).contains(i))
+        .collect();
+    let (names, frames, want) = take_and_serve_events(&idx);
+    assert!(
+        want.len() >= 4,
+        "the take must hold several gestures: {want:?}"
+    );
+
+    unsafe {
+        let r = open();
+        let cs: Vec<CString> = names.iter().map(|s| c(s)).collect();
+        let ptrs: Vec<*const c_char> = cs.iter().map(|s| s.as_ptr()).collect();
+        assert_eq!(mw_set_channels(r, ptrs.as_ptr(), ptrs.len()), 0);
+        let mut got = Vec::new();
+        let mut ev = blank();
+        for (f, &i) in frames.iter().zip(&idx) {
+            match mw_push(r, f.as_ptr(), f.len(), i, &mut ev) {
+                1 => got.push(seen_c(&ev)),
+                0 => {}
+                e => panic!("mw_push {e}: {}", last_error()),
+            }
+        }
+        while mw_flush(r, &mut ev) == 1 {
+            got.push(seen_c(&ev));
+        }
+        assert_eq!(got, want);
+
+        // After the flush the take starts afresh: the same frames give the same events again.
+        let mut again = Vec::new();
+        for (f, &i) in frames.iter().zip(&idx) {
+            if mw_push(r, f.as_ptr(), f.len(), i, &mut ev) == 1 {
+                again.push(seen_c(&ev));
+            }
+        }
+        while mw_flush(r, &mut ev) == 1 {
+            again.push(seen_c(&ev));
+        }
+        assert_eq!(again, want);
+        mw_close(r);
+    }
+}
+
+#[test]
+fn push_allocates_nothing_after_construction() {
+    let n = 900;
+    // A restart from 0 at frame 600, so flushing into the queue is counted too.
+    let idx: Vec<i64> = (0..n as i64)
+        .map(|t| if t >= 600 { t - 600 } else { t })
+        .collect();
+    let (names, frames, want) = take_and_serve_events(&idx);
+    unsafe {
+        let r = open();
+        let cs: Vec<CString> = names.iter().map(|s| c(s)).collect();
+        let ptrs: Vec<*const c_char> = cs.iter().map(|s| s.as_ptr()).collect();
+        assert_eq!(mw_set_channels(r, ptrs.as_ptr(), ptrs.len()), 0);
+        let mut ev = blank();
+        let mut events = 0;
+        let before = allocs();
+        arm(true);
+        for (f, &i) in frames.iter().zip(&idx) {
+            events += mw_push(r, f.as_ptr(), f.len(), i, &mut ev);
+            // Errors allocate nothing either.
+            let _ = mw_push(r, f.as_ptr(), 3, i, &mut ev);
+        }
+        arm(false);
+        assert_eq!(allocs() - before, 0, "allocations in mw_push");
+        // The loop did real work.
+        assert!(events >= 2 && events as usize <= want.len(), "{events}");
+        mw_close(r);
+    }
+    // The counter can fail.
+    let before = allocs();
+    arm(true);
+    let v: Vec<u8> = Vec::with_capacity(1);
+    arm(false);
+    drop(v);
+    assert_eq!(allocs() - before, 1, "the counting allocator counts");
+}
