@@ -93,28 +93,48 @@ fn flags_in(text: &str) -> BTreeSet<String> {
     out
 }
 
-/// The subcommands with their own `--help`: each top-level command, and `bench`'s three.
-const SUBCOMMANDS: [&[&str]; 11] = [
-    &["inspect"],
-    &["synth"],
-    &["train"],
-    &["classify"],
-    &["eval"],
-    &["serve"],
-    &["replay"],
-    &["demo"],
-    &["bench", "warp"],
-    &["bench", "stream"],
-    &["bench", "train"],
-];
+/// The subcommand names a `--help` lists under `Commands:` (none for a leaf command).
+fn commands_in_help(path: &[String]) -> Vec<String> {
+    let args: Vec<&str> = path.iter().map(String::as_str).collect();
+    help(&args)
+        .split("Commands:\n")
+        .nth(1)
+        .map(|list| {
+            list.lines()
+                .take_while(|l| l.starts_with("  "))
+                .filter_map(|l| l.split_whitespace().next())
+                .filter(|c| *c != "help")
+                .map(str::to_string)
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Every subcommand with flags of its own, read from `motionwarp --help` (and one level
+/// down, as `bench warp`), so a new subcommand is checked without editing this test.
+fn subcommands() -> Vec<Vec<String>> {
+    let mut out = Vec::new();
+    for top in commands_in_help(&[]) {
+        let children = commands_in_help(std::slice::from_ref(&top));
+        if children.is_empty() {
+            out.push(vec![top]);
+        } else {
+            out.extend(children.into_iter().map(|c| vec![top.clone(), c]));
+        }
+    }
+    assert!(
+        out.len() >= 8,
+        "too few subcommands found in --help: {out:?}"
+    );
+    out
+}
 
 /// The subcommand a command line runs: `motionwarp bench stream …` → `["bench", "stream"]`.
-fn subcommand_of(words: &[&str]) -> Option<&'static [&'static str]> {
-    SUBCOMMANDS
-        .iter()
-        .copied()
-        .filter(|s| words.len() >= s.len() && words[..s.len()] == **s)
+fn subcommand_of(subs: &[Vec<String>], words: &[&str]) -> Option<Vec<String>> {
+    subs.iter()
+        .filter(|s| words.len() >= s.len() && s.iter().zip(words).all(|(a, b)| a == b))
         .max_by_key(|s| s.len())
+        .cloned()
 }
 
 /// The section of docs/cli.md about one subcommand: from its heading to the next heading
@@ -139,7 +159,9 @@ fn cli_section<'a>(cli: &'a str, sub: &[&str]) -> &'a str {
 #[test]
 fn cli_reference_lists_exactly_the_flags_of_help() {
     let cli = read("docs/cli.md");
-    for sub in SUBCOMMANDS {
+    for sub in subcommands() {
+        let sub: Vec<&str> = sub.iter().map(String::as_str).collect();
+        let sub = sub.as_slice();
         let want = help_flags(sub);
         let section = cli_section(&cli, sub);
         let mut have = flags_in(section);
@@ -159,7 +181,9 @@ fn every_default_is_shown_in_help() {
     // A flag that takes a value and has a default must say so: clap prints `[default: …]`,
     // or the help text names it ("default: …"). Flags without a default say what leaving
     // them out means in their text.
-    for sub in SUBCOMMANDS {
+    for sub in subcommands() {
+        let sub: Vec<&str> = sub.iter().map(String::as_str).collect();
+        let sub = sub.as_slice();
         let text = help(sub);
         for block in text.split("\n      --").skip(1) {
             let name: String = block
@@ -208,6 +232,7 @@ fn command_lines(text: &str) -> Vec<String> {
 
 #[test]
 fn every_flag_the_pages_use_exists() {
+    let subs = subcommands();
     let mut known = std::collections::HashMap::new();
     let mut bad = Vec::new();
     for page in pages() {
@@ -216,10 +241,13 @@ fn every_flag_the_pages_use_exists() {
         }
         for cmd in command_lines(&read(&page)) {
             let words: Vec<&str> = cmd.split_whitespace().collect();
-            let Some(sub) = subcommand_of(&words) else {
+            let Some(sub) = subcommand_of(&subs, &words) else {
                 continue;
             };
-            let flags = known.entry(sub).or_insert_with(|| help_flags(sub));
+            let flags = known.entry(sub.clone()).or_insert_with(|| {
+                let args: Vec<&str> = sub.iter().map(String::as_str).collect();
+                help_flags(&args)
+            });
             for f in flags_in(&cmd) {
                 if f != "--help" && !flags.contains(&f) {
                     bad.push(format!("{page}: `motionwarp {}` has no {f}", sub.join(" ")));
