@@ -1,7 +1,7 @@
 //! Step 3: each group's δ agglomerated and cut at `D_max`.
 
 use super::TrainConfig;
-use crate::cluster::{agglomerate, Discrepancies};
+use crate::cluster::{agglomerate, Dendrogram, Discrepancies};
 use crate::model::DmaxInfo;
 
 /// One clustered group's result, before the generic models are built.
@@ -14,6 +14,8 @@ pub(super) struct GroupCut {
     /// The group's clips (global indices), in δ order.
     pub(super) members: Vec<usize>,
     pub(super) info: DmaxInfo,
+    /// Every merge of the group, for pictures ([`super::GroupTree`]).
+    pub(super) dendrogram: Dendrogram,
 }
 
 /// Each group's δ clustered and cut at its `D_max` (given, or chosen per group).
@@ -51,6 +53,7 @@ pub(super) fn cut_groups(
             clusters,
             delta,
             members,
+            dendrogram: den,
         });
     }
     cuts

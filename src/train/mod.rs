@@ -92,6 +92,7 @@ mod tests;
 pub use config::{FitOptions, FitSeconds, FitStats, Priors, TrainConfig};
 pub use error::TrainError;
 
+use crate::cluster::Dendrogram;
 use crate::features::{directness_over, path_length, FeatureMap};
 use crate::model::{GenericModel, Model, TrainingInfo, SCHEMA_VERSION};
 use crate::motion::Motion;
@@ -135,6 +136,33 @@ pub fn fit_with(
     opts: &FitOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<(Model, FitStats), TrainError> {
+    fit_with_trees(clips, labels, cfg, opts, progress).map(|(m, s, _)| (m, s))
+}
+
+/// One clustered group's whole merge history and where it was cut, for pictures
+/// (`motionwarp train --dendrogram`). The model file keeps only the merge distances.
+#[derive(Clone, Debug)]
+pub struct GroupTree {
+    /// The group's label (`None` without labels).
+    pub label: Option<String>,
+    /// The group's clips (indices into the training clips), in the dendrogram's order.
+    pub members: Vec<usize>,
+    /// Every merge down to one group.
+    pub dendrogram: Dendrogram,
+    /// The `D_max` the group was cut at.
+    pub dmax: f32,
+    /// Whether `dmax` was chosen automatically.
+    pub auto: bool,
+}
+
+/// [`fit_with`], also returning every clustered group's [`GroupTree`].
+pub fn fit_with_trees(
+    clips: &[Motion],
+    labels: Option<&[String]>,
+    cfg: &TrainConfig,
+    opts: &FitOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<(Model, FitStats, Vec<GroupTree>), TrainError> {
     if clips.is_empty() {
         return Err(TrainError::NoClips);
     }
@@ -279,6 +307,19 @@ pub fn fit_with(
         })
         .collect();
 
+    let (infos, trees): (Vec<_>, Vec<_>) = cuts
+        .into_iter()
+        .map(|c| {
+            let tree = GroupTree {
+                label: c.label,
+                members: c.members,
+                dendrogram: c.dendrogram,
+                dmax: c.info.dmax,
+                auto: c.info.auto,
+            };
+            (c.info, tree)
+        })
+        .unzip();
     let model = Model {
         schema_version: SCHEMA_VERSION,
         channels,
@@ -294,7 +335,7 @@ pub fn fit_with(
             created: String::new(),
             clips: clips.len(),
             files: clips.iter().map(|c| c.source.clone()).collect(),
-            dmax: cuts.into_iter().map(|c| c.info).collect(),
+            dmax: infos,
             settings: serde_json::json!({
                 "auto_dmax_ratio": cfg.auto_dmax_ratio,
                 "priors": cfg.priors,
@@ -312,5 +353,5 @@ pub fn fit_with(
             }),
         },
     };
-    Ok((model, stats))
+    Ok((model, stats, trees))
 }
