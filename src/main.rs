@@ -1,6 +1,7 @@
 //! The `motionwarp` command line: a thin layer over the library.
 
 mod cmd;
+mod plot;
 
 use clap::Parser;
 

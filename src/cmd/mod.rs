@@ -12,6 +12,7 @@ pub mod demo;
 pub mod eval;
 pub mod inspect;
 mod labels;
+pub mod plot;
 pub mod replay;
 pub mod serve;
 pub mod synth;
@@ -45,6 +46,8 @@ pub enum Command {
     Demo(demo::Args),
     /// Benchmarks of the warping kernel, the spotting path and training.
     Bench(bench::Args),
+    /// Pictures as SVG: how one motion warps onto another.
+    Plot(plot::Args),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -58,5 +61,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Replay(a) => replay::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Plot(a) => plot::run(a),
     }
 }

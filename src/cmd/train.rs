@@ -79,6 +79,9 @@ pub struct Args {
     /// Worker threads for the discrepancy matrix (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Also draw each group's clustering as a dendrogram with its D_max cut (SVG).
+    #[arg(long, value_name = "SVG")]
+    pub dendrogram: Option<PathBuf>,
 }
 
 fn parse_weight(s: &str) -> Result<(String, f32), String> {
@@ -288,7 +291,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             pb.set_position(done as u64);
         }
     };
-    let mut model = train::fit(&clips, labels.as_deref(), &cfg, &progress)?;
+    let (mut model, _, trees) = train::fit_with_trees(
+        &clips,
+        labels.as_deref(),
+        &cfg,
+        &train::FitOptions::default(),
+        &progress,
+    )?;
     if let Some(pb) = &bar {
         pb.finish_and_clear();
     }
@@ -302,6 +311,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .save(&args.out)
         .with_context(|| "writing the model".to_string())?;
     print_summary(&model);
+    if let Some(svg) = &args.dendrogram {
+        let names: Vec<String> = files
+            .iter()
+            .map(|f| {
+                f.file_stem()
+                    .unwrap_or_default()
+                    .to_string_lossy()
+                    .into_owned()
+            })
+            .collect();
+        crate::plot::dendrogram::draw(&trees, &names, svg)?;
+        println!("wrote {}", svg.display());
+    }
     println!(
         "wrote {} ({} clusters from {} clips, {}, band {}, {}, features {}) in {:.1} s",
         args.out.display(),
