@@ -20,6 +20,7 @@ pub mod synth;
 // Learning and labelling.
 pub mod classify;
 pub mod cluster;
+pub mod compose;
 pub mod eval;
 pub mod features;
 pub mod model;
@@ -29,6 +30,7 @@ pub mod train;
 pub mod daemon;
 pub mod osc;
 pub mod recognizer;
+pub mod score;
 pub mod segment;
 pub mod stream;
 

@@ -74,6 +74,9 @@ pub struct Args {
     /// Print one JSON summary line instead of the text report.
     #[arg(long)]
     pub json: bool,
+    /// Spotting on composed streams (`--stream` and its options).
+    #[command(flatten)]
+    pub streams: super::eval_stream::StreamArgs,
 }
 
 /// Labelled clips loaded from BVH files and a labels CSV.
@@ -145,6 +148,9 @@ fn downsample(m: &Motion, k: usize) -> Motion {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if args.streams.stream {
+        return super::eval_stream::run(&args, &args.streams, &args.train_set);
+    }
     if let Some(model) = &args.model {
         return run_model(&args, model);
     }
@@ -253,7 +259,7 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 /// The training settings a model was made with, to retrain it on each fold.
-fn train_config(model: &Model, overrides: &[String]) -> Result<TrainConfig> {
+pub(super) fn train_config(model: &Model, overrides: &[String]) -> Result<TrainConfig> {
     let mut cfg: TrainConfig =
         serde_json::from_value(model.training.settings.clone()).unwrap_or_default();
     cfg.warp = model.warp;
@@ -342,17 +348,22 @@ fn nearest_prototype(model: &Model, motions: &[&Motion]) -> Result<Decisions> {
 /// `--model`: classify with the model, or retrain it per held-out group with its own
 /// settings (`--hold-out-column`). Reports the open-set classifier (rejections count
 /// as errors) and the closed-set argmax next to it.
-fn run_model(args: &Args, path: &Path) -> Result<()> {
-    let start = Instant::now();
-    let model = Model::load(path)?;
-    let sel = match model
+/// The BVH selection that loads a clip with the channels `model` was trained on.
+pub(super) fn selection_of(model: &Model) -> bvh::Selection {
+    match model
         .channels
         .iter()
         .find(|c| c.to_ascii_lowercase().ends_with("position"))
     {
         Some(c) => bvh::Selection::rotations().with_position_of(Motion::joint_of(c)),
         None => bvh::Selection::rotations(),
-    };
+    }
+}
+
+fn run_model(args: &Args, path: &Path) -> Result<()> {
+    let start = Instant::now();
+    let model = Model::load(path)?;
+    let sel = selection_of(&model);
     let mut data = load_dataset(args, &sel)?;
     if args.downsample > 1 {
         data.motions = data

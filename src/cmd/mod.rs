@@ -10,12 +10,15 @@ pub mod classify;
 mod cpu;
 pub mod demo;
 pub mod eval;
+pub mod eval_stream;
 pub mod inspect;
 mod labels;
 pub mod plot;
 pub mod replay;
 pub mod serve;
+pub mod spot_args;
 pub mod synth;
+mod timeline;
 pub mod train;
 
 /// Label human motion in real time with banded VDDTW and generic motion models.

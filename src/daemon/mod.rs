@@ -94,7 +94,12 @@ pub enum Spotting {
     Segments(crate::segment::SegmentConfig),
 }
 
-fn make_spotter(model: &crate::model::Model, how: &Spotting) -> Result<Box<dyn Spotter>, String> {
+/// One spotter for one performer on `model`, cut as `how` says (what the daemon gives each
+/// performer; offline measurement uses it too).
+pub fn make_spotter(
+    model: &crate::model::Model,
+    how: &Spotting,
+) -> Result<Box<dyn Spotter>, String> {
     Ok(match how {
         Spotting::Windows(c) => Box::new(Recognizer::new(model, c)?),
         Spotting::Segments(c) => Box::new(crate::segment::Segmenter::new(model, c)?),

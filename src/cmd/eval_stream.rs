@@ -1,0 +1,422 @@
+//! `motionwarp eval --stream`: spotting measured offline. The serve path in-process (the same
+//! spotter, built from the same options as `serve`) over streams composed from labelled
+//! clips of a held-out group, leave-one-group-out as the clip evaluation does.
+
+use super::spot_args::SpotArgs;
+use anyhow::{bail, Context, Result};
+use motionwarp::bvh;
+use motionwarp::compose::{self, Clip, ComposeConfig};
+use motionwarp::daemon::{make_spotter, Spotting};
+use motionwarp::model::Model;
+use motionwarp::motion::Motion;
+use motionwarp::recognizer::Event;
+use motionwarp::score::{score_stream, Spotted, StreamScore, Truth};
+use motionwarp::train::{self, TrainConfig};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// The options of `eval --stream` (with `--model` and the clips of `eval`).
+#[derive(clap::Args, Debug, Clone)]
+pub struct StreamArgs {
+    /// Measure spotting instead of clip classification: the held-out clips are played as a
+    /// stream (shuffled, rests between them) through the spotter `serve` would run.
+    #[arg(long)]
+    pub stream: bool,
+    /// Seconds between clips, comma-separated for several streams (0: back to back); half
+    /// of it holds the last pose, the other half blends to the next clip's first pose.
+    #[arg(long, value_delimiter = ',', default_value = "1.5")]
+    pub gap: Vec<f32>,
+    /// Sensor noise on the rests, degrees (standard deviation per rotation channel).
+    #[arg(long, default_value_t = 0.0)]
+    pub noise: f32,
+    /// Performers per fold: the held-out clips are dealt among them, each with its own
+    /// spotter (as the daemon gives each performer one).
+    #[arg(long, default_value_t = 1)]
+    pub performers: usize,
+    /// Seconds of an idle performer per fold (held poses of the held-out clips with
+    /// `--idle-noise`, drifts of `--drift` seconds between them); every label on it is a
+    /// false trigger. 0: none.
+    #[arg(long, default_value_t = 60.0)]
+    pub idle: f32,
+    /// Sensor noise of the idle performer, degrees.
+    #[arg(long, default_value_t = 0.3)]
+    pub idle_noise: f32,
+    /// Seconds each drift between two idle poses takes.
+    #[arg(long, default_value_t = 1.5)]
+    pub drift: f32,
+    /// An event is right when the midpoint of its span lies inside its clip widened by this
+    /// many frames.
+    #[arg(long, default_value_t = 15)]
+    pub tolerance: i64,
+    /// Seed of the clip order and the noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Draw truth and events on one timeline per fold and gap (SVG).
+    #[arg(long)]
+    pub timeline: Option<PathBuf>,
+    /// How each performer's stream is cut (the options of `serve`).
+    #[command(flatten)]
+    pub spot: SpotArgs,
+}
+
+/// One labelled clip: its raw frames in the model's channel order.
+struct RawClip {
+    values: Vec<f32>,
+    label: String,
+    group: String,
+    motion: Motion,
+}
+
+/// What one fold and gap gave.
+#[derive(Clone, Debug, serde::Serialize)]
+struct Row {
+    group: String,
+    gap_s: f32,
+    #[serde(flatten)]
+    figures: Figures,
+    #[serde(skip)]
+    score: StreamScore,
+    #[serde(skip)]
+    timeline: Vec<(Vec<Truth>, Vec<Spotted>, usize)>,
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+struct Figures {
+    clips: usize,
+    events: usize,
+    true_positives: usize,
+    precision: f64,
+    recall: f64,
+    f1: f64,
+    delay_p50_ms: Option<f64>,
+    delay_p90_ms: Option<f64>,
+}
+
+impl Figures {
+    fn of(s: &StreamScore, frame_ms: f64) -> Self {
+        Figures {
+            clips: s.truths,
+            events: s.events,
+            true_positives: s.true_positives,
+            precision: s.precision(),
+            recall: s.recall(),
+            f1: s.f1(),
+            delay_p50_ms: s.delay_quantile(0.5).map(|d| d as f64 * frame_ms),
+            delay_p90_ms: s.delay_quantile(0.9).map(|d| d as f64 * frame_ms),
+        }
+    }
+}
+
+fn load(
+    paths: &[PathBuf],
+    labels_csv: &Path,
+    label_col: &str,
+    group_col: Option<&str>,
+    model: &Model,
+) -> Result<Vec<RawClip>> {
+    let labels = super::labels::Labels::read(labels_csv, label_col, group_col)?;
+    let files = bvh::find_files(paths)?;
+    if files.is_empty() {
+        bail!("no .bvh files found in the given paths");
+    }
+    let sel = super::eval::selection_of(model);
+    files
+        .par_iter()
+        .map(|f| -> Result<RawClip> {
+            let (label, group) = labels.get(f)?;
+            let data = bvh::read(f)?;
+            let names = data.skeleton.channel_names();
+            let width = names.len();
+            let index = model
+                .channels
+                .iter()
+                .map(|c| {
+                    names.iter().position(|n| n == c).with_context(|| {
+                        format!(
+                            "{}: has no channel `{c}`, which the model needs",
+                            f.display()
+                        )
+                    })
+                })
+                .collect::<Result<Vec<usize>>>()?;
+            if (data.frame_time as f32 - model.frame_time).abs() > 1e-4 * model.frame_time {
+                bail!(
+                    "{}: {} s per frame, the model {} s: streams must come at the model's rate",
+                    f.display(),
+                    data.frame_time,
+                    model.frame_time
+                );
+            }
+            let values = data
+                .values
+                .chunks_exact(width)
+                .flat_map(|fr| index.iter().map(move |&i| fr[i]))
+                .collect();
+            Ok(RawClip {
+                values,
+                label,
+                group: group.unwrap_or_else(|| "all".into()),
+                motion: bvh::load(f, &sel)?,
+            })
+        })
+        .collect()
+}
+
+/// Runs `spotting` over one performer's frames from a fresh spotter; the events, flushed
+/// at the end as the daemon does when a performer stops.
+fn spot(model: &Model, how: &Spotting, values: &[f32]) -> Result<Vec<Event>> {
+    let mut s = make_spotter(model, how).map_err(anyhow::Error::msg)?;
+    let w = model.channels.len();
+    let mut events: Vec<Event> = values
+        .chunks_exact(w)
+        .enumerate()
+        .filter_map(|(i, f)| s.push_indexed(f, i as i64))
+        .collect();
+    while let Some(e) = s.flush() {
+        events.push(e);
+    }
+    Ok(events)
+}
+
+/// `eval --stream`.
+pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -> Result<()> {
+    let path = args
+        .model
+        .as_ref()
+        .context("--stream needs --model (its settings are retrained per fold)")?;
+    let model = Model::load(path)?;
+    let how = stream.spot.spotting();
+    let clips = load(
+        &args.paths,
+        &args.labels,
+        &args.label_column,
+        args.hold_out_column.as_deref(),
+        &model,
+    )?;
+    let mut groups: Vec<String> = clips.iter().map(|c| c.group.clone()).collect();
+    groups.sort();
+    groups.dedup();
+    let cfg = super::eval::train_config(&model, training)?;
+    let angles = compose::angle_channels(&model.channels);
+    let fps = 1.0 / model.frame_time;
+    let frame_ms = model.frame_time as f64 * 1000.0;
+    let retrain = args.hold_out_column.is_some();
+
+    struct FoldOut {
+        rows: Vec<Row>,
+        idle_events: usize,
+        idle_minutes: f64,
+        clusters: usize,
+    }
+    let folds: Vec<FoldOut> = groups
+        .par_iter()
+        .map(|g| -> Result<FoldOut> {
+            let fold_model = if retrain {
+                let (train, labels): (Vec<Motion>, Vec<String>) = clips
+                    .iter()
+                    .filter(|c| &c.group != g)
+                    .map(|c| (c.motion.clone(), c.label.clone()))
+                    .unzip();
+                train::fit(
+                    &train,
+                    Some(&labels),
+                    &TrainConfig { ..cfg.clone() },
+                    &|_, _| {},
+                )
+                .with_context(|| format!("training without {g}"))?
+            } else {
+                model.clone()
+            };
+            let mut test: Vec<&RawClip> = clips.iter().filter(|c| &c.group == g).collect();
+            let mut rng = rand::rngs::StdRng::seed_from_u64(stream.seed);
+            test.shuffle(&mut rng);
+            let mut rows = Vec::new();
+            for &gap in &stream.gap {
+                let mut score = StreamScore::default();
+                let mut timeline = Vec::new();
+                for p in 0..stream.performers.max(1) {
+                    let mine: Vec<Clip> = test
+                        .iter()
+                        .skip(p)
+                        .step_by(stream.performers.max(1))
+                        .map(|c| Clip {
+                            values: &c.values,
+                            label: &c.label,
+                        })
+                        .collect();
+                    if mine.is_empty() {
+                        continue;
+                    }
+                    let composed = compose::compose(
+                        &mine,
+                        &angles,
+                        fps,
+                        &ComposeConfig {
+                            gap,
+                            noise_deg: stream.noise,
+                            seed: stream.seed + p as u64,
+                            ..ComposeConfig::default()
+                        },
+                    );
+                    let events = spot(&fold_model, &how, &composed.values)?;
+                    let spotted: Vec<Spotted> = events.iter().map(Spotted::from).collect();
+                    score.merge(&score_stream(&spotted, &composed.truth, stream.tolerance));
+                    timeline.push((composed.truth, spotted, composed.frames));
+                }
+                rows.push(Row {
+                    group: g.clone(),
+                    gap_s: gap,
+                    figures: Figures::of(&score, frame_ms),
+                    score,
+                    timeline,
+                });
+            }
+            let (mut idle_events, mut idle_minutes) = (0, 0.0);
+            if stream.idle > 0.0 {
+                let w = model.channels.len();
+                let poses: Vec<&[f32]> = test
+                    .iter()
+                    .flat_map(|c| [&c.values[..w], &c.values[c.values.len() - w..]])
+                    .collect();
+                let v = compose::idle(
+                    &poses,
+                    &angles,
+                    fps,
+                    stream.idle,
+                    stream.drift,
+                    stream.idle_noise,
+                    stream.seed,
+                );
+                idle_events = spot(&fold_model, &how, &v)?.len();
+                idle_minutes = (v.len() / w) as f64 / fps as f64 / 60.0;
+            }
+            Ok(FoldOut {
+                rows,
+                idle_events,
+                idle_minutes,
+                clusters: fold_model.clusters.len(),
+            })
+        })
+        .collect::<Result<_>>()?;
+
+    let mut json_folds = Vec::new();
+    let mut pooled: Vec<StreamScore> = vec![StreamScore::default(); stream.gap.len()];
+    let (mut idle_events, mut idle_minutes) = (0usize, 0.0f64);
+    for (g, f) in groups.iter().zip(&folds) {
+        for (i, r) in f.rows.iter().enumerate() {
+            pooled[i].merge(&r.score);
+        }
+        idle_events += f.idle_events;
+        idle_minutes += f.idle_minutes;
+        json_folds.push(serde_json::json!({
+            "group": g,
+            "clusters": f.clusters,
+            "streams": f.rows,
+            "idle_events": f.idle_events,
+            "idle_per_minute": per_minute(f.idle_events, f.idle_minutes),
+        }));
+    }
+    let pooled_rows: Vec<serde_json::Value> = stream
+        .gap
+        .iter()
+        .zip(&pooled)
+        .map(|(&gap, s)| {
+            let mut v = serde_json::to_value(Figures::of(s, frame_ms)).expect("plain figures");
+            v["gap_s"] = gap.into();
+            v
+        })
+        .collect();
+    if let Some(p) = &stream.timeline {
+        let rows: Vec<&Row> = folds.iter().flat_map(|f| &f.rows).collect();
+        super::timeline::plot(
+            p,
+            &rows
+                .iter()
+                .map(|r| (format!("{} gap {} s", r.group, r.gap_s), &r.timeline[..]))
+                .collect::<Vec<_>>(),
+            fps,
+        )?;
+    }
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "spotting": spotting_name(&how),
+                "performers": stream.performers,
+                "folds": json_folds,
+                "pooled": pooled_rows,
+                "idle_events": idle_events,
+                "idle_minutes": idle_minutes,
+                "idle_per_minute": per_minute(idle_events, idle_minutes),
+            })
+        );
+        return Ok(());
+    }
+    println!(
+        "spotting {} ({} performer{} per fold), tolerance ±{} frames",
+        spotting_name(&how),
+        stream.performers,
+        if stream.performers == 1 { "" } else { "s" },
+        stream.tolerance
+    );
+    println!(
+        "{:<12} {:>6} {:>6} {:>6} {:>5} {:>6} {:>6} {:>6} {:>9} {:>9}",
+        "held out", "gap s", "clips", "events", "tp", "P", "R", "F1", "delay p50", "p90 (ms)"
+    );
+    let line = |name: &str, gap: f32, f: &Figures| {
+        let ms = |d: Option<f64>| d.map_or("–".to_string(), |d| format!("{d:.0}"));
+        println!(
+            "{:<12} {:>6.2} {:>6} {:>6} {:>5} {:>6.2} {:>6.2} {:>6.2} {:>9} {:>9}",
+            name,
+            gap,
+            f.clips,
+            f.events,
+            f.true_positives,
+            f.precision,
+            f.recall,
+            f.f1,
+            ms(f.delay_p50_ms),
+            ms(f.delay_p90_ms)
+        );
+    };
+    for f in &folds {
+        for r in &f.rows {
+            line(&r.group, r.gap_s, &r.figures);
+        }
+    }
+    for (&gap, s) in stream.gap.iter().zip(&pooled) {
+        line("pooled", gap, &Figures::of(s, frame_ms));
+    }
+    if stream.idle > 0.0 {
+        for (g, f) in groups.iter().zip(&folds) {
+            println!(
+                "idle {g}: {} labels in {:.1} min ({:.2} a minute)",
+                f.idle_events,
+                f.idle_minutes,
+                per_minute(f.idle_events, f.idle_minutes)
+            );
+        }
+        println!(
+            "idle pooled: {idle_events} labels in {idle_minutes:.1} min ({:.2} a minute)",
+            per_minute(idle_events, idle_minutes)
+        );
+    }
+    Ok(())
+}
+
+fn per_minute(n: usize, minutes: f64) -> f64 {
+    if minutes > 0.0 {
+        n as f64 / minutes
+    } else {
+        0.0
+    }
+}
+
+fn spotting_name(how: &Spotting) -> &'static str {
+    match how {
+        Spotting::Windows(_) => "windows",
+        Spotting::Segments(_) => "segments",
+    }
+}

@@ -1,0 +1,79 @@
+//! The spotting options `serve`, `demo` and `eval --stream` share, so an offline measurement
+//! runs exactly what the daemon would.
+
+use motionwarp::daemon::Spotting;
+use motionwarp::recognizer::RecognizerConfig;
+use motionwarp::segment::SegmentConfig;
+
+/// How each performer's stream is cut into gestures.
+#[derive(clap::Args, Debug, Clone)]
+pub struct SpotArgs {
+    /// How the stream is cut into candidates: `windows` (sliding windows) or `segments`
+    /// (whole movements between rests).
+    #[arg(long, value_enum, default_value = "windows")]
+    pub spotting: SpottingArg,
+    /// Windows: frames between classification rounds (default: 0.1 s worth, 3 at 30 fps).
+    #[arg(long)]
+    pub hop: Option<usize>,
+    /// Windows: frames without a better window before a gesture is emitted (default: 0.2 s
+    /// worth).
+    #[arg(long)]
+    pub settle: Option<usize>,
+    /// Windows: longest wait in frames from first finding a gesture to emitting it
+    /// (default: 0.6 s worth).
+    #[arg(long)]
+    pub max_delay: Option<usize>,
+    /// Windows: candidate window lengths as multiples of each prototype's length.
+    #[arg(long, value_delimiter = ',', default_value = "0.7,0.85,1,1.15,1.3")]
+    pub scales: Vec<f32>,
+    /// Segments: seconds of stillness that end a movement, counted once the 0.2 s speed has
+    /// dropped [default: 0.4].
+    #[arg(long)]
+    pub min_rest: Option<f32>,
+    /// Segments: a pose is still below this fraction of the 90th percentile of the
+    /// prototypes' speeds [default: 0.1].
+    #[arg(long)]
+    pub rest_fraction: Option<f32>,
+    /// Segments: … and below this many times their 5th percentile (the capture's noise;
+    /// 0 for noise-free input) [default: 2].
+    #[arg(long)]
+    pub noise_factor: Option<f32>,
+}
+
+/// `--spotting`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SpottingArg {
+    /// Sliding windows.
+    Windows,
+    /// Whole movements between rests.
+    Segments,
+}
+
+impl SpotArgs {
+    /// The recogniser's configuration from these options.
+    pub fn recognizer_config(&self) -> RecognizerConfig {
+        RecognizerConfig {
+            hop: self.hop,
+            settle: self.settle,
+            max_delay: self.max_delay,
+            scales: self.scales.clone(),
+            ..RecognizerConfig::default()
+        }
+    }
+
+    /// The spotting these options select.
+    pub fn spotting(&self) -> Spotting {
+        match self.spotting {
+            SpottingArg::Windows => Spotting::Windows(self.recognizer_config()),
+            SpottingArg::Segments => {
+                let d = SegmentConfig::default();
+                Spotting::Segments(SegmentConfig {
+                    min_rest: self.min_rest.unwrap_or(d.min_rest),
+                    rest_fraction: self.rest_fraction.unwrap_or(d.rest_fraction),
+                    noise_factor: self.noise_factor.unwrap_or(d.noise_factor),
+                    ..d
+                })
+            }
+        }
+    }
+}

@@ -1,0 +1,304 @@
+//! Streams composed from labelled clips, for measuring spotting offline.
+//!
+//! A live performer does not stop between gestures the way clips of a library are cut. A
+//! composed stream plays clips one after another as a capture bridge would send them (every
+//! raw channel, the clips' own frames) with a rest between them: the previous clip's last
+//! pose held for half the gap, then a blend to the next clip's first pose over the other
+//! half (angles on the shortest way round, positions straight). A gap of 0 puts clips back
+//! to back. Sensor noise can be added to every rotation channel of the rests, and
+//! [`idle`] makes a stream of an idle performer (held poses with noise, slow drifts
+//! between them) on which every label is a false trigger.
+//!
+//! Deterministic for a seed; pure (no I/O): the clips come in as raw frames.
+
+use crate::score::Truth;
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, Normal};
+
+/// How a stream is composed from clips.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ComposeConfig {
+    /// Seconds between one clip's last frame and the next clip's first (0: back to back).
+    pub gap: f32,
+    /// Standard deviation, in degrees, of the sensor noise added to the rotation channels
+    /// of the rests (0: the held pose is exact).
+    pub noise_deg: f32,
+    /// Seconds of rest before the first clip and after the last.
+    pub lead: f32,
+    /// Seed of the noise.
+    pub seed: u64,
+}
+
+impl Default for ComposeConfig {
+    fn default() -> Self {
+        ComposeConfig {
+            gap: 1.5,
+            noise_deg: 0.0,
+            lead: 1.0,
+            seed: 1,
+        }
+    }
+}
+
+/// One labelled clip: raw frames in the stream's channel order.
+#[derive(Clone, Copy, Debug)]
+pub struct Clip<'a> {
+    /// Time-major raw values, `frames × channels`.
+    pub values: &'a [f32],
+    /// The class label.
+    pub label: &'a str,
+}
+
+/// A composed stream and where its clips are.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Composed {
+    /// Time-major raw values.
+    pub values: Vec<f32>,
+    /// Frames in the stream.
+    pub frames: usize,
+    /// Each clip's label and inclusive frame span, in stream order.
+    pub truth: Vec<Truth>,
+}
+
+/// Which channels hold angles: rotation channels (`…rotation`, any case) wrap at 360°, and
+/// only they get sensor noise.
+pub fn angle_channels(names: &[String]) -> Vec<bool> {
+    names
+        .iter()
+        .map(|n| n.to_ascii_lowercase().ends_with("rotation"))
+        .collect()
+}
+
+/// `a` moved towards `b` by `t` (0..1), angles the shortest way round.
+fn blend_into(out: &mut Vec<f32>, a: &[f32], b: &[f32], t: f32, angles: &[bool]) {
+    out.extend(a.iter().zip(b).zip(angles).map(|((&a, &b), &ang)| {
+        let d = if ang {
+            (b - a + 540.0).rem_euclid(360.0) - 180.0
+        } else {
+            b - a
+        };
+        a + d * t
+    }));
+}
+
+/// Appends `frames` copies of `pose` with noise on the angle channels.
+fn hold(
+    out: &mut Vec<f32>,
+    pose: &[f32],
+    frames: usize,
+    angles: &[bool],
+    noise: Option<&Normal<f32>>,
+    rng: &mut rand::rngs::StdRng,
+) {
+    for _ in 0..frames {
+        out.extend(pose.iter().zip(angles).map(|(&v, &ang)| match noise {
+            Some(n) if ang => v + n.sample(rng),
+            _ => v,
+        }));
+    }
+}
+
+/// Plays `clips` in order with `cfg`'s rests between them (see the module docs). Every clip
+/// must have `angles.len()` channels and at least one frame.
+///
+/// # Panics
+/// When a clip's length is not a multiple of the channel count, or a clip is empty.
+pub fn compose(clips: &[Clip<'_>], angles: &[bool], fps: f32, cfg: &ComposeConfig) -> Composed {
+    let w = angles.len();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(cfg.seed);
+    let normal = (cfg.noise_deg > 0.0).then(|| Normal::new(0.0, cfg.noise_deg).expect("sd > 0"));
+    let frames = |s: f32| (s.max(0.0) * fps).round() as usize;
+    let gap = frames(cfg.gap);
+    let (held, blend) = (gap / 2, gap - gap / 2);
+    let mut values = Vec::new();
+    let mut truth = Vec::with_capacity(clips.len());
+    let mut last: Option<&[f32]> = None;
+    for c in clips {
+        assert!(
+            !c.values.is_empty() && c.values.len() % w == 0,
+            "a clip of whole frames"
+        );
+        let first = &c.values[..w];
+        match last {
+            None => hold(
+                &mut values,
+                first,
+                frames(cfg.lead),
+                angles,
+                normal.as_ref(),
+                &mut rng,
+            ),
+            Some(prev) => {
+                hold(&mut values, prev, held, angles, normal.as_ref(), &mut rng);
+                for i in 1..=blend {
+                    let t = i as f32 / (blend + 1) as f32;
+                    let at = values.len();
+                    blend_into(&mut values, prev, first, t, angles);
+                    if let Some(n) = normal.as_ref() {
+                        for (v, &ang) in values[at..].iter_mut().zip(angles) {
+                            if ang {
+                                *v += n.sample(&mut rng);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let start = values.len() / w;
+        values.extend_from_slice(c.values);
+        truth.push(Truth {
+            label: c.label.to_string(),
+            start: start as i64,
+            end: (values.len() / w) as i64 - 1,
+        });
+        last = Some(&c.values[c.values.len() - w..]);
+    }
+    if let Some(prev) = last {
+        hold(
+            &mut values,
+            prev,
+            frames(cfg.lead),
+            angles,
+            normal.as_ref(),
+            &mut rng,
+        );
+    }
+    Composed {
+        frames: values.len() / w.max(1),
+        values,
+        truth,
+    }
+}
+
+/// An idle performer for `seconds`: one of `poses` held for 2–4 s with `noise_deg` of sensor
+/// noise, then a smooth drift of `drift` seconds to another pose, and so on. Every label
+/// spotted on it is a false trigger.
+pub fn idle(
+    poses: &[&[f32]],
+    angles: &[bool],
+    fps: f32,
+    seconds: f32,
+    drift: f32,
+    noise_deg: f32,
+    seed: u64,
+) -> Vec<f32> {
+    let w = angles.len();
+    let total = (seconds.max(0.0) * fps).round() as usize;
+    let mut out = Vec::with_capacity(total * w);
+    if poses.is_empty() || w == 0 {
+        return out;
+    }
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let normal = (noise_deg > 0.0).then(|| Normal::new(0.0, noise_deg).expect("sd > 0"));
+    let mut at = rng.gen_range(0..poses.len());
+    let drift_frames = ((drift * fps).round() as usize).max(1);
+    let mut scratch = Vec::with_capacity(w);
+    while out.len() < total * w {
+        let held = (rng.gen_range(2.0..4.0) * fps) as usize;
+        hold(&mut out, poses[at], held, angles, normal.as_ref(), &mut rng);
+        let next = rng.gen_range(0..poses.len());
+        for i in 1..=drift_frames {
+            // Smoothstep: a person eases in and out of a shift of weight.
+            let x = i as f32 / (drift_frames + 1) as f32;
+            let t = x * x * (3.0 - 2.0 * x);
+            scratch.clear();
+            blend_into(&mut scratch, poses[at], poses[next], t, angles);
+            hold(&mut out, &scratch, 1, angles, normal.as_ref(), &mut rng);
+        }
+        at = next;
+    }
+    out.truncate(total * w);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn clip(v: f32, n: usize) -> Vec<f32> {
+        (0..n).flat_map(|i| [v + i as f32, 350.0]).collect()
+    }
+
+    #[test]
+    fn clips_keep_their_frames_and_truth_spans_are_exact() {
+        let (a, b) = (clip(0.0, 10), clip(100.0, 5));
+        let angles = vec![true, true];
+        let cfg = ComposeConfig {
+            gap: 1.0,
+            lead: 0.5,
+            ..Default::default()
+        };
+        let s = compose(
+            &[
+                Clip {
+                    values: &a,
+                    label: "a",
+                },
+                Clip {
+                    values: &b,
+                    label: "b",
+                },
+            ],
+            &angles,
+            10.0,
+            &cfg,
+        );
+        assert_eq!(s.truth[0].start, 5);
+        assert_eq!(s.truth[0].end, 14);
+        assert_eq!(s.truth[1].start, 25);
+        assert_eq!(s.frames, 5 + 10 + 10 + 5 + 5);
+        for t in &s.truth {
+            let src = if t.label == "a" { &a } else { &b };
+            assert_eq!(
+                &s.values[t.start as usize * 2..(t.end as usize + 1) * 2],
+                &src[..]
+            );
+        }
+        // The blend of the second channel stays near 350 (shortest way), never through 0..340.
+        assert!(s.values.chunks(2).all(|f| f[1] == 350.0));
+    }
+
+    #[test]
+    fn back_to_back_has_no_rest_and_noise_only_touches_rests() {
+        let (a, b) = (clip(0.0, 4), clip(10.0, 4));
+        let s = compose(
+            &[
+                Clip {
+                    values: &a,
+                    label: "a",
+                },
+                Clip {
+                    values: &b,
+                    label: "b",
+                },
+            ],
+            &[true, false],
+            10.0,
+            &ComposeConfig {
+                gap: 0.0,
+                lead: 0.0,
+                noise_deg: 1.0,
+                seed: 3,
+            },
+        );
+        assert_eq!(s.frames, 8);
+        assert_eq!(s.truth[1].start, 4);
+        assert_eq!(&s.values[..8], &a[..]);
+    }
+
+    #[test]
+    fn idle_holds_and_drifts_between_given_poses() {
+        let p = [vec![0.0f32, 0.0], vec![90.0, 5.0]];
+        let poses: Vec<&[f32]> = p.iter().map(|v| v.as_slice()).collect();
+        let v = idle(&poses, &[true, false], 30.0, 20.0, 1.5, 0.0, 7);
+        assert_eq!(v.len(), 600 * 2);
+        // Without noise every frame is on the segment between the two poses.
+        assert!(v
+            .chunks(2)
+            .all(|f| (0.0..=90.0).contains(&f[0]) && (f[1] - f[0] / 18.0).abs() < 1e-3));
+        let noisy = idle(&poses, &[true, false], 30.0, 20.0, 1.5, 0.3, 7);
+        assert!(noisy
+            .chunks(2)
+            .any(|f| f[0] != 0.0 && f[0] != 90.0 && f[1] == 0.0));
+    }
+}
