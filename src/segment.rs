@@ -54,6 +54,20 @@ pub struct SegmentConfig {
     /// this many seconds: a gesture that pauses in the middle (raise both hands, hold,
     /// lower them) comes in two segments.
     pub join: f32,
+    /// Seconds over which the pose's speed is measured: longer is steadier under sensor
+    /// noise (which does not add up over frames while motion does), shorter sees a stop
+    /// sooner.
+    pub lag: f32,
+    /// A second, quick test of stillness: the speed over `quick_lag` frames below
+    /// `quick_fraction` × the 90th percentile of the prototypes' speeds over that lag. An
+    /// exact hold (or a stop sharper than the sensor's noise) ends a movement within a few
+    /// frames instead of `lag`; under noise this test fails and the steady one decides.
+    /// 0 frames: off.
+    pub quick_lag: usize,
+    /// See `quick_lag`.
+    pub quick_fraction: f32,
+    /// Frames the quick test must hold to end a movement.
+    pub quick_rest: usize,
 }
 
 impl Default for SegmentConfig {
@@ -66,6 +80,10 @@ impl Default for SegmentConfig {
             min_len: 0.5,
             max_len: 1.5,
             join: 2.0,
+            lag: 0.2,
+            quick_lag: 0,
+            quick_fraction: 0.02,
+            quick_rest: 3,
         }
     }
 }
@@ -79,6 +97,13 @@ pub struct Segmenter {
     speed_map: FeatureMap,
     weights: Vec<f32>,
     threshold: f32,
+    /// The quick test's threshold and lag (0: off).
+    quick: f32,
+    quick_lag: usize,
+    /// Frames of quick stillness that end a movement, and the last frame that moved by the
+    /// quick test.
+    quick_rest: usize,
+    quick_last: i64,
     min_rest: usize,
     pad: usize,
     min_len: usize,
@@ -124,7 +149,14 @@ impl Segmenter {
         let curves = model.curves();
         let fps = 1.0 / model.frame_time.max(1e-6);
         let frames = |s: f32| (s * fps).round().max(1.0) as usize;
-        let lag = frames(LAG_SECONDS);
+        let lag = frames(config.lag);
+        let quick_lag = config.quick_lag.min(lag);
+        let quick = if quick_lag > 0 {
+            let q = speed_quantiles(model, quick_lag);
+            q.map_or(0.0, |(_, q90)| config.quick_fraction * q90)
+        } else {
+            0.0
+        };
         let mut steps: Vec<f32> = model
             .clusters
             .iter()
@@ -167,6 +199,10 @@ impl Segmenter {
             speed_map,
             weights: model.weights.clone(),
             threshold,
+            quick,
+            quick_lag,
+            quick_rest: config.quick_rest.max(1),
+            quick_last: 0,
             min_rest,
             pad,
             min_len: ((shortest as f32 * config.min_len).round() as usize).max(2),
@@ -231,28 +267,40 @@ impl Segmenter {
                 self.reset();
             }
         }
-        let moving = self.step_speed(frame) > self.threshold;
+        let (steady, quick) = self.step_speed(frame);
+        let steady_moving = steady > self.threshold;
+        let quick_moving = self.quick_lag == 0 || quick > self.quick;
+        if quick_moving {
+            self.quick_last = index;
+        }
         self.ring.push(frame, index);
         self.newest = Some(index);
         match self.open {
-            None if moving => {
+            None if steady_moving && quick_moving => {
                 let back = self.pad.min(self.ring.len() - 1) as i64;
                 self.open = Some((index - back, index));
             }
             None => {}
-            Some((start, _)) if moving => {
-                self.open = Some((start, index));
-                if (index - start + 1) as usize >= self.max_len {
+            Some((start, last)) => {
+                let last = if steady_moving && quick_moving {
+                    index
+                } else {
+                    last
+                };
+                self.open = Some((start, last));
+                if self.quick_lag > 0 && (index - self.quick_last) as usize >= self.quick_rest {
+                    // An exact hold: the movement ended at the last frame that moved.
+                    self.open = Some((start, self.quick_last.min(last)));
+                    out = out.or(self.close(index));
+                } else if (index - last) as usize >= self.min_rest {
+                    out = out.or(self.close(index));
+                } else if last == index && (index - start + 1) as usize >= self.max_len {
                     // Continuous motion: label what there is and go on from here.
                     let e = self.classify(start, index, index);
                     self.open = Some((index, index));
                     out = out.or(e);
                 }
             }
-            Some((_, last)) if (index - last) as usize >= self.min_rest => {
-                out = out.or(self.close(index));
-            }
-            Some(_) => {}
         }
         out
     }
@@ -308,7 +356,7 @@ impl Segmenter {
     /// The pose's speed at `frame`: the weighted feature-space distance to the frame `lag`
     /// before, over `lag` (0 until there is one). Over a lag rather than one step, so that
     /// sensor noise, which does not add up over frames, counts `lag` times less than motion.
-    fn step_speed(&mut self, frame: &[f32]) -> f32 {
+    fn step_speed(&mut self, frame: &[f32]) -> (f32, f32) {
         let c = self.weights.len();
         self.speed_map.apply_frames(frame, 1, &mut self.feat);
         let slots = self.lag + 1;
@@ -316,20 +364,51 @@ impl Segmenter {
         self.hist[at * c..(at + 1) * c].copy_from_slice(&self.feat);
         self.seen += 1;
         if self.seen <= self.lag {
-            return 0.0;
+            return (0.0, 0.0);
         }
-        let old = (self.seen - 1 - self.lag) % slots;
-        speed(
-            &self.feat,
-            &self.hist[old * c..(old + 1) * c],
-            &self.weights,
-            self.lag,
-        )
+        let over = |lag: usize| {
+            let old = (self.seen - 1 - lag) % slots;
+            speed(
+                &self.feat,
+                &self.hist[old * c..(old + 1) * c],
+                &self.weights,
+                lag,
+            )
+        };
+        let quick = if self.quick_lag > 0 {
+            over(self.quick_lag)
+        } else {
+            0.0
+        };
+        (over(self.lag), quick)
     }
 }
 
-/// The speed is measured over this many seconds.
-const LAG_SECONDS: f32 = 0.2;
+/// The 5th and 90th percentiles of the speeds over `lag` frames along `model`'s prototypes.
+fn speed_quantiles(model: &Model, lag: usize) -> Option<(f32, f32)> {
+    let curves = model.curves();
+    let mut steps: Vec<f32> = model
+        .clusters
+        .iter()
+        .flat_map(|g| {
+            let p = &g.prototype;
+            (lag..g.frames).map(move |t| {
+                speed(
+                    &p[t * curves..(t + 1) * curves],
+                    &p[(t - lag) * curves..(t - lag + 1) * curves],
+                    &model.weights,
+                    lag,
+                )
+            })
+        })
+        .collect();
+    if steps.is_empty() {
+        return None;
+    }
+    steps.sort_by(f32::total_cmp);
+    let q = |q: usize| steps[(steps.len() - 1) * q / 100];
+    Some((q(5), q(90)))
+}
 
 fn speed(now: &[f32], before: &[f32], weights: &[f32], lag: usize) -> f32 {
     let d: f32 = (0..weights.len())

@@ -53,6 +53,10 @@ pub struct StreamArgs {
     /// Seed of the clip order and the noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Print every clip and event of every stream (on stderr), each event marked right (✓)
+    /// or wrong (✗) with the clip its midpoint falls in.
+    #[arg(long)]
+    pub list: bool,
     /// Draw truth and events on one timeline per fold and gap (SVG).
     #[arg(long)]
     pub timeline: Option<PathBuf>,
@@ -263,6 +267,12 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
                     let events = spot(&fold_model, &how, &composed.values)?;
                     let spotted: Vec<Spotted> = events.iter().map(Spotted::from).collect();
                     score.merge(&score_stream(&spotted, &composed.truth, stream.tolerance));
+                    if stream.list {
+                        eprintln!(
+                            "{}",
+                            listing(g, gap, &composed.truth, &spotted, stream.tolerance)
+                        );
+                    }
                     timeline.push((composed.truth, spotted, composed.frames));
                 }
                 rows.push(Row {
@@ -289,7 +299,12 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
                     stream.idle_noise,
                     stream.seed,
                 );
-                idle_events = spot(&fold_model, &how, &v)?.len();
+                let events = spot(&fold_model, &how, &v)?;
+                if stream.list {
+                    let spotted: Vec<Spotted> = events.iter().map(Spotted::from).collect();
+                    eprintln!("{}", listing(&format!("{g} idle"), 0.0, &[], &spotted, 0));
+                }
+                idle_events = events.len();
                 idle_minutes = (v.len() / w) as f64 / fps as f64 / 60.0;
             }
             Ok(FoldOut {
@@ -419,4 +434,48 @@ fn spotting_name(how: &Spotting) -> &'static str {
         Spotting::Windows(_) => "windows",
         Spotting::Segments(_) => "segments",
     }
+}
+
+/// One stream's clips and events, for reading what went wrong.
+fn listing(group: &str, gap: f32, truth: &[Truth], events: &[Spotted], tolerance: i64) -> String {
+    let mut out = format!("== {group}, gap {gap} s\n");
+    let mut items: Vec<(i64, String)> = truth
+        .iter()
+        .map(|t| {
+            (
+                t.start,
+                format!("  clip  {:>6}–{:<6} {}", t.start, t.end, t.label),
+            )
+        })
+        .collect();
+    for e in events {
+        let one = score_stream(std::slice::from_ref(e), truth, tolerance);
+        let mid2 = e.start + e.end;
+        let within = truth
+            .iter()
+            .find(|t| 2 * (t.start - tolerance) <= mid2 && mid2 <= 2 * (t.end + tolerance))
+            .map_or("(rest)".to_string(), |t| t.label.clone());
+        items.push((
+            e.start,
+            format!(
+                "    {} {:>6}–{:<6} {:<22} at {:<6} in {}",
+                if one.true_positives == 1 {
+                    "✓"
+                } else {
+                    "✗"
+                },
+                e.start,
+                e.end,
+                e.label,
+                e.emitted,
+                within
+            ),
+        ));
+    }
+    items.sort_by_key(|i| i.0);
+    for (_, l) in items {
+        out.push_str(&l);
+        out.push('\n');
+    }
+    out
 }

@@ -38,6 +38,18 @@ pub struct SpotArgs {
     /// 0 for noise-free input) [default: 2].
     #[arg(long)]
     pub noise_factor: Option<f32>,
+    /// Segments: seconds over which the pose's speed is measured [default: 0.2].
+    #[arg(long)]
+    pub speed_lag: Option<f32>,
+    /// Segments: frames of the quick stillness test (0: off).
+    #[arg(long)]
+    pub quick_lag: Option<usize>,
+    /// Segments: the quick test's fraction of the prototypes' 90th percentile speed.
+    #[arg(long)]
+    pub quick_fraction: Option<f32>,
+    /// Segments: frames the quick test must hold.
+    #[arg(long)]
+    pub quick_rest: Option<usize>,
 }
 
 /// `--spotting`.
@@ -71,6 +83,10 @@ impl SpotArgs {
                     min_rest: self.min_rest.unwrap_or(d.min_rest),
                     rest_fraction: self.rest_fraction.unwrap_or(d.rest_fraction),
                     noise_factor: self.noise_factor.unwrap_or(d.noise_factor),
+                    lag: self.speed_lag.unwrap_or(d.lag),
+                    quick_lag: self.quick_lag.unwrap_or(d.quick_lag),
+                    quick_fraction: self.quick_fraction.unwrap_or(d.quick_fraction),
+                    quick_rest: self.quick_rest.unwrap_or(d.quick_rest),
                     ..d
                 })
             }
