@@ -529,6 +529,64 @@ impl Classifier {
         self.decide_mapped(frames)
     }
 
+    /// [`Classifier::decide`] and what the learned acceptance rule reads of the decision
+    /// ([`crate::accept::FEATURES`]), or `None` when there was nothing to decide. Costs one
+    /// more dynamic program for the winner and one abandoned early for each cluster of
+    /// another class: meant for a candidate a spotter has already cut (a segment), not for
+    /// every window.
+    pub fn evidence(
+        &mut self,
+        raw: &[f32],
+        frames: usize,
+    ) -> Option<(Verdict, [f32; crate::accept::N_FEATURES])> {
+        let v = self.decide(raw, frames);
+        if v.cluster == NO_CLUSTER {
+            return None;
+        }
+        let m = frames;
+        let c = &self.clusters[v.cluster];
+        let n = c.proto.frames();
+        let cost = crate::train::normalised_cost(self.warper.cost(&c.proto, &self.seq), n, m);
+        let ln = |x: f32| x.max(1e-6).ln().clamp(-10.0, 10.0);
+        let gate = if c.gate.is_finite() && c.gate > 0.0 {
+            ln(cost / c.gate)
+        } else {
+            0.0
+        };
+        let pl = crate::features::path_length(&self.feat, &self.weights);
+        let energy = if c.energy > 0.0 {
+            ln(pl / c.energy)
+        } else {
+            0.0
+        };
+        let direct = crate::features::directness_over(&self.feat, &self.weights, pl);
+        let length = ln(m as f32 / n.max(1) as f32);
+        // The nearest cluster of another class, looked for only up to MARGIN × the
+        // winner's cost: beyond that the choice is as sure as it gets.
+        const MARGIN: f32 = 4.0;
+        let label = &self.labels[v.cluster];
+        let mut other = MARGIN * cost;
+        for j in 0..self.clusters.len() {
+            if &self.labels[j] == label {
+                continue;
+            }
+            let nj = self.clusters[j].proto.frames();
+            let limit = raw_limit(other, nj, m);
+            if let Some(cj) = self
+                .warper
+                .cost_below(&self.clusters[j].proto, &self.seq, limit)
+            {
+                other = other.min(crate::train::normalised_cost(cj, nj, m));
+            }
+        }
+        let margin = if cost > 0.0 {
+            ln(other / cost)
+        } else {
+            ln(MARGIN)
+        };
+        Some((v, [gate, energy, direct, length, margin]))
+    }
+
     /// [`Classifier::decide`] on the candidate already mapped into `feat`.
     /// The caller has checked what `decide` checks first.
     fn decide_mapped(&mut self, frames: usize) -> Verdict {

@@ -18,6 +18,7 @@ pub mod bvh;
 pub mod synth;
 
 // Learning and labelling.
+pub mod accept;
 pub mod classify;
 pub mod cluster;
 pub mod compose;

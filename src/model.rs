@@ -17,8 +17,13 @@ use crate::warp::WarpConfig;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// The model file format this build reads and writes.
-pub const SCHEMA_VERSION: u32 = 1;
+/// The model file format this build writes. Version 2 added [`Model::accept`], the learned
+/// acceptance rule of spotting; version 1 files still load, without one (they spot with
+/// their gates only).
+pub const SCHEMA_VERSION: u32 = 2;
+
+/// The oldest model file format this build reads.
+pub const OLDEST_SCHEMA_VERSION: u32 = 1;
 
 /// Shortest `frame_time` a model may have (10 kHz): the recogniser derives its hop, settle and
 /// ring sizes from it, and a tiny one (1e-45 s) makes them overflow.
@@ -71,6 +76,10 @@ pub struct Model {
     pub clusters: Vec<GenericModel>,
     /// Where the model came from.
     pub training: TrainingInfo,
+    /// The learned acceptance rule of spotting ([`crate::accept`]); `None` in models
+    /// trained without it and in version 1 files: spotting then uses the gates alone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accept: Option<crate::accept::AcceptRule>,
 }
 
 /// One cluster's generic model.
@@ -241,7 +250,7 @@ impl Model {
         // whatever field it happens to lack.
         let probe: VersionProbe = serde_json::from_str(text).map_err(parse)?;
         match probe.schema_version {
-            Some(SCHEMA_VERSION) => {}
+            Some(v) if (OLDEST_SCHEMA_VERSION..=SCHEMA_VERSION).contains(&v) => {}
             Some(found) => {
                 return Err(ModelError::Version {
                     path: path.to_owned(),
@@ -265,11 +274,14 @@ impl Model {
 
     /// Checks every invariant a classifier relies on; the message says what and where.
     pub fn validate(&self) -> Result<(), String> {
-        if self.schema_version != SCHEMA_VERSION {
+        if !(OLDEST_SCHEMA_VERSION..=SCHEMA_VERSION).contains(&self.schema_version) {
             return Err(format!(
-                "schema_version is {}, expected {SCHEMA_VERSION}",
+                "schema_version is {}, expected {OLDEST_SCHEMA_VERSION} to {SCHEMA_VERSION}",
                 self.schema_version
             ));
+        }
+        if let Some(rule) = &self.accept {
+            rule.validate()?;
         }
         if self.channels.is_empty() {
             return Err("`channels` is empty".into());

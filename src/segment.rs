@@ -22,6 +22,7 @@
 //! for lengths they have not seen), so the game path stays [`crate::recognizer::Recognizer`].
 //! Latency: `min_rest` after the gesture's last moving frame, plus one classification.
 
+use crate::accept::AcceptRule;
 use crate::classify::Classifier;
 use crate::features::{FeatureMap, Heading};
 use crate::model::Model;
@@ -68,6 +69,8 @@ pub struct SegmentConfig {
     pub quick_fraction: f32,
     /// Frames the quick test must hold to end a movement.
     pub quick_rest: usize,
+    /// Apply the model's learned acceptance rule ([`crate::accept`]) when it has one.
+    pub learned: bool,
 }
 
 impl Default for SegmentConfig {
@@ -81,9 +84,10 @@ impl Default for SegmentConfig {
             max_len: 1.5,
             join: 2.0,
             lag: 0.2,
-            quick_lag: 0,
+            quick_lag: 1,
             quick_fraction: 0.02,
             quick_rest: 3,
+            learned: true,
         }
     }
 }
@@ -123,6 +127,26 @@ pub struct Segmenter {
     join: usize,
     segments: u64,
     last_us: u32,
+    /// The model's learned acceptance rule, when it has one and the configuration uses it.
+    rule: Option<AcceptRule>,
+    /// Every candidate the gates accepted, when collecting ([`Segmenter::collect`]).
+    collected: Option<Vec<Collected>>,
+}
+
+/// A candidate the model's gates accepted, with what the learned rule reads of it: what
+/// [`crate::accept`] learns from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Collected {
+    /// The winning cluster.
+    pub cluster: usize,
+    /// First frame of the segment.
+    pub start: i64,
+    /// Last frame of the segment.
+    pub end: i64,
+    /// Frame at which it was classified.
+    pub emitted: i64,
+    /// [`crate::accept::FEATURES`].
+    pub features: [f32; crate::accept::N_FEATURES],
 }
 
 impl std::fmt::Debug for Segmenter {
@@ -221,7 +245,23 @@ impl Segmenter {
             join: frames(config.join),
             segments: 0,
             last_us: 0,
+            rule: model.accept.clone().filter(|_| config.learned),
+            collected: None,
         })
+    }
+
+    /// Starts (or stops) keeping every candidate the gates accept, with its features,
+    /// for [`Segmenter::take_collected`]; the learned rule still decides what is emitted.
+    pub fn collect(&mut self, on: bool) {
+        self.collected = on.then(Vec::new);
+    }
+
+    /// The candidates kept since the last call (see [`Segmenter::collect`]).
+    pub fn take_collected(&mut self) -> Vec<Collected> {
+        self.collected
+            .as_mut()
+            .map(std::mem::take)
+            .unwrap_or_default()
     }
 
     /// The speed below which a step counts as still (feature units per frame).
@@ -339,7 +379,27 @@ impl Segmenter {
             return None;
         }
         let t0 = Instant::now();
-        let v = self.classifier.decide(self.ring.window(len, back), len);
+        let window = self.ring.window(len, back);
+        let v = if self.rule.is_some() || self.collected.is_some() {
+            let (mut v, x) = self.classifier.evidence(window, len)?;
+            if !v.rejected {
+                if let Some(c) = self.collected.as_mut() {
+                    c.push(Collected {
+                        cluster: v.cluster,
+                        start,
+                        end,
+                        emitted: now,
+                        features: x,
+                    });
+                }
+                if let Some(rule) = &self.rule {
+                    v.rejected = !rule.accepts(&x);
+                }
+            }
+            v
+        } else {
+            self.classifier.decide(window, len)
+        };
         self.segments += 1;
         self.last_us = t0.elapsed().as_micros().min(u32::MAX as u128) as u32;
         (!v.rejected).then(|| Event {

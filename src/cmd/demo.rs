@@ -6,7 +6,6 @@ use anyhow::Context;
 use motionwarp::daemon::replay::{replay, ReplayConfig, Track};
 use motionwarp::daemon::{self, EventRecord, EventsOut, ServeConfig};
 use motionwarp::recognizer::score::{score, Spotted, Truth};
-use motionwarp::recognizer::RecognizerConfig;
 use motionwarp::synth::{self, StreamConfig};
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
@@ -30,6 +29,9 @@ pub struct Args {
     /// Also write the events as JSON lines here.
     #[arg(long)]
     pub events: Option<PathBuf>,
+    /// How the stream is cut (the options of `serve`).
+    #[command(flatten)]
+    pub spot: super::spot_args::SpotArgs,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -78,7 +80,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (tap_tx, tap_rx) = crossbeam_channel::unbounded::<EventRecord>();
     let mut sc = ServeConfig::new(
         args.model.clone(),
-        daemon::model_loader(RecognizerConfig::default()),
+        daemon::spotting_loader(args.spot.spotting()),
     );
     sc.listen = "127.0.0.1:0".parse().expect("an address");
     sc.events = args.events.clone().map_or(EventsOut::None, EventsOut::File);

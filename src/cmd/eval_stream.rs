@@ -4,6 +4,7 @@
 
 use super::spot_args::SpotArgs;
 use anyhow::{bail, Context, Result};
+use motionwarp::accept;
 use motionwarp::bvh;
 use motionwarp::compose::{self, Clip, ComposeConfig};
 use motionwarp::daemon::{make_spotter, Spotting};
@@ -11,7 +12,7 @@ use motionwarp::model::Model;
 use motionwarp::motion::Motion;
 use motionwarp::recognizer::Event;
 use motionwarp::score::{score_stream, Spotted, StreamScore, Truth};
-use motionwarp::train::{self, TrainConfig};
+use motionwarp::train;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rayon::prelude::*;
@@ -57,6 +58,15 @@ pub struct StreamArgs {
     /// or wrong (✗) with the clip its midpoint falls in.
     #[arg(long)]
     pub list: bool,
+    /// Keep the model's learned acceptance rule as it is in every fold instead of learning
+    /// it again from the fold's training groups (which is what a held-out measurement
+    /// needs: the model's own rule has seen the held-out group).
+    #[arg(long)]
+    pub no_relearn: bool,
+    /// Learn an acceptance rule in every fold (from its training groups, inner
+    /// leave-one-group-out) even when the model has none.
+    #[arg(long)]
+    pub learn: bool,
     /// Draw truth and events on one timeline per fold and gap (SVG).
     #[arg(long)]
     pub timeline: Option<PathBuf>,
@@ -207,6 +217,10 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
     let fps = 1.0 / model.frame_time;
     let frame_ms = model.frame_time as f64 * 1000.0;
     let retrain = args.hold_out_column.is_some();
+    let learn_segment = match &how {
+        Spotting::Segments(c) => c.clone(),
+        Spotting::Windows(_) => motionwarp::segment::SegmentConfig::default(),
+    };
 
     struct FoldOut {
         rows: Vec<Row>,
@@ -218,18 +232,28 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
         .par_iter()
         .map(|g| -> Result<FoldOut> {
             let fold_model = if retrain {
-                let (train, labels): (Vec<Motion>, Vec<String>) = clips
-                    .iter()
-                    .filter(|c| &c.group != g)
-                    .map(|c| (c.motion.clone(), c.label.clone()))
-                    .unzip();
-                train::fit(
-                    &train,
-                    Some(&labels),
-                    &TrainConfig { ..cfg.clone() },
-                    &|_, _| {},
-                )
-                .with_context(|| format!("training without {g}"))?
+                let mut train = Vec::new();
+                let mut labels = Vec::new();
+                let mut inner = Vec::new();
+                for c in clips.iter().filter(|c| &c.group != g) {
+                    train.push(c.motion.clone());
+                    labels.push(c.label.clone());
+                    inner.push(c.group.clone());
+                }
+                let mut m = train::fit(&train, Some(&labels), &cfg, &|_, _| {})
+                    .with_context(|| format!("training without {g}"))?;
+                // The acceptance rule is learned again too, from the training groups
+                // alone (inner leave-one-group-out), when the model has one.
+                if (model.accept.is_some() || stream.learn) && !stream.no_relearn {
+                    let lc = accept::LearnConfig {
+                        segment: learn_segment.clone(),
+                        ..Default::default()
+                    };
+                    m.accept = accept::learn(&train, &labels, &inner, &cfg, &lc)
+                        .map_err(anyhow::Error::msg)
+                        .with_context(|| format!("learning the acceptance rule without {g}"))?;
+                }
+                m
             } else {
                 model.clone()
             };

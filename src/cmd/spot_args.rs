@@ -10,7 +10,7 @@ use motionwarp::segment::SegmentConfig;
 pub struct SpotArgs {
     /// How the stream is cut into candidates: `windows` (sliding windows) or `segments`
     /// (whole movements between rests).
-    #[arg(long, value_enum, default_value = "windows")]
+    #[arg(long, value_enum, default_value = "segments")]
     pub spotting: SpottingArg,
     /// Windows: frames between classification rounds (default: 0.1 s worth, 3 at 30 fps).
     #[arg(long)]
@@ -41,15 +41,19 @@ pub struct SpotArgs {
     /// Segments: seconds over which the pose's speed is measured [default: 0.2].
     #[arg(long)]
     pub speed_lag: Option<f32>,
-    /// Segments: frames of the quick stillness test (0: off).
+    /// Segments: frames of the quick stillness test (0: off) [default: 1].
     #[arg(long)]
     pub quick_lag: Option<usize>,
-    /// Segments: the quick test's fraction of the prototypes' 90th percentile speed.
+    /// Segments: the quick test's fraction of the prototypes' 90th percentile speed
+    /// [default: 0.02].
     #[arg(long)]
     pub quick_fraction: Option<f32>,
-    /// Segments: frames the quick test must hold.
+    /// Segments: frames the quick test must hold [default: 3].
     #[arg(long)]
     pub quick_rest: Option<usize>,
+    /// Segments: do not apply the model's learned acceptance rule (gates only).
+    #[arg(long)]
+    pub no_accept_rule: bool,
 }
 
 /// `--spotting`.
@@ -87,6 +91,7 @@ impl SpotArgs {
                     quick_lag: self.quick_lag.unwrap_or(d.quick_lag),
                     quick_fraction: self.quick_fraction.unwrap_or(d.quick_fraction),
                     quick_rest: self.quick_rest.unwrap_or(d.quick_rest),
+                    learned: !self.no_accept_rule,
                     ..d
                 })
             }

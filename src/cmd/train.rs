@@ -27,6 +27,15 @@ pub struct Args {
     /// The label column of `--labels`.
     #[arg(long, default_value = super::args::LABEL_COLUMN)]
     pub label_column: String,
+    /// A column of `--labels` grouping the clips by performer or style (e.g. `style`): the
+    /// spotting acceptance rule is learned with each group held out in turn, so that it
+    /// does not reject styles it never saw. Without it, clips are dealt into five groups.
+    #[arg(long)]
+    pub group_column: Option<String>,
+    /// Do not learn the spotting acceptance rule (the model then spots with its gates
+    /// alone; learning it takes a few trainings more).
+    #[arg(long)]
+    pub no_accept_rule: bool,
     /// D_max: stop merging when the closest groups' average discrepancy exceeds it
     /// (default: automatic, cut before the first merge of two groups of at least two
     /// clips that lie 1.6 times farther apart than they are wide).
@@ -232,15 +241,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             files.len()
         );
     }
+    let mut groups: Vec<String> = Vec::new();
     let labels = match &args.labels {
         Some(csv) => {
-            let l = super::labels::Labels::read(csv, &args.label_column, None)?;
-            Some(
-                files
-                    .iter()
-                    .map(|f| l.get(f).map(|(label, _)| label))
-                    .collect::<anyhow::Result<Vec<_>>>()?,
-            )
+            let l =
+                super::labels::Labels::read(csv, &args.label_column, args.group_column.as_deref())?;
+            let mut out = Vec::with_capacity(files.len());
+            for f in &files {
+                let (label, group) = l.get(f)?;
+                out.push(label);
+                groups.extend(group);
+            }
+            Some(out)
         }
         None => None,
     };
@@ -300,6 +312,31 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )?;
     if let Some(pb) = &bar {
         pb.finish_and_clear();
+    }
+    if let (Some(labels), false) = (&labels, args.no_accept_rule) {
+        let t = std::time::Instant::now();
+        let groups = if groups.len() == clips.len() {
+            groups
+        } else {
+            Vec::new()
+        };
+        model.accept = motionwarp::accept::learn(
+            &clips,
+            labels,
+            &groups,
+            &cfg,
+            &motionwarp::accept::LearnConfig::default(),
+        )
+        .map_err(anyhow::Error::msg)?;
+        match &model.accept {
+            Some(r) => println!(
+                "spotting acceptance rule: learned from {} candidates ({} whole gestures) in {:.1} s",
+                r.positives + r.negatives,
+                r.positives,
+                t.elapsed().as_secs_f64()
+            ),
+            None => println!("spotting acceptance rule: nothing to learn from (no rule)"),
+        }
     }
     model.training.created = utc_now();
     model.training.files = files.iter().map(|f| f.display().to_string()).collect();

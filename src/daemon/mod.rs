@@ -94,6 +94,16 @@ pub enum Spotting {
     Segments(crate::segment::SegmentConfig),
 }
 
+impl Default for Spotting {
+    /// Whole movements, cut at rests (a quick test for sharp stops, a steady one under
+    /// sensor noise) and accepted by the model's learned rule: on held-out styles of real
+    /// capture it beats sliding windows with rests of 1.5 s and of 0.3 s alike
+    /// (`docs/spotting.md`). What `serve`, `demo` and `eval --stream` use unless told.
+    fn default() -> Self {
+        Spotting::Segments(crate::segment::SegmentConfig::default())
+    }
+}
+
 /// One spotter for one performer on `model`, cut as `how` says (what the daemon gives each
 /// performer; offline measurement uses it too).
 pub fn make_spotter(

@@ -352,6 +352,8 @@ pub fn fit_with_trees(
                 "joint_weights": cfg.joint_weights,
             }),
         },
+        // Learned afterwards from streams, by `accept::learn`.
+        accept: None,
     };
     Ok((model, stats, trees))
 }

@@ -1,0 +1,470 @@
+//! The learned acceptance rule of spotting: which candidates the stream's cutter found are
+//! whole gestures.
+//!
+//! The model's gates (cost, energy, directness) are learned from whole clips, one cluster
+//! at a time; on a live stream they still let through rests, drifts between poses, pieces of
+//! longer gestures and wrong classes. This rule is learned from what a spotter actually
+//! meets: streams composed from the training clips ([`crate::compose`]: rests, short
+//! rests, an idle performer with sensor noise), cut by the [`crate::segment::Segmenter`],
+//! every candidate that passed the gates labelled *positive* when it is the first right
+//! event of its clip (the rule of [`crate::score::score_stream`]) and *negative* otherwise.
+//! Inner leave-one-group-out: the candidates of each training group (a performer style)
+//! come from a model trained without that group, so what the rule learns is how an *unseen*
+//! style's candidates look, and styles training never saw are not rejected for being new.
+//!
+//! The rule is a logistic model over [`FEATURES`] (a handful of dimensionless numbers, so
+//! it stays explainable: each weight says how much a feature counts), standardised, with a
+//! threshold chosen to maximise F1 over the inner folds' candidates. It is stored in the
+//! model file ([`crate::model::Model::accept`]); a model without one spots with its gates
+//! only.
+
+// The fitting is small dense linear algebra: indices read like the formulas.
+#![allow(clippy::needless_range_loop)]
+
+use serde::{Deserialize, Serialize};
+
+/// Number of features the rule reads.
+pub const N_FEATURES: usize = 5;
+
+/// The features, in order: what [`crate::classify::Classifier::evidence`] measures of a
+/// decision.
+pub const FEATURES: [&str; N_FEATURES] = [
+    // ln(c / τ): how far inside its cost gate the winner is.
+    "log_cost_over_gate",
+    // ln(path length / the prototype's): a piece or a rest moves less than a gesture.
+    "log_energy_ratio",
+    // |last − first| / path length: a drift between poses goes straight.
+    "directness",
+    // ln(frames / the prototype's frames).
+    "log_length_ratio",
+    // ln(nearest other class's cost / the winner's), capped: how sure the choice is.
+    "log_margin",
+];
+
+/// A learned accept/reject rule: `p = σ(bias + Σ w_k (x_k − mean_k) / scale_k)`, accepted
+/// when `p ≥ threshold`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AcceptRule {
+    /// Feature names, [`FEATURES`] (checked on load).
+    pub features: Vec<String>,
+    /// Per-feature mean of the training candidates.
+    pub mean: Vec<f32>,
+    /// Per-feature standard deviation of the training candidates (floored).
+    pub scale: Vec<f32>,
+    /// Per-feature weight on the standardised feature.
+    pub weights: Vec<f32>,
+    /// Intercept.
+    pub bias: f32,
+    /// Accept when the probability is at least this.
+    pub threshold: f32,
+    /// Candidates it was learned from: positives, negatives.
+    pub positives: usize,
+    /// See `positives`.
+    pub negatives: usize,
+}
+
+impl AcceptRule {
+    /// The probability that the candidate with features `x` is a whole gesture.
+    pub fn probability(&self, x: &[f32; N_FEATURES]) -> f32 {
+        let mut z = self.bias;
+        for k in 0..N_FEATURES {
+            z += self.weights[k] * (x[k] - self.mean[k]) / self.scale[k];
+        }
+        1.0 / (1.0 + (-z).exp())
+    }
+
+    /// Whether the candidate is accepted.
+    pub fn accepts(&self, x: &[f32; N_FEATURES]) -> bool {
+        self.probability(x) >= self.threshold
+    }
+
+    /// What is wrong with a rule read from a file, if anything.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.features.len() != N_FEATURES
+            || self.features.iter().zip(FEATURES).any(|(a, b)| a != b)
+        {
+            return Err(format!(
+                "accept.features is {:?}, this motionwarp reads {:?}: retrain the model",
+                self.features, FEATURES
+            ));
+        }
+        for (name, v) in [
+            ("mean", &self.mean),
+            ("scale", &self.scale),
+            ("weights", &self.weights),
+        ] {
+            if v.len() != N_FEATURES || v.iter().any(|x| !x.is_finite()) {
+                return Err(format!(
+                    "accept.{name} must hold {N_FEATURES} finite numbers"
+                ));
+            }
+        }
+        if self.scale.iter().any(|&s| s <= 0.0) {
+            return Err("accept.scale must be positive".into());
+        }
+        if !self.bias.is_finite() || !(0.0..=1.0).contains(&self.threshold) {
+            return Err("accept.bias must be finite and accept.threshold in [0, 1]".into());
+        }
+        Ok(())
+    }
+
+    /// Fits the rule to candidates `x` labelled `y` (true: a whole gesture), with `clips`
+    /// the number of gestures the candidates came from (a clip no positive candidate
+    /// covers is a miss whatever the rule does): L2-regularised logistic regression on
+    /// standardised features, then the threshold that maximises F1. `None` without both
+    /// positives and negatives.
+    pub fn fit(x: &[[f32; N_FEATURES]], y: &[bool], clips: usize) -> Option<AcceptRule> {
+        let n = x.len();
+        let positives = y.iter().filter(|&&p| p).count();
+        if n == 0 || positives == 0 || positives == n {
+            return None;
+        }
+        let mut mean = [0f64; N_FEATURES];
+        let mut scale = [0f64; N_FEATURES];
+        for r in x {
+            for k in 0..N_FEATURES {
+                mean[k] += r[k] as f64 / n as f64;
+            }
+        }
+        for r in x {
+            for k in 0..N_FEATURES {
+                scale[k] += (r[k] as f64 - mean[k]).powi(2) / n as f64;
+            }
+        }
+        for s in &mut scale {
+            *s = s.sqrt().max(1e-3);
+        }
+        let z: Vec<[f64; N_FEATURES]> = x
+            .iter()
+            .map(|r| std::array::from_fn(|k| (r[k] as f64 - mean[k]) / scale[k]))
+            .collect();
+        // Newton's method: a handful of well-conditioned steps on a convex problem.
+        let lambda = 1e-2 * n as f64;
+        let mut w = [0f64; N_FEATURES + 1];
+        for _ in 0..50 {
+            let mut g = [0f64; N_FEATURES + 1];
+            let mut h = [[0f64; N_FEATURES + 1]; N_FEATURES + 1];
+            for (zi, &yi) in z.iter().zip(y) {
+                let xi: [f64; N_FEATURES + 1] =
+                    std::array::from_fn(|k| if k == N_FEATURES { 1.0 } else { zi[k] });
+                let p = 1.0 / (1.0 + (-dot(&w, &xi)).exp());
+                let r = p - if yi { 1.0 } else { 0.0 };
+                for a in 0..=N_FEATURES {
+                    g[a] += r * xi[a];
+                    for b in 0..=N_FEATURES {
+                        h[a][b] += p * (1.0 - p) * xi[a] * xi[b];
+                    }
+                }
+            }
+            for a in 0..N_FEATURES {
+                g[a] += lambda * w[a];
+                h[a][a] += lambda;
+            }
+            h[N_FEATURES][N_FEATURES] += 1e-9;
+            let step = solve(h, g)?;
+            let mut moved = 0f64;
+            for a in 0..=N_FEATURES {
+                w[a] -= step[a];
+                moved = moved.max(step[a].abs());
+            }
+            if moved < 1e-8 {
+                break;
+            }
+        }
+        let mut rule = AcceptRule {
+            features: FEATURES.iter().map(|s| s.to_string()).collect(),
+            mean: mean.map(|m| m as f32).to_vec(),
+            scale: scale.map(|s| s as f32).to_vec(),
+            weights: w[..N_FEATURES].iter().map(|&v| v as f32).collect(),
+            bias: w[N_FEATURES] as f32,
+            threshold: 0.5,
+            positives,
+            negatives: n - positives,
+        };
+        // The threshold with the best F1 over the candidates: precision over what it
+        // accepts, recall over every clip.
+        let mut scored: Vec<(f32, bool)> = x
+            .iter()
+            .map(|r| rule.probability(r))
+            .zip(y.iter().copied())
+            .collect();
+        scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let (mut tp, mut accepted, mut best) = (0usize, 0usize, (0f64, 0.5f32));
+        for (i, &(p, yi)) in scored.iter().enumerate() {
+            accepted += 1;
+            tp += yi as usize;
+            // Only between distinct probabilities can a threshold fall.
+            if scored.get(i + 1).is_some_and(|n| n.0 == p) {
+                continue;
+            }
+            let f1 = 2.0 * tp as f64 / (accepted + clips.max(positives)) as f64;
+            if f1 > best.0 {
+                best = (f1, p);
+            }
+        }
+        rule.threshold = best.1.clamp(0.0, 1.0);
+        Some(rule)
+    }
+}
+
+fn dot(a: &[f64; N_FEATURES + 1], b: &[f64; N_FEATURES + 1]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Solves `h · s = g` by Gaussian elimination with partial pivoting.
+fn solve(
+    mut h: [[f64; N_FEATURES + 1]; N_FEATURES + 1],
+    mut g: [f64; N_FEATURES + 1],
+) -> Option<[f64; N_FEATURES + 1]> {
+    let n = N_FEATURES + 1;
+    for c in 0..n {
+        let p = (c..n).max_by(|&a, &b| h[a][c].abs().total_cmp(&h[b][c].abs()))?;
+        if h[p][c].abs() < 1e-12 {
+            return None;
+        }
+        h.swap(c, p);
+        g.swap(c, p);
+        for r in c + 1..n {
+            let f = h[r][c] / h[c][c];
+            for k in c..n {
+                h[r][k] -= f * h[c][k];
+            }
+            g[r] -= f * g[c];
+        }
+    }
+    let mut s = [0f64; N_FEATURES + 1];
+    for r in (0..n).rev() {
+        let t: f64 = (r + 1..n).map(|k| h[r][k] * s[k]).sum();
+        s[r] = (g[r] - t) / h[r][r];
+    }
+    Some(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn learns_a_separable_rule_and_round_trips() {
+        // Whole gestures are cheap and long enough; pieces are short.
+        let mut x = Vec::new();
+        let mut y = Vec::new();
+        for i in 0..40 {
+            let t = i as f32 / 40.0;
+            x.push([-1.0 + 0.3 * t, 0.0, 0.2, 0.0 + 0.1 * t, 0.5]);
+            y.push(true);
+            x.push([-0.8 + 0.3 * t, -0.5, 0.2, -0.9 + 0.1 * t, 0.3]);
+            y.push(false);
+        }
+        let rule = AcceptRule::fit(&x, &y, 40).expect("both classes");
+        assert!(rule.validate().is_ok());
+        let right = x
+            .iter()
+            .zip(&y)
+            .filter(|(r, &t)| rule.accepts(r) == t)
+            .count();
+        assert_eq!(right, 80, "{rule:?}");
+        // The length ratio separates the two: it carries the weight.
+        assert!(rule.weights[3] > rule.weights[0].abs(), "{rule:?}");
+        let back: AcceptRule =
+            serde_json::from_str(&serde_json::to_string(&rule).unwrap()).unwrap();
+        assert_eq!(back, rule);
+    }
+
+    #[test]
+    fn needs_both_classes_and_refuses_a_broken_file() {
+        assert!(AcceptRule::fit(&[[0.0; N_FEATURES]], &[true], 1).is_none());
+        let mut rule =
+            AcceptRule::fit(&[[0.0; N_FEATURES], [1.0; N_FEATURES]], &[true, false], 1).unwrap();
+        rule.features[0] = "something else".into();
+        assert!(rule.validate().is_err());
+    }
+}
+
+/// How [`learn`] composes the streams it learns from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LearnConfig {
+    /// Rests between clips, seconds: one stream per gap.
+    pub gaps: Vec<f32>,
+    /// Seconds of an idle performer per group (held poses with noise, drifts).
+    pub idle_seconds: f32,
+    /// Sensor noise of the idle performer, degrees.
+    pub idle_noise: f32,
+    /// Seconds of each drift between idle poses.
+    pub drift: f32,
+    /// Seed of the clip order and the noise.
+    pub seed: u64,
+    /// The cutter whose candidates are learned from (its `learned` flag is ignored).
+    pub segment: crate::segment::SegmentConfig,
+    /// Midpoint tolerance of a right event, frames ([`crate::score::score_stream`]).
+    pub tolerance: i64,
+}
+
+impl Default for LearnConfig {
+    fn default() -> Self {
+        LearnConfig {
+            gaps: vec![1.5, 0.3],
+            idle_seconds: 60.0,
+            idle_noise: 0.3,
+            drift: 1.5,
+            seed: 1,
+            segment: crate::segment::SegmentConfig::default(),
+            tolerance: 15,
+        }
+    }
+}
+
+/// The candidates of one inner fold: features, labels, clips.
+type FoldCandidates = (Vec<[f32; N_FEATURES]>, Vec<bool>, usize);
+
+/// Learns the acceptance rule for models trained with `cfg` on `clips` (labelled, with a
+/// group each, e.g. the performer style): for every group, a model trained on the others
+/// cuts streams of that group's clips, and its candidates are labelled (see the module
+/// docs). With a single group, clips are dealt into five groups by index. `None` when the
+/// candidates hold no positive or no negative (nothing to learn).
+pub fn learn(
+    clips: &[crate::motion::Motion],
+    labels: &[String],
+    groups: &[String],
+    cfg: &crate::train::TrainConfig,
+    lc: &LearnConfig,
+) -> Result<Option<AcceptRule>, String> {
+    use crate::compose::{self, Clip, ComposeConfig};
+    use crate::score::{score_stream, Spotted};
+    use rand::seq::SliceRandom;
+    use rand::SeedableRng;
+    use rayon::prelude::*;
+
+    let mut values: Vec<String> = groups.to_vec();
+    values.sort();
+    values.dedup();
+    let groups: Vec<String> = if values.len() >= 2 {
+        groups.to_vec()
+    } else {
+        (0..clips.len())
+            .map(|i| format!("part {}", i % 5))
+            .collect()
+    };
+    let mut names: Vec<&String> = groups.iter().collect();
+    names.sort();
+    names.dedup();
+    let folds: Vec<FoldCandidates> = names
+        .par_iter()
+        .map(|&g| -> Result<FoldCandidates, String> {
+            let (train, train_labels): (Vec<crate::motion::Motion>, Vec<String>) = clips
+                .iter()
+                .zip(labels)
+                .zip(&groups)
+                .filter(|(_, h)| *h != g)
+                .map(|((c, l), _)| (c.clone(), l.clone()))
+                .unzip();
+            if train.is_empty() {
+                return Ok((Vec::new(), Vec::new(), 0));
+            }
+            let model = crate::train::fit(&train, Some(&train_labels), cfg, &|_, _| {})
+                .map_err(|e| format!("learning the acceptance rule without {g}: {e}"))?;
+            let index: Vec<usize> = model
+                .channels
+                .iter()
+                .map(|c| clips[0].names.iter().position(|n| n == c))
+                .collect::<Option<_>>()
+                .ok_or("a training clip lacks a channel of its own model")?;
+            let raw: Vec<(Vec<f32>, &str)> = clips
+                .iter()
+                .zip(labels)
+                .zip(&groups)
+                .filter(|(_, h)| *h == g)
+                .map(|((c, l), _)| {
+                    let w = c.curves();
+                    let v = c
+                        .values
+                        .chunks_exact(w)
+                        .flat_map(|f| index.iter().map(move |&i| f[i]))
+                        .collect();
+                    (v, l.as_str())
+                })
+                .collect();
+            let mut order: Vec<usize> = (0..raw.len()).collect();
+            order.shuffle(&mut rand::rngs::StdRng::seed_from_u64(lc.seed));
+            let angles = compose::angle_channels(&model.channels);
+            let fps = 1.0 / model.frame_time;
+            let mut seg_cfg = lc.segment.clone();
+            seg_cfg.learned = false;
+            let run = |v: &[f32]| -> Result<Vec<crate::segment::Collected>, String> {
+                let mut s = crate::segment::Segmenter::new(&model, &seg_cfg)?;
+                s.collect(true);
+                let w = model.channels.len();
+                for (i, f) in v.chunks_exact(w).enumerate() {
+                    s.push_indexed(f, i as i64);
+                }
+                while s.flush().is_some() {}
+                Ok(s.take_collected())
+            };
+            let (mut x, mut y, mut n_clips) = (Vec::new(), Vec::new(), 0);
+            for &gap in &lc.gaps {
+                let mine: Vec<Clip> = order
+                    .iter()
+                    .map(|&i| Clip {
+                        values: &raw[i].0,
+                        label: raw[i].1,
+                    })
+                    .collect();
+                let s = compose::compose(
+                    &mine,
+                    &angles,
+                    fps,
+                    &ComposeConfig {
+                        gap,
+                        seed: lc.seed,
+                        ..ComposeConfig::default()
+                    },
+                );
+                n_clips += s.truth.len();
+                let found = run(&s.values)?;
+                let mut spotted: Vec<Spotted> = Vec::with_capacity(found.len());
+                let mut before = 0;
+                for c in found {
+                    spotted.push(Spotted {
+                        label: model.clusters[c.cluster].label.clone(),
+                        start: c.start,
+                        end: c.end,
+                        emitted: c.emitted,
+                    });
+                    // Right when it adds a true positive: the first right event of its clip.
+                    let now = score_stream(&spotted, &s.truth, lc.tolerance).true_positives;
+                    x.push(c.features);
+                    y.push(now > before);
+                    before = now;
+                }
+            }
+            if lc.idle_seconds > 0.0 {
+                let w = model.channels.len();
+                let poses: Vec<&[f32]> = raw
+                    .iter()
+                    .flat_map(|(v, _)| [&v[..w], &v[v.len() - w..]])
+                    .collect();
+                let v = compose::idle(
+                    &poses,
+                    &angles,
+                    fps,
+                    lc.idle_seconds,
+                    lc.drift,
+                    lc.idle_noise,
+                    lc.seed,
+                );
+                for c in run(&v)? {
+                    x.push(c.features);
+                    y.push(false);
+                }
+            }
+            Ok((x, y, n_clips))
+        })
+        .collect::<Result<_, _>>()?;
+    let (mut x, mut y, mut n) = (Vec::new(), Vec::new(), 0);
+    for (fx, fy, fc) in folds {
+        x.extend(fx);
+        y.extend(fy);
+        n += fc;
+    }
+    Ok(AcceptRule::fit(&x, &y, n))
+}
