@@ -298,7 +298,12 @@ pub struct LearnConfig {
     pub segment: crate::segment::SegmentConfig,
     /// Midpoint tolerance of a right event, frames ([`crate::score::score_stream`]).
     pub tolerance: i64,
+    /// Follow every clip of the streams by a piece of another (see [`learn`]).
+    pub pieces: bool,
 }
+
+/// The label of a piece of a clip in the streams [`learn`] composes: no class has it.
+const PIECE: &str = "\u{0}piece";
 
 impl Default for LearnConfig {
     fn default() -> Self {
@@ -310,6 +315,7 @@ impl Default for LearnConfig {
             seed: 1,
             segment: crate::segment::SegmentConfig::default(),
             tolerance: 15,
+            pieces: true,
         }
     }
 }
@@ -401,14 +407,27 @@ pub fn learn(
                 Ok(s.take_collected())
             };
             let (mut x, mut y, mut n_clips) = (Vec::new(), Vec::new(), 0);
+            // Each clip is followed by a piece of another (its first 40 %): pieces are
+            // what a spotter most often takes for a whole gesture. Their label is no class's.
+            let w = model.channels.len();
+            let pieces: Vec<&[f32]> = raw
+                .iter()
+                .map(|(v, _)| &v[..(v.len() / w * 2 / 5).max(1) * w])
+                .collect();
             for &gap in &lc.gaps {
-                let mine: Vec<Clip> = order
-                    .iter()
-                    .map(|&i| Clip {
+                let mut mine: Vec<Clip> = Vec::with_capacity(2 * order.len());
+                for (k, &i) in order.iter().enumerate() {
+                    mine.push(Clip {
                         values: &raw[i].0,
                         label: raw[i].1,
-                    })
-                    .collect();
+                    });
+                    if lc.pieces && order.len() > 1 {
+                        mine.push(Clip {
+                            values: pieces[order[(k + 1) % order.len()]],
+                            label: PIECE,
+                        });
+                    }
+                }
                 let s = compose::compose(
                     &mine,
                     &angles,
@@ -419,7 +438,7 @@ pub fn learn(
                         ..ComposeConfig::default()
                     },
                 );
-                n_clips += s.truth.len();
+                n_clips += s.truth.iter().filter(|t| t.label != PIECE).count();
                 let found = run(&s.values)?;
                 let mut spotted: Vec<Spotted> = Vec::with_capacity(found.len());
                 let mut before = 0;

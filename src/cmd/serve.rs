@@ -1,10 +1,7 @@
 //! `motionwarp serve`: the daemon — label live OSC motion frames.
 
 use anyhow::Context;
-use motionwarp::daemon::Spotting;
 use motionwarp::daemon::{self, EventsOut, ServeConfig};
-use motionwarp::recognizer::RecognizerConfig;
-use motionwarp::segment::SegmentConfig;
 use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -47,52 +44,9 @@ pub struct Args {
     /// Seconds between counter log lines (0: never).
     #[arg(long, default_value_t = 10.0)]
     pub stats_interval: f64,
-    /// Frames between classification rounds (default: 0.1 s worth; at most 10000).
-    #[arg(long, value_parser = frames_arg)]
-    pub hop: Option<usize>,
-    /// Frames without a better window before a gesture is emitted (default: 0.2 s worth).
-    #[arg(long, value_parser = frames_arg)]
-    pub settle: Option<usize>,
-    /// Longest wait in frames from first finding a gesture to emitting it (default: 0.6 s worth).
-    #[arg(long, value_parser = frames_arg)]
-    pub max_delay: Option<usize>,
-    /// Candidate window lengths as multiples of each prototype's length.
-    #[arg(long, value_delimiter = ',', default_value = "0.7,0.85,1,1.15,1.3")]
-    pub scales: Vec<f32>,
-    /// How each performer's stream is cut into candidates: sliding `windows` (gestures may
-    /// follow each other without rest) or whole movements between rests, `segments`
-    /// (measured far more precise on real capture when performers rest between gestures).
-    #[arg(long, value_enum, default_value = "windows")]
-    pub spotting: SpottingArg,
-    /// With `--spotting segments`: stillness that ends a movement, in seconds (default 0.4).
-    #[arg(long)]
-    pub min_rest: Option<f32>,
-    /// With `--spotting segments`: a pose slower than this × the 90th percentile of the
-    /// prototypes' speeds is still (default 0.1) …
-    #[arg(long)]
-    pub rest_fraction: Option<f32>,
-    /// … and so is one slower than this × their 5th percentile, the capture's noise
-    /// (default 2; 0 for noise-free input).
-    #[arg(long)]
-    pub noise_factor: Option<f32>,
-}
-
-/// A frame count flag: ring and window sizes derive from it, so it is bounded.
-fn frames_arg(s: &str) -> Result<usize, String> {
-    const MAX: usize = 10_000;
-    match s.parse::<usize>() {
-        Ok(n) if (1..=MAX).contains(&n) => Ok(n),
-        _ => Err(format!("expected a frame count from 1 to {MAX}")),
-    }
-}
-
-/// `--spotting` values.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum SpottingArg {
-    /// Sliding windows ending at every hop.
-    Windows,
-    /// Whole movements between rests.
-    Segments,
+    /// How each performer's stream is cut (shared with `demo` and `eval --stream`).
+    #[command(flatten)]
+    pub spot: super::spot_args::SpotArgs,
 }
 
 /// Logs to stderr; `RUST_LOG` overrides the default level `info`.
@@ -118,37 +72,11 @@ fn init_logging_at(level: &str) {
         .try_init();
 }
 
-/// The recogniser settings of the command line.
-pub fn recognizer_config(a: &Args) -> RecognizerConfig {
-    RecognizerConfig {
-        hop: a.hop,
-        settle: a.settle,
-        max_delay: a.max_delay,
-        scales: a.scales.clone(),
-        ..RecognizerConfig::default()
-    }
-}
-
-/// The spotting the flags ask for.
-pub fn spotting(a: &Args) -> Spotting {
-    match a.spotting {
-        SpottingArg::Windows => Spotting::Windows(recognizer_config(a)),
-        SpottingArg::Segments => {
-            let d = SegmentConfig::default();
-            Spotting::Segments(SegmentConfig {
-                min_rest: a.min_rest.unwrap_or(d.min_rest),
-                rest_fraction: a.rest_fraction.unwrap_or(d.rest_fraction),
-                noise_factor: a.noise_factor.unwrap_or(d.noise_factor),
-                ..d
-            })
-        }
-    }
-}
-
 pub fn run(args: Args) -> anyhow::Result<()> {
     init_logging();
     // Window lengths are prototype lengths times these: bounded like the prototypes.
     if let Some(s) = args
+        .spot
         .scales
         .iter()
         .find(|s| !(s.is_finite() && **s > 0.0 && **s <= 4.0))
@@ -173,7 +101,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ),
         None => None,
     };
-    let mut cfg = ServeConfig::new(args.model.clone(), daemon::spotting_loader(spotting(&args)));
+    let mut cfg = ServeConfig::new(
+        args.model.clone(),
+        daemon::spotting_loader(args.spot.spotting()),
+    );
     cfg.listen = args.listen;
     cfg.events = match args.events.as_str() {
         "-" => EventsOut::Stdout,

@@ -13,22 +13,22 @@ pub struct SpotArgs {
     #[arg(long, value_enum, default_value = "segments")]
     pub spotting: SpottingArg,
     /// Windows: frames between classification rounds (default: 0.1 s worth, 3 at 30 fps).
-    #[arg(long)]
+    #[arg(long, value_parser = frames_arg)]
     pub hop: Option<usize>,
     /// Windows: frames without a better window before a gesture is emitted (default: 0.2 s
     /// worth).
-    #[arg(long)]
+    #[arg(long, value_parser = frames_arg)]
     pub settle: Option<usize>,
     /// Windows: longest wait in frames from first finding a gesture to emitting it
     /// (default: 0.6 s worth).
-    #[arg(long)]
+    #[arg(long, value_parser = frames_arg)]
     pub max_delay: Option<usize>,
     /// Windows: candidate window lengths as multiples of each prototype's length.
     #[arg(long, value_delimiter = ',', default_value = "0.7,0.85,1,1.15,1.3")]
     pub scales: Vec<f32>,
     /// Segments: seconds of stillness that end a movement, counted once the 0.2 s speed has
     /// dropped [default: 0.4].
-    #[arg(long)]
+    #[arg(long, value_parser = seconds_arg)]
     pub min_rest: Option<f32>,
     /// Segments: a pose is still below this fraction of the 90th percentile of the
     /// prototypes' speeds [default: 0.1].
@@ -39,17 +39,17 @@ pub struct SpotArgs {
     #[arg(long)]
     pub noise_factor: Option<f32>,
     /// Segments: seconds over which the pose's speed is measured [default: 0.2].
-    #[arg(long)]
+    #[arg(long, value_parser = seconds_arg)]
     pub speed_lag: Option<f32>,
     /// Segments: frames of the quick stillness test (0: off) [default: 1].
-    #[arg(long)]
+    #[arg(long, value_parser = small_frames_arg)]
     pub quick_lag: Option<usize>,
     /// Segments: the quick test's fraction of the prototypes' 90th percentile speed
     /// [default: 0.02].
     #[arg(long)]
     pub quick_fraction: Option<f32>,
     /// Segments: frames the quick test must hold [default: 3].
-    #[arg(long)]
+    #[arg(long, value_parser = small_frames_arg)]
     pub quick_rest: Option<usize>,
     /// Segments: do not apply the model's learned acceptance rule (gates only).
     #[arg(long)]
@@ -96,5 +96,31 @@ impl SpotArgs {
                 })
             }
         }
+    }
+}
+
+/// A frame count of the recogniser (bounded: rings and rounds are sized from it).
+fn frames_arg(s: &str) -> Result<usize, String> {
+    const MAX: usize = 10_000;
+    match s.parse::<usize>() {
+        Ok(n) if (1..=MAX).contains(&n) => Ok(n),
+        _ => Err(format!("expected a frame count from 1 to {MAX}")),
+    }
+}
+
+/// A frame count of the quick stillness test (0 switches it off).
+fn small_frames_arg(s: &str) -> Result<usize, String> {
+    const MAX: usize = 1_000;
+    match s.parse::<usize>() {
+        Ok(n) if n <= MAX => Ok(n),
+        _ => Err(format!("expected a frame count from 0 to {MAX}")),
+    }
+}
+
+/// Seconds of a segmenter setting (bounded: its buffers are sized from it).
+fn seconds_arg(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(x) if x.is_finite() && x > 0.0 && x <= 60.0 => Ok(x),
+        _ => Err("expected seconds above 0 and at most 60".into()),
     }
 }

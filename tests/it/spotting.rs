@@ -1,0 +1,178 @@
+//! Spotting on composed streams with the learned acceptance rule: it rejects rests, idle
+//! drifts and pieces of gestures that the model's gates let through, and keeps the whole
+//! gestures; the model file keeps the rule.
+
+use motionwarp::accept::{self, LearnConfig};
+use motionwarp::bvh::Selection;
+use motionwarp::compose::{self, Clip, ComposeConfig};
+use motionwarp::model::Model;
+use motionwarp::score::{score_stream, Spotted, StreamScore, Truth};
+use motionwarp::segment::{SegmentConfig, Segmenter};
+use motionwarp::synth::{self, SynthConfig};
+use motionwarp::train::{self, TrainConfig};
+
+/// A model of the synthetic gestures with its learned rule, performers as the groups.
+fn trained() -> Model {
+    let takes = synth::takes(&SynthConfig {
+        per_class: 6,
+        performers: 3,
+        seed: 11,
+        ..SynthConfig::default()
+    });
+    let clips: Vec<_> = takes
+        .iter()
+        .map(|t| t.data.motion(&Selection::default()).unwrap())
+        .collect();
+    let labels: Vec<String> = takes.iter().map(|t| t.label.clone()).collect();
+    let groups: Vec<String> = takes.iter().map(|t| t.performer.clone()).collect();
+    let cfg = TrainConfig::default();
+    let mut model = train::fit(&clips, Some(&labels), &cfg, &|_, _| {}).unwrap();
+    model.accept = accept::learn(&clips, &labels, &groups, &cfg, &LearnConfig::default()).unwrap();
+    assert!(
+        model.accept.is_some(),
+        "synthetic streams give both kinds of candidates"
+    );
+    model
+}
+
+/// Unseen takes, each followed by a piece of another take (its first 40 %), with short
+/// rests; then an idle performer. Pieces carry a label no model has, so any event on one
+/// is a false positive.
+fn stream(model: &Model) -> (Vec<f32>, Vec<Truth>) {
+    let takes = synth::takes(&SynthConfig {
+        per_class: 2,
+        performers: 2,
+        seed: 99,
+        ..SynthConfig::default()
+    });
+    let names = takes[0].data.skeleton.channel_names();
+    let index: Vec<usize> = model
+        .channels
+        .iter()
+        .map(|c| names.iter().position(|n| n == c).unwrap())
+        .collect();
+    let w = names.len();
+    let raw: Vec<Vec<f32>> = takes
+        .iter()
+        .map(|t| {
+            t.data
+                .values
+                .chunks_exact(w)
+                .flat_map(|f| index.iter().map(move |&i| f[i]))
+                .collect()
+        })
+        .collect();
+    let m = model.channels.len();
+    let pieces: Vec<Vec<f32>> = raw
+        .iter()
+        .map(|v| v[..(v.len() / m * 2 / 5).max(1) * m].to_vec())
+        .collect();
+    let mut clips = Vec::new();
+    for (i, (v, t)) in raw.iter().zip(&takes).enumerate() {
+        clips.push(Clip {
+            values: v,
+            label: &t.label,
+        });
+        clips.push(Clip {
+            values: &pieces[(i + 3) % pieces.len()],
+            label: "piece",
+        });
+    }
+    let angles = compose::angle_channels(&model.channels);
+    let fps = 1.0 / model.frame_time;
+    let mut s = compose::compose(
+        &clips,
+        &angles,
+        fps,
+        &ComposeConfig {
+            gap: 1.0,
+            ..ComposeConfig::default()
+        },
+    );
+    let poses: Vec<&[f32]> = raw.iter().map(|v| &v[..m]).collect();
+    s.values
+        .extend(compose::idle(&poses, &angles, fps, 60.0, 1.5, 0.3, 5));
+    (s.values, s.truth)
+}
+
+fn spot(model: &Model, learned: bool, values: &[f32], truth: &[Truth]) -> StreamScore {
+    let cfg = SegmentConfig {
+        learned,
+        ..SegmentConfig::default()
+    };
+    let mut s = Segmenter::new(model, &cfg).unwrap();
+    let mut events = Vec::new();
+    for (i, f) in values.chunks_exact(model.channels.len()).enumerate() {
+        events.extend(s.push_indexed(f, i as i64));
+    }
+    while let Some(e) = s.flush() {
+        events.push(e);
+    }
+    let spotted: Vec<Spotted> = events.iter().map(Spotted::from).collect();
+    let gestures: Vec<Truth> = truth
+        .iter()
+        .filter(|t| t.label != "piece")
+        .cloned()
+        .collect();
+    let mut score = score_stream(&spotted, truth, 15);
+    // Recall over the gestures alone: a piece is nothing to find.
+    score.truths = gestures.len();
+    score
+}
+
+#[test]
+fn the_learned_rule_adds_no_false_event_and_keeps_whole_gestures() {
+    let model = trained();
+    let (values, truth) = stream(&model);
+    let with = spot(&model, true, &values, &truth);
+    let without = spot(&model, false, &values, &truth);
+    let false_with = with.events - with.true_positives;
+    let false_without = without.events - without.true_positives;
+    eprintln!(
+        "with the rule: {} events, {} right, recall {:.2}; gates only: {} events, {} right",
+        with.events,
+        with.true_positives,
+        with.recall(),
+        without.events,
+        without.true_positives
+    );
+    // On these synthetic streams the gates already reject most pieces and rests; the rule
+    // must not add false events nor cost a whole gesture the gates found.
+    assert!(
+        false_with <= false_without,
+        "{false_with} false events with the rule, {false_without} without"
+    );
+    assert!(
+        with.true_positives >= without.true_positives,
+        "the rule rejected whole gestures: {} right with it, {} without",
+        with.true_positives,
+        without.true_positives
+    );
+}
+
+#[test]
+fn the_rule_survives_the_model_file_and_old_files_load_without_one() {
+    let model = trained();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.json");
+    model.save(&path).unwrap();
+    let back = Model::load(&path).unwrap();
+    assert_eq!(back.accept, model.accept);
+    assert_eq!(back.schema_version, motionwarp::model::SCHEMA_VERSION);
+    // A version 1 file (before the rule) still loads, without one.
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    v["schema_version"] = 1.into();
+    v.as_object_mut().unwrap().remove("accept");
+    let old = Model::from_json(&v.to_string(), &path).unwrap();
+    assert!(old.accept.is_none());
+    // A rule that reads other features is refused with a message naming it.
+    v["schema_version"] = 2.into();
+    let mut rule = serde_json::to_value(model.accept.as_ref().unwrap()).unwrap();
+    rule["features"][0] = "something else".into();
+    v["accept"] = rule;
+    let err = Model::from_json(&v.to_string(), &path)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("accept.features"), "{err}");
+}
