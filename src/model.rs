@@ -190,7 +190,7 @@ pub enum ModelError {
         message: String,
     },
     /// The file is from an incompatible format version.
-    #[error("{path}: model schema_version {found} is not supported (this motionwarp reads version {SCHEMA_VERSION}); retrain the model with this version")]
+    #[error("{path}: model schema_version {found} is not supported (this motionwarp reads versions {OLDEST_SCHEMA_VERSION} to {SCHEMA_VERSION}); retrain the model with this version")]
     Version {
         /// The file.
         path: PathBuf,
