@@ -181,32 +181,14 @@ impl Segmenter {
         } else {
             0.0
         };
-        let mut steps: Vec<f32> = model
-            .clusters
-            .iter()
-            .flat_map(|g| {
-                let p = &g.prototype;
-                (lag..g.frames).map(move |t| {
-                    speed(
-                        &p[t * curves..(t + 1) * curves],
-                        &p[(t - lag) * curves..(t - lag + 1) * curves],
-                        &model.weights,
-                        lag,
-                    )
-                })
-            })
-            .collect();
-        if steps.is_empty() {
-            return Err(format!(
+        let (q5, q90) = speed_quantiles(model, lag).ok_or_else(|| {
+            format!(
                 "the model's prototypes are all shorter than {lag} frames: too short to tell motion from rest"
-            ));
-        }
-        steps.sort_by(f32::total_cmp);
-        let quantile = |q: usize| steps[(steps.len() - 1) * q / 100];
+            )
+        })?;
         // The prototypes are recorded clips: their slowest frames are rest, so their speed is
         // the sensor's noise; their fast ones are what a gesture looks like.
-        let threshold =
-            (config.rest_fraction * quantile(90)).max(config.noise_factor * quantile(5));
+        let threshold = (config.rest_fraction * q90).max(config.noise_factor * q5);
         let shortest = model.clusters.iter().map(|g| g.frames).min().unwrap_or(1);
         let longest = model.clusters.iter().map(|g| g.frames).max().unwrap_or(1);
         let min_rest = frames(config.min_rest);
