@@ -50,12 +50,13 @@ pub fn plot(path: &Path, rows: &[(String, &[Stream])], fps: f32) -> Result<()> {
         .configure_mesh()
         .disable_y_mesh()
         .x_desc("stream time (s)")
-        .y_labels(lanes)
-        .y_label_formatter(&|y| {
-            let i = (lanes as f32 - y - 0.5).round();
-            titles.get(i.max(0.0) as usize).cloned().unwrap_or_default()
-        })
+        .y_label_formatter(&|_| String::new())
         .draw()?;
+    // Each lane's title beside it, at the lane's centre (axis labels fall on whole numbers).
+    for (i, t) in titles.iter().enumerate() {
+        let (_, py) = chart.backend_coord(&(0.0, (lanes - 1 - i) as f32 + 0.5));
+        root.draw(&Text::new(t.clone(), (12, py - 6), ("sans-serif", 12)))?;
+    }
     let mut lane = lanes;
     for (_, streams) in rows {
         for (truth, events, _) in streams.iter() {

@@ -176,3 +176,85 @@ fn the_rule_survives_the_model_file_and_old_files_load_without_one() {
         .to_string();
     assert!(err.contains("accept.features"), "{err}");
 }
+
+/// `eval --stream` end to end on synthetic clips, one performer held out at a time: the JSON
+/// figures, and a timeline SVG holding every clip and event of every fold.
+#[test]
+fn eval_stream_scores_held_out_performers_and_draws_the_timeline() {
+    use crate::common::cli::succeeded;
+    let dir = tempfile::tempdir().unwrap();
+    let clips = dir.path().join("clips");
+    synth::write_dataset(
+        &clips,
+        &SynthConfig {
+            per_class: 3,
+            performers: 3,
+            seed: 4,
+            ..SynthConfig::default()
+        },
+    )
+    .unwrap();
+    let model = dir.path().join("m.json");
+    let labels = clips.join("labels.csv");
+    let mw = || assert_cmd::Command::cargo_bin("motionwarp").unwrap();
+    succeeded(
+        &mw()
+            .args(["train", "--no-accept-rule", "--out"])
+            .arg(&model)
+            .arg("--labels")
+            .arg(&labels)
+            .arg(&clips)
+            .output()
+            .unwrap(),
+    );
+    let svg = dir.path().join("timeline.svg");
+    let out = mw()
+        .args([
+            "eval",
+            "--stream",
+            "--json",
+            "--idle",
+            "0",
+            "--hold-out-column",
+            "performer",
+        ])
+        .arg("--model")
+        .arg(&model)
+        .arg("--labels")
+        .arg(&labels)
+        .arg("--timeline")
+        .arg(&svg)
+        .arg(&clips)
+        .output()
+        .unwrap();
+    succeeded(&out);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let pooled = &v["pooled"][0];
+    assert_eq!(pooled["clips"], 21, "{v}");
+    assert_eq!(v["folds"].as_array().unwrap().len(), 3, "{v}");
+    let events = pooled["events"].as_u64().unwrap() as usize;
+    assert!(pooled["recall"].as_f64().unwrap() >= 0.9, "{v}");
+    assert!(pooled["precision"].as_f64().unwrap() >= 0.9, "{v}");
+
+    let text = std::fs::read_to_string(&svg).unwrap();
+    let doc = roxmltree::Document::parse(&text).expect("the timeline is well-formed SVG");
+    let rects = doc.descendants().filter(|n| n.has_tag_name("rect")).count();
+    // The background, a bar per clip and per event, a legend swatch per class and its box.
+    assert!(
+        rects >= 1 + 21 + events + 7,
+        "{rects} rects for 21 clips and {events} events"
+    );
+    let texts: Vec<String> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("text"))
+        .filter_map(|n| n.text().map(|t| t.trim().to_string()))
+        .collect();
+    for p in ["p1", "p2", "p3"] {
+        assert!(
+            texts
+                .iter()
+                .any(|t| t.starts_with(&format!("{p} gap 1.5 s"))),
+            "no lane for {p}: {texts:?}"
+        );
+    }
+}
