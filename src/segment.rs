@@ -1,4 +1,4 @@
-//! Spotting by segmentation at rest: the other way to cut a live stream.
+//! Spotting by segmentation at rest: the default way to cut a live stream.
 //!
 //! The sliding-window [`crate::recognizer::Recognizer`] tries windows of every prototype's
 //! length ending at every hop; on real motion capture a short prototype then matches a piece
@@ -8,11 +8,16 @@
 //! begins and ends: a [`Segmenter`] watches the speed of the pose in feature space, opens a
 //! segment when the performer moves, closes it once they have been still for `min_rest`, and
 //! classifies the whole segment once, exactly as `motionwarp classify` does a clip (the
-//! model's gates reject what matches nothing). One event per segment, no non-maximum
-//! suppression needed.
+//! model's gates reject what matches nothing, and its learned acceptance rule,
+//! [`crate::accept`], what passes the gates but is no whole gesture). One event per
+//! segment, no non-maximum suppression needed.
 //!
-//! Speed is the weighted feature-space distance to the pose 0.2 s before, per frame (over a
-//! lag, so sensor noise, which does not add up, counts less than motion); "still" is below
+//! Two tests of stillness. The quick one: the speed over `quick_lag` frames below
+//! `quick_fraction` × the prototypes' 90th percentile over that lag, for `quick_rest` frames —
+//! a sharp stop (a held pose) ends the movement within a few frames. The steady one, which
+//! decides under sensor noise (where the quick test never holds): the weighted feature-space
+//! distance to the pose `lag` (0.2 s) before, per frame (over a lag, so noise, which does not
+//! add up, counts less than motion), still for `min_rest`; "still" is below
 //! `rest_fraction` × the 90th percentile of the speeds along the model's prototypes and
 //! below `noise_factor` × their 5th percentile (the prototypes' own rest: the noise of the
 //! capture), so the threshold follows the model's features, frame rate and sensor. A segment longer than
@@ -20,7 +25,8 @@
 //! rest still yields labels, and memory is bounded). Pushing a frame allocates nothing; the
 //! classification at a segment's end may (the classifier's buffers and band-geometry cache grow
 //! for lengths they have not seen), so the game path stays [`crate::recognizer::Recognizer`].
-//! Latency: `min_rest` after the gesture's last moving frame, plus one classification.
+//! Latency: `quick_rest` frames after a sharp stop (100 ms at 30 fps), `min_rest` + `lag`
+//! under noise, plus one classification.
 
 use crate::accept::AcceptRule;
 use crate::classify::Classifier;
