@@ -522,31 +522,42 @@ impl Classifier {
     /// Like [`Classifier::classify`] without allocating: the label is
     /// `labels()[cluster]` when not rejected.
     pub fn decide(&mut self, raw: &[f32], frames: usize) -> Verdict {
-        if frames == 0 || self.clusters.is_empty() || raw.iter().any(|v| !v.is_finite()) {
+        if !self.map_candidate(raw, frames) {
             return NONE;
         }
+        self.decide_mapped(frames).0
+    }
+
+    /// Maps `frames` raw frames into `feat`; `false` (nothing mapped) when there is nothing
+    /// to decide: no frames, no clusters, or a value that is not finite.
+    fn map_candidate(&mut self, raw: &[f32], frames: usize) -> bool {
+        if frames == 0 || self.clusters.is_empty() || raw.iter().any(|v| !v.is_finite()) {
+            return false;
+        }
         self.map.apply_frames(raw, frames, &mut self.feat);
-        self.decide_mapped(frames)
+        true
     }
 
     /// [`Classifier::decide`] and what the learned acceptance rule reads of the decision
     /// ([`crate::accept::FEATURES`]), or `None` when there was nothing to decide. Costs one
-    /// more dynamic program for the winner and one abandoned early for each cluster of
-    /// another class: meant for a candidate a spotter has already cut (a segment), not for
+    /// dynamic program, abandoned early, for each cluster of another class: meant for a candidate a spotter has already cut (a segment), not for
     /// every window.
     pub fn evidence(
         &mut self,
         raw: &[f32],
         frames: usize,
     ) -> Option<(Verdict, [f32; crate::accept::N_FEATURES])> {
-        let v = self.decide(raw, frames);
+        if !self.map_candidate(raw, frames) {
+            return None;
+        }
+        // The winner's normalised cost, as the decision compared it with the gate.
+        let (v, cost) = self.decide_mapped(frames);
         if v.cluster == NO_CLUSTER {
             return None;
         }
         let m = frames;
         let c = &self.clusters[v.cluster];
         let n = c.proto.frames();
-        let cost = crate::train::normalised_cost(self.warper.cost(&c.proto, &self.seq), n, m);
         let ln = |x: f32| x.max(1e-6).ln().clamp(-10.0, 10.0);
         let gate = if c.gate.is_finite() && c.gate > 0.0 {
             ln(cost / c.gate)
@@ -587,16 +598,17 @@ impl Classifier {
         Some((v, [gate, energy, direct, length, margin]))
     }
 
-    /// [`Classifier::decide`] on the candidate already mapped into `feat`.
+    /// [`Classifier::decide`] on the candidate already mapped into `feat`, and the
+    /// winner's normalised warp cost (what its cost gate is checked against).
     /// The caller has checked what `decide` checks first.
-    fn decide_mapped(&mut self, frames: usize) -> Verdict {
+    fn decide_mapped(&mut self, frames: usize) -> (Verdict, f32) {
         self.seq.set_values(&self.feat, self.weights.len());
         let (best, cost) = match self.scoring {
             Scoring::Cost => self.nearest(frames),
             Scoring::Likelihood => self.most_likely(frames),
         };
         if best.cluster == NO_CLUSTER {
-            return NONE;
+            return (NONE, f32::INFINITY);
         }
         let mut best = best;
         if self.open_set {
@@ -605,7 +617,7 @@ impl Classifier {
                 || (self.scoring == Scoring::Likelihood && best.score < c.threshold)
                 || !self.motion_fits(c);
         }
-        best
+        (best, cost)
     }
 
     /// Whether the candidate (in `self.feat`) moves about as much as the cluster's
@@ -794,7 +806,7 @@ impl Classifier {
         if !self.pruning || self.scoring != Scoring::Cost {
             self.feat.clear();
             self.feat.extend_from_slice(features);
-            let v = self.decide_mapped(frames);
+            let (v, _) = self.decide_mapped(frames);
             return Poll::Ready(v.accepted_above(floor));
         }
         // The bounded search reads the candidate from `seq` only: one copy, not two.
