@@ -336,7 +336,7 @@ pub fn learn(
     lc: &LearnConfig,
 ) -> Result<Option<AcceptRule>, String> {
     use crate::compose::{self, Clip, ComposeConfig};
-    use crate::score::{score_stream, Spotted};
+    use crate::score::{judge_stream, Spotted};
     use rand::seq::SliceRandom;
     use rand::SeedableRng;
     use rayon::prelude::*;
@@ -440,20 +440,22 @@ pub fn learn(
                 );
                 n_clips += s.truth.iter().filter(|t| t.label != PIECE).count();
                 let found = run(&s.values)?;
-                let mut spotted: Vec<Spotted> = Vec::with_capacity(found.len());
-                let mut before = 0;
-                for c in found {
-                    spotted.push(Spotted {
+                let spotted: Vec<Spotted> = found
+                    .iter()
+                    .map(|c| Spotted {
                         label: model.clusters[c.cluster].label.clone(),
                         start: c.start,
                         end: c.end,
                         emitted: c.emitted,
-                    });
-                    // Right when it adds a true positive: the first right event of its clip.
-                    let now = score_stream(&spotted, &s.truth, lc.tolerance).true_positives;
+                    })
+                    .collect();
+                // Positive when it is the first right event of its clip.
+                for (c, j) in found
+                    .iter()
+                    .zip(judge_stream(&spotted, &s.truth, lc.tolerance))
+                {
                     x.push(c.features);
-                    y.push(now > before);
-                    before = now;
+                    y.push(j.right);
                 }
             }
             if lc.idle_seconds > 0.0 {

@@ -113,6 +113,7 @@ pub fn compose(clips: &[Clip<'_>], angles: &[bool], fps: f32, cfg: &ComposeConfi
     let mut values = Vec::new();
     let mut truth = Vec::with_capacity(clips.len());
     let mut last: Option<&[f32]> = None;
+    let mut scratch = Vec::with_capacity(w);
     for c in clips {
         assert!(
             !c.values.is_empty() && c.values.len() % w == 0,
@@ -132,15 +133,9 @@ pub fn compose(clips: &[Clip<'_>], angles: &[bool], fps: f32, cfg: &ComposeConfi
                 hold(&mut values, prev, held, angles, normal.as_ref(), &mut rng);
                 for i in 1..=blend {
                     let t = i as f32 / (blend + 1) as f32;
-                    let at = values.len();
-                    blend_into(&mut values, prev, first, t, angles);
-                    if let Some(n) = normal.as_ref() {
-                        for (v, &ang) in values[at..].iter_mut().zip(angles) {
-                            if ang {
-                                *v += n.sample(&mut rng);
-                            }
-                        }
-                    }
+                    scratch.clear();
+                    blend_into(&mut scratch, prev, first, t, angles);
+                    hold(&mut values, &scratch, 1, angles, normal.as_ref(), &mut rng);
                 }
             }
         }

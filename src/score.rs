@@ -167,42 +167,65 @@ fn ratio(a: usize, b: usize) -> f64 {
     }
 }
 
-/// Scores `events` against the clips of a stream: an event is a true positive when the
-/// midpoint of its span lies inside a clip widened by `tolerance` frames on each side, it
-/// has that clip's label, and it is the first such event of the clip. Every other event
-/// (a second piece of a clip, a label in a rest, a wrong class) is a false positive. When
+/// What [`judge_stream`] says of one event.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Judged {
+    /// The clip the midpoint of the event's span falls in (widened by the tolerance; the
+    /// nearer one where two overlap), `None` in a rest.
+    pub clip: Option<usize>,
+    /// Whether the event is a true positive: that clip's label, and its first such event.
+    pub right: bool,
+}
+
+/// Judges each of `events` (in emission order) against the clips of a stream: an event is
+/// right when the midpoint of its span lies inside a clip widened by `tolerance` frames on
+/// each side, it has that clip's label, and it is the first such event of the clip. Every
+/// other event (a second piece of a clip, a label in a rest, a wrong class) is wrong. When
 /// widened clips overlap, the midpoint belongs to the nearer clip.
-pub fn score_stream(events: &[Spotted], truth: &[Truth], tolerance: i64) -> StreamScore {
+pub fn judge_stream(events: &[Spotted], truth: &[Truth], tolerance: i64) -> Vec<Judged> {
     let mut used = vec![false; truth.len()];
+    events
+        .iter()
+        .map(|e| {
+            // Twice the midpoint, so integer spans need no rounding.
+            let mid2 = e.start + e.end;
+            let distance = |t: &Truth| {
+                let (lo, hi) = (2 * t.start, 2 * t.end);
+                if mid2 < lo {
+                    lo - mid2
+                } else if mid2 > hi {
+                    mid2 - hi
+                } else {
+                    0
+                }
+            };
+            let clip = truth
+                .iter()
+                .enumerate()
+                .filter(|(_, t)| distance(t) <= 2 * tolerance)
+                .min_by_key(|(_, t)| distance(t))
+                .map(|(i, _)| i);
+            let right = clip.is_some_and(|i| truth[i].label == e.label && !used[i]);
+            if let (true, Some(i)) = (right, clip) {
+                used[i] = true;
+            }
+            Judged { clip, right }
+        })
+        .collect()
+}
+
+/// Scores `events` against the clips of a stream by [`judge_stream`]'s rule: precision
+/// over the events, recall over the clips, the delays of the right events.
+pub fn score_stream(events: &[Spotted], truth: &[Truth], tolerance: i64) -> StreamScore {
     let mut s = StreamScore {
         events: events.len(),
         truths: truth.len(),
         ..Default::default()
     };
-    for e in events {
-        // Twice the midpoint, so integer spans need no rounding.
-        let mid2 = e.start + e.end;
-        let distance = |t: &Truth| {
-            let (lo, hi) = (2 * t.start, 2 * t.end);
-            if mid2 < lo {
-                lo - mid2
-            } else if mid2 > hi {
-                mid2 - hi
-            } else {
-                0
-            }
-        };
-        let clip = truth
-            .iter()
-            .enumerate()
-            .filter(|(_, t)| distance(t) <= 2 * tolerance)
-            .min_by_key(|(_, t)| distance(t));
-        if let Some((i, t)) = clip {
-            if t.label == e.label && !used[i] {
-                used[i] = true;
-                s.true_positives += 1;
-                s.delays.push(e.emitted - t.end);
-            }
+    for (e, j) in events.iter().zip(judge_stream(events, truth, tolerance)) {
+        if let (true, Some(i)) = (j.right, j.clip) {
+            s.true_positives += 1;
+            s.delays.push(e.emitted - truth[i].end);
         }
     }
     s
@@ -253,6 +276,20 @@ mod tests {
         assert!((s.f1() - 2.0 * 0.4 / 1.4).abs() < 1e-12);
         assert_eq!(s.delay_quantile(0.5), Some(6));
         assert_eq!(s.delay_quantile(0.9), Some(11));
+        let right: Vec<(Option<usize>, bool)> = judge_stream(&events, &truth(), 15)
+            .iter()
+            .map(|j| (j.clip, j.right))
+            .collect();
+        assert_eq!(
+            right,
+            [
+                (Some(0), false),
+                (Some(0), true),
+                (Some(0), false),
+                (None, false),
+                (Some(1), true)
+            ]
+        );
     }
 
     #[test]

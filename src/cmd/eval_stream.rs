@@ -11,7 +11,7 @@ use motionwarp::daemon::{make_spotter, Spotting};
 use motionwarp::model::Model;
 use motionwarp::motion::Motion;
 use motionwarp::recognizer::Event;
-use motionwarp::score::{score_stream, Spotted, StreamScore, Truth};
+use motionwarp::score::{judge_stream, score_stream, Spotted, StreamScore, Truth};
 use motionwarp::train;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -472,22 +472,13 @@ fn listing(group: &str, gap: f32, truth: &[Truth], events: &[Spotted], tolerance
             )
         })
         .collect();
-    for e in events {
-        let one = score_stream(std::slice::from_ref(e), truth, tolerance);
-        let mid2 = e.start + e.end;
-        let within = truth
-            .iter()
-            .find(|t| 2 * (t.start - tolerance) <= mid2 && mid2 <= 2 * (t.end + tolerance))
-            .map_or("(rest)".to_string(), |t| t.label.clone());
+    for (e, j) in events.iter().zip(judge_stream(events, truth, tolerance)) {
+        let within = j.clip.map_or("(rest)", |i| truth[i].label.as_str());
         items.push((
             e.start,
             format!(
                 "    {} {:>6}–{:<6} {:<22} at {:<6} in {}",
-                if one.true_positives == 1 {
-                    "✓"
-                } else {
-                    "✗"
-                },
+                if j.right { "✓" } else { "✗" },
                 e.start,
                 e.end,
                 e.label,
