@@ -19,7 +19,7 @@ pub enum Priors {
     Frequency,
 }
 
-/// Everything [`fit`] needs besides the clips. Start from [`TrainConfig::default`].
+/// Everything [`fit`](super::fit) needs besides the clips. Start from [`TrainConfig::default`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct TrainConfig {
@@ -98,7 +98,7 @@ impl Default for TrainConfig {
     }
 }
 
-/// How [`fit_with`] does its work, without changing what it computes.
+/// How [`fit_with`](super::fit_with) does its work, without changing what it computes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct FitOptions {
     /// Abandon warps of the cross-style nearest-prototype search that cannot beat the
@@ -113,7 +113,7 @@ impl Default for FitOptions {
     }
 }
 
-/// Wall-clock seconds of each step of [`fit_with`].
+/// Wall-clock seconds of each step of [`fit_with`](super::fit_with).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct FitSeconds {
     /// Features of every clip.
@@ -128,7 +128,7 @@ pub struct FitSeconds {
     pub cross: f64,
 }
 
-/// What [`fit_with`] did: the work, its memory and where the time went.
+/// What [`fit_with`](super::fit_with) did: the work, its memory and where the time went.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct FitStats {
     /// Pairs of the δ matrix.

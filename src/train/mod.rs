@@ -26,7 +26,7 @@
 //!    `D_max`; without `dmax` it is chosen per clustered group, before the first merge
 //!    of two groups that are clearly apart ([`crate::cluster::Dendrogram::auto_dmax`]).
 //! 4. **Generic models.** Prototype = medoid; every member warped onto it
-//!    ([`Warper::warp_into`], feature space); per parameter (frame × curve) the mean
+//!    ([`Warper::warp_into`](crate::warp::Warper::warp_into), feature space); per parameter (frame × curve) the mean
 //!    and the unbiased variance (eq. 7), floored at
 //!    `max(variance_floor, variance_floor_rel · pooled_c)` where `pooled_c` is curve
 //!    `c`'s pooled within-cluster variance. A singleton cluster has no variance of

@@ -2,19 +2,20 @@
 //!
 //! A lower bound is a cheap number that never exceeds [`Warper::cost`](super::Warper::cost)
 //! for the same [`WarpConfig`](super::WarpConfig), lengths and [`Layout`]. The
-//! classifier uses them under the decision rule of the project (docs/method.md, *Scores*):
-//! a cluster `i` is a candidate only if the warp cost of the input onto its prototype
-//! is `≤ τ_i`, its learned cost gate. Hence
+//! classifier uses them under the project's decision rule (docs/method.md, *Scores*:
+//! the winner is the nearest prototype over all clusters, its gates are checked after),
+//! visiting the clusters nearest bound first with `best` the lowest cost found so far:
 //!
-//! - `lb > τ_i` ⇒ `cost ≥ lb > τ_i` ⇒ the cluster cannot be a candidate: skip it
-//!   without warping. The test must be **strict**: a cluster whose cost equals `τ_i`
-//!   exactly is a candidate, and a bound may equal its cost.
-//! - Otherwise warp with [`Warper::cost_below`](super::Warper::cost_below)`(…, τ_i)`,
-//!   which abandons as soon as the cost is certain to exceed `τ_i`.
+//! - `lb > best` ⇒ `cost ≥ lb > best` ⇒ the cluster cannot win: skip it without
+//!   warping. The test must be **strict**: a cluster whose cost equals `best` exactly
+//!   may still win the tie (the lower index wins), and a bound may equal its cost.
+//! - Otherwise warp with [`Warper::cost_below`](super::Warper::cost_below)`(…, best)`,
+//!   which abandons as soon as the cost is certain to exceed `best`.
 //!
 //! Neither step can change a label or a score: they only skip work whose result
-//! would have been discarded. Check the cheap bound first: [`lb_kim`] costs a few
-//! cells, [`lb_keogh`] one pass over the candidate, the warp a band of cells.
+//! would have been discarded (the winner's gates are then checked on its exact cost).
+//! Check the cheap bound first: [`lb_kim`] costs a few cells, [`lb_keogh`] one pass over
+//! the candidate, the warp a band of cells.
 //!
 //! # Geometry
 //!

@@ -73,7 +73,7 @@ impl RowBlocks {
     }
 }
 
-/// A lower bound of the same costs as [`lb_keogh_rows_below`] from the blocks of the
+/// A lower bound of the same costs as [`lb_keogh_rows_below`](super::lb_keogh_rows_below) from the blocks of the
 /// prototype, one row's work per block: every row of a block lies in the block's ranges
 /// and its band range in the union of the block's, so the gap of the block's range to
 /// B's envelope over that union, times the block's rows, bounds the block's rows. Stops
@@ -82,7 +82,7 @@ impl RowBlocks {
 /// blocks summed.
 ///
 /// # Panics
-/// As [`lb_keogh_rows`].
+/// As [`lb_keogh_rows`](super::lb_keogh_rows).
 pub fn lb_keogh_blocks_below(
     env: &mut CandidateEnvelope,
     a: &RowBlocks,

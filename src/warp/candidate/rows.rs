@@ -9,7 +9,7 @@ use crate::warp::{Layout, Sequence};
 
 /// LB_Keogh of warping candidate `b` onto prototype `a` with Sakoe-Chiba radius `radius`,
 /// from `env`'s envelopes of `b` (see the module docs): never above
-/// [`Warper::cost`](super::Warper::cost) for any mode with `layout`'s weights and the
+/// [`Warper::cost`](crate::warp::Warper::cost) for any mode with `layout`'s weights and the
 /// same radius and measure. One pass over `a`'s frames; B's envelope for the radius
 /// `a`'s band needs is built on first use after [`CandidateEnvelope::reset`].
 ///
