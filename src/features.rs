@@ -19,6 +19,7 @@
 //! given), so a live recogniser can map a sliding window without allocating.
 
 use crate::motion::Motion;
+use crate::quat::Quat;
 use serde::{Deserialize, Serialize};
 
 /// How a joint's rotation becomes features.
@@ -544,177 +545,6 @@ pub fn wrap180(v: f32) -> f32 {
     }
 }
 
-/// A unit quaternion `w + xi + yj + zk` in f64 (the product of three f32 Euler
-/// rotations loses too much in f32 near the hemisphere boundary).
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Quat {
-    w: f64,
-    x: f64,
-    y: f64,
-    z: f64,
-}
-
-impl Quat {
-    const IDENTITY: Quat = Quat {
-        w: 1.0,
-        x: 0.0,
-        y: 0.0,
-        z: 0.0,
-    };
-
-    fn axis_angle(axis: u8, rad: f64) -> Quat {
-        let (s, c) = (rad * 0.5).sin_cos();
-        match axis {
-            0 => Quat {
-                w: c,
-                x: s,
-                y: 0.0,
-                z: 0.0,
-            },
-            1 => Quat {
-                w: c,
-                x: 0.0,
-                y: s,
-                z: 0.0,
-            },
-            _ => Quat {
-                w: c,
-                x: 0.0,
-                y: 0.0,
-                z: s,
-            },
-        }
-    }
-
-    /// Hamilton product `self · o`: rotation `o` applied first in `self`'s frame,
-    /// which is how BVH composes channels (`R = R_first · R_second · R_third`).
-    fn mul(self, o: Quat) -> Quat {
-        Quat {
-            w: self.w * o.w - self.x * o.x - self.y * o.y - self.z * o.z,
-            x: self.w * o.x + self.x * o.w + self.y * o.z - self.z * o.y,
-            y: self.w * o.y - self.x * o.z + self.y * o.w + self.z * o.x,
-            z: self.w * o.z + self.x * o.y - self.y * o.x + self.z * o.w,
-        }
-    }
-
-    fn conj(self) -> Quat {
-        Quat {
-            w: self.w,
-            x: -self.x,
-            y: -self.y,
-            z: -self.z,
-        }
-    }
-
-    /// The twist about world `Y` in `q = twist · swing`: the facing direction.
-    fn yaw(self) -> Quat {
-        let n = (self.w * self.w + self.y * self.y).sqrt();
-        if n < 1e-12 {
-            // Swing of 180°: the facing is undefined; keep the pose as it is.
-            return Quat::IDENTITY;
-        }
-        Quat {
-            w: self.w / n,
-            x: 0.0,
-            y: self.y / n,
-            z: 0.0,
-        }
-    }
-
-    fn rotate(self, v: [f64; 3]) -> [f64; 3] {
-        let p = Quat {
-            w: 0.0,
-            x: v[0],
-            y: v[1],
-            z: v[2],
-        };
-        let r = self.mul(p).mul(self.conj());
-        [r.x, r.y, r.z]
-    }
-
-    /// The representative of `±q` with `w ≥ 0`; on `w = 0` the first non-zero of
-    /// `x, y, z` is made positive, so equal rotations always give equal quaternions.
-    fn canonical(self) -> Quat {
-        let n = (self.w * self.w + self.x * self.x + self.y * self.y + self.z * self.z).sqrt();
-        let q = Quat {
-            w: self.w / n,
-            x: self.x / n,
-            y: self.y / n,
-            z: self.z / n,
-        };
-        let key = [q.w, q.x, q.y, q.z]
-            .into_iter()
-            .find(|v| v.abs() > 1e-12)
-            .unwrap_or(1.0);
-        if key < 0.0 {
-            Quat {
-                w: -q.w,
-                x: -q.x,
-                y: -q.y,
-                z: -q.z,
-            }
-        } else {
-            q
-        }
-    }
-
-    /// Rotation vector (axis · angle in radians) of a canonical quaternion.
-    fn log(self) -> [f64; 3] {
-        let s = (self.x * self.x + self.y * self.y + self.z * self.z).sqrt();
-        if s < 1e-12 {
-            return [0.0; 3];
-        }
-        let angle = 2.0 * s.atan2(self.w);
-        let k = angle / s;
-        [self.x * k, self.y * k, self.z * k]
-    }
-
-    /// Euler angles (radians) in the intrinsic order of `rot` (axes of the joint's
-    /// channels), via the rotation matrix. Orders with fewer than three channels are
-    /// filled greedily, which is exact when the rotation is expressible.
-    fn to_euler(self, rot: &[(usize, u8)]) -> [f64; 3] {
-        let m = self.matrix();
-        let mut out = [0.0; 3];
-        if rot.len() == 3 {
-            let (i, j, k) = (rot[0].1 as usize, rot[1].1 as usize, rot[2].1 as usize);
-            // R = R_i(a) R_j(b) R_k(c) for a permutation (i, j, k) of the axes.
-            let sign = if (j + 3 - i) % 3 == 1 { 1.0 } else { -1.0 };
-            let b = (sign * m[i][k]).clamp(-1.0, 1.0).asin();
-            let a = (-sign * m[j][k]).atan2(m[k][k]);
-            let c = (-sign * m[i][j]).atan2(m[i][i]);
-            out = [a, b, c];
-        } else {
-            // Fewer channels: only the twist about each present axis survives.
-            for (r, &(_, ax)) in rot.iter().enumerate() {
-                let v = [self.x, self.y, self.z][ax as usize];
-                out[r] = 2.0 * v.atan2(self.w);
-            }
-        }
-        out
-    }
-
-    fn matrix(self) -> [[f64; 3]; 3] {
-        let Quat { w, x, y, z } = self;
-        [
-            [
-                1.0 - 2.0 * (y * y + z * z),
-                2.0 * (x * y - w * z),
-                2.0 * (x * z + w * y),
-            ],
-            [
-                2.0 * (x * y + w * z),
-                1.0 - 2.0 * (x * x + z * z),
-                2.0 * (y * z - w * x),
-            ],
-            [
-                2.0 * (x * z - w * y),
-                2.0 * (y * z + w * x),
-                1.0 - 2.0 * (x * x + y * y),
-            ],
-        ]
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -744,32 +574,6 @@ mod tests {
         let h = std::f32::consts::FRAC_1_SQRT_2 * s;
         for (o, e) in out.iter().zip([h, 0.0, 0.0, h]) {
             assert!((o - e).abs() < 1e-3, "{out:?}");
-        }
-    }
-
-    #[test]
-    fn euler_roundtrip_through_matrix_for_every_order() {
-        let orders: [[u8; 3]; 6] = [
-            [0, 1, 2],
-            [0, 2, 1],
-            [1, 0, 2],
-            [1, 2, 0],
-            [2, 0, 1],
-            [2, 1, 0],
-        ];
-        for o in orders {
-            let angles = [0.3f64, -0.7, 1.1];
-            let rot: Vec<(usize, u8)> = o.iter().enumerate().map(|(i, &a)| (i, a)).collect();
-            let q = rot
-                .iter()
-                .zip(angles)
-                .fold(Quat::IDENTITY, |q, (&(_, a), r)| {
-                    q.mul(Quat::axis_angle(a, r))
-                });
-            let e = q.to_euler(&rot);
-            for (x, y) in e.iter().zip(angles) {
-                assert!((x - y).abs() < 1e-9, "order {o:?}: {e:?}");
-            }
         }
     }
 

@@ -25,12 +25,14 @@ pub mod compose;
 pub mod eval;
 pub mod features;
 pub mod model;
+mod quat;
 pub mod train;
 
 // Live input.
 pub mod daemon;
 pub mod osc;
 pub mod recognizer;
+pub mod retime;
 pub mod score;
 pub mod segment;
 pub mod stream;

@@ -4,6 +4,8 @@
 //! - `/mocap/skeleton` — string performer, then one string per channel `Joint.Channel`, in the
 //!   order the frames carry them;
 //! - `/mocap/frame` — string performer, int32 frame index, then one float32 per channel;
+//! - `/mocap/rate` — string performer, float32 frames per second: the rate the performer's
+//!   frames come at, when it is not the model's (they are resampled to the model's);
 //! - `/wek/inputs` — floats only, as Wekinator bridges send (performer [`WEK_PERFORMER`]);
 //! - bundles (nested) of these.
 //!
@@ -21,6 +23,10 @@ use std::fmt;
 pub const SKELETON: &str = "/mocap/skeleton";
 /// Address of one frame of channel values.
 pub const FRAME: &str = "/mocap/frame";
+/// Address of a performer's frame rate.
+pub const RATE: &str = "/mocap/rate";
+/// Highest frame rate `/mocap/rate` accepts (frames per second).
+pub const MAX_RATE: f32 = 10_000.0;
 /// Address Wekinator bridges send their input vectors to.
 pub const WEK_INPUTS: &str = "/wek/inputs";
 /// Address of a label event sent by the daemon.
@@ -60,13 +66,22 @@ pub enum Input {
         /// One value per declared channel.
         values: Vec<f32>,
     },
+    /// `/mocap/rate`: the frames per second the performer's frames come at.
+    Rate {
+        /// Who is moving.
+        performer: String,
+        /// Frames per second, positive and at most [`MAX_RATE`].
+        fps: f32,
+    },
 }
 
 impl Input {
     /// The performer the message is about.
     pub fn performer(&self) -> &str {
         match self {
-            Input::Skeleton { performer, .. } | Input::Frame { performer, .. } => performer,
+            Input::Skeleton { performer, .. }
+            | Input::Frame { performer, .. }
+            | Input::Rate { performer, .. } => performer,
         }
     }
 }
@@ -125,7 +140,7 @@ impl fmt::Display for PacketError {
             ),
             ErrorKind::UnknownAddress => write!(
                 f,
-                ": unknown address (expected {SKELETON}, {FRAME} or {WEK_INPUTS})"
+                ": unknown address (expected {SKELETON}, {FRAME}, {RATE} or {WEK_INPUTS})"
             ),
             ErrorKind::BadArguments(e) => write!(f, ": {e}"),
             ErrorKind::NameTooLong(n) => write!(
@@ -185,7 +200,8 @@ fn message(m: OscMessage, size: usize) -> Result<Input, PacketError> {
         kind: ErrorKind::BadArguments(why),
     };
     if let Some(OscType::String(p)) = m.args.first() {
-        if p.len() > MAX_PERFORMER_NAME && (m.addr == SKELETON || m.addr == FRAME) {
+        if p.len() > MAX_PERFORMER_NAME && (m.addr == SKELETON || m.addr == FRAME || m.addr == RATE)
+        {
             return Err(PacketError {
                 address: Some(m.addr.clone()),
                 size,
@@ -243,6 +259,25 @@ fn message(m: OscMessage, size: usize) -> Result<Input, PacketError> {
                 index: Some(index),
                 values,
             })
+        }
+        RATE => {
+            let performer = performer_arg(m.args.first()).map_err(&bad)?;
+            let fps = match m.args.get(1..).unwrap_or(&[]) {
+                [a] => numbers(std::slice::from_ref(a)).map_err(&bad)?[0],
+                [] => return Err(bad("missing frames per second (float32)".into())),
+                more => {
+                    return Err(bad(format!(
+                    "{} arguments after the performer, expected one (float32 frames per second)",
+                    more.len()
+                )))
+                }
+            };
+            if !(fps > 0.0 && fps <= MAX_RATE) {
+                return Err(bad(format!(
+                    "frame rate {fps} is not between 0 and {MAX_RATE} frames per second"
+                )));
+            }
+            Ok(Input::Rate { performer, fps })
         }
         WEK_INPUTS => {
             let values = numbers(&m.args).map_err(&bad)?;
@@ -412,6 +447,14 @@ pub fn encode_skeleton(performer: &str, channels: &[String]) -> Vec<u8> {
     encode_message(SKELETON, args)
 }
 
+/// Encodes `/mocap/rate`.
+pub fn encode_rate(performer: &str, fps: f32) -> Vec<u8> {
+    encode_message(
+        RATE,
+        vec![OscType::String(performer.to_string()), OscType::Float(fps)],
+    )
+}
+
 /// Encodes `/mocap/frame`. Frame indices beyond the int32 range wrap, as a bridge's counter would.
 pub fn encode_frame(performer: &str, index: i64, values: &[f32]) -> Vec<u8> {
     let mut args = Vec::with_capacity(values.len() + 2);
@@ -571,6 +614,36 @@ mod tests {
                 values: vec![0.5, 0.25]
             })]
         );
+    }
+
+    #[test]
+    fn rate_round_trips_and_bad_rates_are_named() {
+        assert_eq!(
+            decode(&encode_rate("ana", 120.0)),
+            vec![Ok(Input::Rate {
+                performer: "ana".into(),
+                fps: 120.0
+            })]
+        );
+        for (args, why) in [
+            (vec![], "missing frames per second"),
+            (vec![OscType::Float(0.0)], "frame rate 0"),
+            (vec![OscType::Float(-30.0)], "frame rate -30"),
+            (vec![OscType::Float(f32::NAN)], "finite"),
+            (vec![OscType::Float(1e6)], "frame rate 1000000"),
+            (vec![OscType::String("x".into())], "a string"),
+            (
+                vec![OscType::Float(1.0), OscType::Float(2.0)],
+                "expected one",
+            ),
+        ] {
+            let mut a = vec![OscType::String("ana".into())];
+            a.extend(args);
+            let e = decode(&encode_message(RATE, a))[0].clone().unwrap_err();
+            assert_eq!(e.reason(), "bad_arguments");
+            assert!(e.to_string().contains(why), "{e}");
+            assert!(e.to_string().contains(RATE), "{e}");
+        }
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! `motionwarp classify`: label BVH clips with a model file.
 
 use super::train::{collect_bvh, selection_for};
-use anyhow::{bail, Context};
+use anyhow::bail;
 use motionwarp::bvh;
 use motionwarp::classify::{Classifier, NO_CLUSTER};
 use motionwarp::model::Model;
@@ -22,6 +22,9 @@ pub struct Args {
     /// Never reject: always answer the best cluster (the paper's closed-set rule).
     #[arg(long)]
     pub closed_set: bool,
+    /// Clips at another rate than the model's.
+    #[command(flatten)]
+    pub resample: super::rate::ResampleArgs,
 }
 
 /// Classifies every file; a bad file is reported and skipped, and the exit status is
@@ -34,10 +37,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let sel = selection_for(&model.channels);
     let mut bad = 0;
     for f in &files {
+        // Every error names the file already (the BVH reader's and the classifier's).
         let result = bvh::load(f, &sel)
             .map_err(anyhow::Error::from)
-            .and_then(|m| clf.classify_motion(&m).map_err(anyhow::Error::from))
-            .with_context(|| format!("{}", f.display()));
+            .map(|m| {
+                args.resample
+                    .apply_one(m, model.frame_time, "the model's rate")
+            })
+            .and_then(|m| clf.classify_motion(&m).map_err(anyhow::Error::from));
         let d = match result {
             Ok(d) => d,
             Err(e) => {

@@ -74,6 +74,9 @@ pub struct Args {
     /// Print one JSON summary line instead of the text report.
     #[arg(long)]
     pub json: bool,
+    /// Clips at another rate than the model's (or the first clip's).
+    #[command(flatten)]
+    pub resample: super::rate::ResampleArgs,
     /// Spotting on composed streams (`--stream` and its options).
     #[command(flatten)]
     pub streams: super::eval_stream::StreamArgs,
@@ -156,7 +159,10 @@ pub fn run(args: Args) -> Result<()> {
     }
     let start = Instant::now();
     let sel = args.features.selection();
-    let data = load_dataset(&args, &sel)?;
+    let mut data = load_dataset(&args, &sel)?;
+    let rate = data.motions[0].frame_time;
+    args.resample
+        .apply(&mut data.motions, rate, "the first clip's rate");
     let wcfg = args.warp.config();
     let mut fcfg = args.features.config();
     if !args.keep_constant {
@@ -365,6 +371,8 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
     let model = Model::load(path)?;
     let sel = selection_of(&model);
     let mut data = load_dataset(args, &sel)?;
+    args.resample
+        .apply(&mut data.motions, model.frame_time, "the model's rate");
     if args.downsample > 1 {
         data.motions = data
             .motions

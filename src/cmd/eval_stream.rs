@@ -11,6 +11,7 @@ use motionwarp::daemon::{make_spotter, Spotting};
 use motionwarp::model::Model;
 use motionwarp::motion::Motion;
 use motionwarp::recognizer::Event;
+use motionwarp::retime::{self, StreamRetimer};
 use motionwarp::score::{judge_stream, score_stream, Spotted, StreamScore, Truth};
 use motionwarp::train;
 use rand::seq::SliceRandom;
@@ -70,6 +71,12 @@ pub struct StreamArgs {
     /// Draw truth and events on one timeline per fold and gap (SVG).
     #[arg(long)]
     pub timeline: Option<PathBuf>,
+    /// Send each composed stream at this rate instead of the model's: it is resampled to
+    /// F frames a second, then back to the model's rate frame by frame as `serve
+    /// --input-fps F` does, and the events (numbered in the sender's frames) are scored
+    /// at the model's rate.
+    #[arg(long, value_name = "F")]
+    pub input_fps: Option<f32>,
     /// How each performer's stream is cut (the options of `serve`).
     #[command(flatten)]
     pub spot: SpotArgs,
@@ -129,6 +136,7 @@ fn load(
     label_col: &str,
     group_col: Option<&str>,
     model: &Model,
+    resample: &super::rate::ResampleArgs,
 ) -> Result<Vec<RawClip>> {
     let labels = super::labels::Labels::read(labels_csv, label_col, group_col)?;
     let files = bvh::find_files(paths)?;
@@ -155,40 +163,93 @@ fn load(
                     })
                 })
                 .collect::<Result<Vec<usize>>>()?;
-            if (data.frame_time as f32 - model.frame_time).abs() > 1e-4 * model.frame_time {
+            let values: Vec<f32> = data
+                .values
+                .chunks_exact(width)
+                .flat_map(|fr| index.iter().map(move |&i| fr[i]))
+                .collect();
+            let raw = Motion::new(
+                model.channels.clone(),
+                data.frame_time as f32,
+                f.display().to_string(),
+                values,
+            );
+            let raw = resample.apply_one(raw, model.frame_time, "the model's rate");
+            if retime::rates_differ(raw.frame_time, model.frame_time) {
                 bail!(
-                    "{}: {} s per frame, the model {} s: streams must come at the model's rate",
+                    "{}: {} s per frame, the model {} s: streams must come at the model's rate (or leave out --no-resample)",
                     f.display(),
                     data.frame_time,
                     model.frame_time
                 );
             }
-            let values = data
-                .values
-                .chunks_exact(width)
-                .flat_map(|fr| index.iter().map(move |&i| fr[i]))
-                .collect();
+            let motion = bvh::load(f, &sel)?;
+            let motion = if retime::rates_differ(motion.frame_time, model.frame_time) {
+                retime::resample(&motion, model.frame_time)
+            } else {
+                motion
+            };
             Ok(RawClip {
-                values,
+                values: raw.values,
                 label,
                 group: group.unwrap_or_else(|| "all".into()),
-                motion: bvh::load(f, &sel)?,
+                motion,
             })
         })
         .collect()
 }
 
 /// Runs `spotting` over one performer's frames from a fresh spotter; the events, flushed
-/// at the end as the daemon does when a performer stops.
-fn spot(model: &Model, how: &Spotting, values: &[f32]) -> Result<Vec<Event>> {
+/// at the end as the daemon does when a performer stops. With `input_fps`, the frames are
+/// first resampled to that rate and fed back through a [`StreamRetimer`] as `serve
+/// --input-fps` does; the events come back in the sender's numbering and are turned into
+/// the model's frames here, for scoring.
+fn spot(
+    model: &Model,
+    how: &Spotting,
+    values: &[f32],
+    input_fps: Option<f32>,
+) -> Result<Vec<Event>> {
     let mut s = make_spotter(model, how).map_err(anyhow::Error::msg)?;
     let w = model.channels.len();
-    let mut events: Vec<Event> = values
-        .chunks_exact(w)
-        .enumerate()
-        .filter_map(|(i, f)| s.push_indexed(f, i as i64))
-        .collect();
-    while let Some(e) = s.flush() {
+    let Some(f) = input_fps.filter(|&f| retime::rates_differ(1.0 / f, model.frame_time)) else {
+        let mut events: Vec<Event> = values
+            .chunks_exact(w)
+            .enumerate()
+            .filter_map(|(i, f)| s.push_indexed(f, i as i64))
+            .collect();
+        while let Some(e) = s.flush() {
+            events.push(e);
+        }
+        return Ok(events);
+    };
+    let at_model = Motion::new(
+        model.channels.clone(),
+        model.frame_time,
+        "stream".into(),
+        values.to_vec(),
+    );
+    let sent = retime::resample(&at_model, 1.0 / f);
+    let mut r = StreamRetimer::new(&model.channels, 1.0 / f, model.frame_time);
+    let mut events = Vec::new();
+    let to_model = |e: &mut Event, r: &StreamRetimer| {
+        // Sender numbering first (what serve reports), then back to model frames.
+        for v in [&mut e.start_frame, &mut e.end_frame, &mut e.emitted_frame] {
+            let sender = r.to_sender(*v);
+            *v = (sender as f64 / r.step()).round() as i64;
+        }
+    };
+    for t in 0..sent.frames() {
+        r.push(sent.frame(t), t as i64);
+        while let Some((frame, k)) = r.pop() {
+            if let Some(mut e) = s.push_indexed(frame, k) {
+                to_model(&mut e, &r);
+                events.push(e);
+            }
+        }
+    }
+    while let Some(mut e) = s.flush() {
+        to_model(&mut e, &r);
         events.push(e);
     }
     Ok(events)
@@ -208,6 +269,7 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
         &args.label_column,
         args.hold_out_column.as_deref(),
         &model,
+        &args.resample,
     )?;
     let mut groups: Vec<String> = clips.iter().map(|c| c.group.clone()).collect();
     groups.sort();
@@ -288,7 +350,7 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
                             ..ComposeConfig::default()
                         },
                     );
-                    let events = spot(&fold_model, &how, &composed.values)?;
+                    let events = spot(&fold_model, &how, &composed.values, stream.input_fps)?;
                     let spotted: Vec<Spotted> = events.iter().map(Spotted::from).collect();
                     score.merge(&score_stream(&spotted, &composed.truth, stream.tolerance));
                     if stream.list {
@@ -323,7 +385,7 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
                     stream.idle_noise,
                     stream.seed,
                 );
-                let events = spot(&fold_model, &how, &v)?;
+                let events = spot(&fold_model, &how, &v, stream.input_fps)?;
                 if stream.list {
                     let spotted: Vec<Spotted> = events.iter().map(Spotted::from).collect();
                     eprintln!("{}", listing(&format!("{g} idle"), 0.0, &[], &spotted, 0));

@@ -14,6 +14,7 @@ pub mod eval_stream;
 pub mod inspect;
 mod labels;
 pub mod plot;
+mod rate;
 pub mod replay;
 pub mod serve;
 pub mod spot_args;

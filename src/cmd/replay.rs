@@ -30,6 +30,14 @@ pub struct Args {
     /// Seconds (stream time) between repeated skeleton declarations.
     #[arg(long, default_value_t = 1.0)]
     pub skeleton_every: f64,
+    /// Resample the files to F frames per second on the way out (slerp of the joint
+    /// rotations), as a capture system at that rate would send them.
+    #[arg(long, value_name = "F")]
+    pub fps: Option<f32>,
+    /// Send `/mocap/rate` (the frames per second sent) with every skeleton, so the daemon
+    /// resamples to its model's rate.
+    #[arg(long)]
+    pub send_rate: bool,
 }
 
 /// A playback speed.
@@ -69,7 +77,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             d.skeleton.channel_count(),
             1.0 / d.frame_time
         );
-        tracks.push(Track::from_bvh(name, &d));
+        let track = match args.fps {
+            Some(f) => {
+                anyhow::ensure!(
+                    f > 0.0 && f <= motionwarp::osc::MAX_RATE,
+                    "--fps {f}: expected frames per second above 0 and at most {}",
+                    motionwarp::osc::MAX_RATE
+                );
+                let m = motionwarp::retime::resample(&d.full_motion(), 1.0 / f);
+                eprintln!("replay: resampled to {} frames at {f} fps", m.frames());
+                Track::from_motion(name, &m)
+            }
+            None => Track::from_bvh(name, &d),
+        };
+        tracks.push(track);
     }
     let cfg = ReplayConfig {
         to: args.to,
@@ -77,6 +98,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         looped: args.looped,
         gap: args.gap.max(0.0),
         skeleton_every: args.skeleton_every,
+        send_rate: args.send_rate,
     };
     let stop = AtomicBool::new(false);
     let sum = replay(&tracks, &cfg, &stop).with_context(|| format!("sending to {}", args.to))?;

@@ -44,6 +44,11 @@ pub struct Args {
     /// Seconds between counter log lines (0: never).
     #[arg(long, default_value_t = 10.0)]
     pub stats_interval: f64,
+    /// Frames per second performers send at (default: the model's rate); other rates are
+    /// resampled to the model's, events keep the sender's frame numbers. A performer's
+    /// `/mocap/rate` overrides it.
+    #[arg(long, value_name = "F")]
+    pub input_fps: Option<f32>,
     /// How each performer's stream is cut (shared with `demo` and `eval --stream`).
     #[command(flatten)]
     pub spot: super::spot_args::SpotArgs,
@@ -88,6 +93,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "--idle-timeout {}: expected a positive number of seconds",
         args.idle_timeout
     );
+    if let Some(f) = args.input_fps {
+        anyhow::ensure!(
+            f > 0.0 && f <= motionwarp::osc::MAX_RATE,
+            "--input-fps {f}: expected frames per second above 0 and at most {}",
+            motionwarp::osc::MAX_RATE
+        );
+    }
     anyhow::ensure!(
         args.max_performers >= 1,
         "--max-performers must be at least 1"
@@ -118,6 +130,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     cfg.max_performers = args.max_performers;
     cfg.idle_timeout = Duration::from_secs_f64(args.idle_timeout);
     cfg.allow = args.allow.clone();
+    cfg.input_fps = args.input_fps;
     cfg.stats_every =
         (args.stats_interval > 0.0).then(|| Duration::from_secs_f64(args.stats_interval));
 

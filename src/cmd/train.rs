@@ -91,6 +91,9 @@ pub struct Args {
     /// Also draw each group's clustering as a dendrogram with its D_max cut (SVG).
     #[arg(long, value_name = "SVG")]
     pub dendrogram: Option<PathBuf>,
+    /// Clips at another rate than the first clip's.
+    #[command(flatten)]
+    pub resample: super::rate::ResampleArgs,
 }
 
 fn parse_weight(s: &str) -> Result<(String, f32), String> {
@@ -241,6 +244,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             files.len()
         );
     }
+    let rate = clips[0].frame_time;
+    args.resample
+        .apply(&mut clips, rate, "the first clip's rate");
     let mut groups: Vec<String> = Vec::new();
     let labels = match &args.labels {
         Some(csv) => {

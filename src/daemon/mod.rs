@@ -28,6 +28,7 @@ pub use stats::{Stats, StatsSnapshot};
 
 use crate::osc;
 use crate::recognizer::{Event, Recognizer, WindowClassifier};
+use crate::retime::{self, StreamRetimer};
 use crate::stream::Feed;
 use anyhow::Context;
 use crossbeam_channel::{bounded, Receiver, Sender, TrySendError};
@@ -140,6 +141,8 @@ fn spotter_factory(
 pub struct Engine {
     /// The raw channel names (`Joint.Channel`) the model takes, in its order.
     pub channels: Vec<String>,
+    /// Seconds per frame of the model: frames sent at another rate are resampled to it.
+    pub frame_time: f32,
     /// Builds a fresh spotter for one performer.
     pub make: Box<dyn Fn() -> Box<dyn Spotter> + Send + Sync>,
     /// What was loaded, for logs (file name, classes…).
@@ -168,10 +171,12 @@ pub fn spotting_loader(how: Spotting) -> Loader {
             1.0 / model.frame_time
         );
         let channels = model.channels.clone();
+        let frame_time = model.frame_time;
         let make = spotter_factory(Arc::new(model), how.clone())
             .map_err(|e| anyhow::anyhow!("{}: unusable model: {e}", path.display()))?;
         Ok(Engine {
             channels,
+            frame_time,
             make,
             description,
         })
@@ -250,6 +255,9 @@ pub struct ServeConfig {
     /// How long after a stop the workers still classify frames queued before it; the rest
     /// are dropped (`at_stop`) so a stop under any load takes about this long.
     pub stop_grace: Duration,
+    /// Frames per second performers send at unless their `/mocap/rate` says otherwise
+    /// (`None`: the model's rate); other rates are resampled to the model's.
+    pub input_fps: Option<f32>,
 }
 
 /// A full performer table evicts a performer silent at least this long to make room.
@@ -275,6 +283,7 @@ impl ServeConfig {
             flush_after: Duration::from_millis(400),
             allow: Vec::new(),
             stop_grace: Duration::from_millis(300),
+            input_fps: None,
         }
     }
 }
@@ -288,6 +297,7 @@ enum Work {
     Skeleton(Arc<str>, Vec<String>),
     /// A frame, with its performer's count of frames queued (decremented when taken).
     Frame(Arc<str>, Option<i64>, Vec<f32>, Arc<AtomicUsize>),
+    Rate(Arc<str>, f32),
     Engine(Arc<Engine>),
     Shutdown,
 }
@@ -298,6 +308,8 @@ struct Shared {
     live: AtomicUsize,
     idle_timeout: Duration,
     flush_after: Duration,
+    /// The rate performers send at until they say (`ServeConfig::input_fps`).
+    input_fps: Option<f32>,
     /// Set once at a stop: frames met after it are dropped unclassified.
     stop_at: OnceLock<Instant>,
 }
@@ -401,6 +413,7 @@ pub fn spawn(cfg: ServeConfig) -> anyhow::Result<Handle> {
         live: AtomicUsize::new(0),
         idle_timeout: cfg.idle_timeout,
         flush_after: cfg.flush_after,
+        input_fps: cfg.input_fps,
         stop_at: OnceLock::new(),
     });
     let (ev_tx, ev_rx) = bounded::<EventRecord>(4096);
@@ -638,6 +651,7 @@ impl Receiver_ {
             let w = &self.work[shard(&name.name, self.work.len())];
             let msg = match input {
                 osc::Input::Skeleton { channels, .. } => Work::Skeleton(name.name, channels),
+                osc::Input::Rate { fps, .. } => Work::Rate(name.name, fps),
                 osc::Input::Frame { index, values, .. } => {
                     self.stats.frames.inc();
                     // Fair share: a performer with a quarter of the queue waiting gets no more.
@@ -672,10 +686,14 @@ struct Performer {
     seen: Instant,
     /// Its pending gesture was decided after it went silent (cleared by its next frame).
     flushed: bool,
+    /// The rate it sends at (`None`: the model's).
+    fps: Option<f32>,
+    /// Its frames turned to the model's rate, when it sends at another.
+    retime: Option<StreamRetimer>,
 }
 
 impl Performer {
-    fn new(engine: &Engine) -> Self {
+    fn new(engine: &Engine, fps: Option<f32>) -> Self {
         Performer {
             feed: Feed::new(&engine.channels),
             spotter: (engine.make)(),
@@ -683,8 +701,53 @@ impl Performer {
             rounds: 0,
             seen: Instant::now(),
             flushed: false,
+            fps,
+            retime: retimer(engine, fps),
         }
     }
+
+    /// An event of the spotter in the sender's frame numbering.
+    fn sender(&self, e: Event) -> Event {
+        match &self.retime {
+            Some(r) => sender_numbering(r, e),
+            None => e,
+        }
+    }
+
+    /// Decides its pending gesture and starts a new stream (new skeleton, rate or restart).
+    fn restart(&mut self, out: &mut Vec<Event>) {
+        restart(&mut *self.spotter, &mut self.retime, out);
+    }
+}
+
+/// [`Performer::restart`] on its parts (while its feed lends out a frame).
+fn restart(spotter: &mut dyn Spotter, retime: &mut Option<StreamRetimer>, out: &mut Vec<Event>) {
+    while let Some(e) = spotter.flush() {
+        out.push(match retime {
+            Some(r) => sender_numbering(r, e),
+            None => e,
+        });
+    }
+    spotter.reset();
+    if let Some(r) = retime {
+        r.reset();
+    }
+}
+
+/// An event of frames at the model's rate in the numbering of the sender's frames.
+fn sender_numbering(r: &StreamRetimer, mut e: Event) -> Event {
+    e.start_frame = r.to_sender(e.start_frame);
+    e.end_frame = r.to_sender(e.end_frame);
+    e.emitted_frame = r.to_sender(e.emitted_frame);
+    e
+}
+
+/// The resampler of a performer sending at `fps` into `engine`'s model, when that is not the
+/// model's rate.
+fn retimer(engine: &Engine, fps: Option<f32>) -> Option<StreamRetimer> {
+    let input = 1.0 / fps?;
+    retime::rates_differ(input, engine.frame_time)
+        .then(|| StreamRetimer::new(&engine.channels, input, engine.frame_time))
 }
 
 /// How often a worker looks for silent performers when no message comes.
@@ -770,7 +833,7 @@ impl<'a> Worker<'a> {
         };
         let mut out = Vec::new();
         while let Some(e) = p.spotter.flush() {
-            out.push(e);
+            out.push(p.sender(e));
         }
         for e in out {
             self.emit(name, e);
@@ -857,8 +920,10 @@ impl<'a> Worker<'a> {
             info!("new performer {} ({why}){}", shown(name), held_note(held));
         }
         self.stats.performers.inc();
-        self.performers
-            .insert(name.clone(), Performer::new(&self.engine));
+        self.performers.insert(
+            name.clone(),
+            Performer::new(&self.engine, self.shared.input_fps),
+        );
         true
     }
 
@@ -877,10 +942,7 @@ impl<'a> Worker<'a> {
                 let change = p.feed.skeleton(&channels);
                 let mut out = Vec::new();
                 if change.changed {
-                    while let Some(e) = p.spotter.flush() {
-                        out.push(e);
-                    }
-                    p.spotter.reset();
+                    p.restart(&mut out);
                 }
                 p.declared = Some(channels);
                 for e in out {
@@ -931,21 +993,58 @@ impl<'a> Worker<'a> {
                         p.flushed = false;
                         stats.frames_taken.inc();
                         if a.restarted {
-                            while let Some(e) = p.spotter.flush() {
-                                out.push(e);
-                            }
-                            p.spotter.reset();
+                            restart(&mut *p.spotter, &mut p.retime, &mut out);
                         }
-                        let ev = p.spotter.push_indexed(a.values, a.index);
+                        match &mut p.retime {
+                            None => out.extend(p.spotter.push_indexed(a.values, a.index)),
+                            Some(r) => {
+                                r.push(a.values, a.index);
+                                while let Some((f, k)) = r.pop() {
+                                    if let Some(e) = p.spotter.push_indexed(f, k) {
+                                        out.push(sender_numbering(r, e));
+                                    }
+                                }
+                            }
+                        }
                         let (rounds, us) = p.spotter.rounds();
                         if rounds != p.rounds {
                             p.rounds = rounds;
                             stats.round_us.record(us);
                         }
-                        out.extend(ev);
                     }
                     Err(reason) => stats.count_drop(reason),
                 }
+                for e in out {
+                    self.emit(&name, e);
+                }
+            }
+            Work::Rate(name, fps) => {
+                if !self.performers.contains_key(&name)
+                    && !self.admit(&name, &format!("rate of {fps} fps"))
+                {
+                    return;
+                }
+                let Some(p) = self.performers.get_mut(&name) else {
+                    return;
+                };
+                p.seen = Instant::now();
+                if p.fps == Some(fps) {
+                    return;
+                }
+                let mut out = Vec::new();
+                p.restart(&mut out);
+                p.fps = Some(fps);
+                p.retime = retimer(&self.engine, p.fps);
+                info!(
+                    "performer {} sends {fps} fps (the model {:.0} fps){}",
+                    shown(&name),
+                    1.0 / self.engine.frame_time,
+                    if p.retime.is_some() {
+                        ": resampled"
+                    } else {
+                        ""
+                    }
+                );
                 for e in out {
                     self.emit(&name, e);
                 }
@@ -959,7 +1058,7 @@ impl<'a> Worker<'a> {
                         continue;
                     };
                     let declared = p.declared.take();
-                    *p = Performer::new(&self.engine);
+                    *p = Performer::new(&self.engine, p.fps);
                     if let Some(d) = declared {
                         let _ = p.feed.skeleton(&d);
                         p.declared = Some(d);
@@ -1046,12 +1145,25 @@ fn write_lines(rx: Receiver<String>, mut out: Box<dyn Write + Send>, stats: &Sta
 /// Returns the counters.
 #[doc(hidden)]
 pub fn run_datagrams(engine: &Arc<Engine>, datagrams: &[&[u8]]) -> StatsSnapshot {
+    run_datagrams_events(engine, datagrams, None).0
+}
+
+/// [`run_datagrams`] with performers sending at `input_fps` unless they say (as `serve
+/// --input-fps`), keeping the events (each performer flushed at the end, as after an idle
+/// timeout).
+#[doc(hidden)]
+pub fn run_datagrams_events(
+    engine: &Arc<Engine>,
+    datagrams: &[&[u8]],
+    input_fps: Option<f32>,
+) -> (StatsSnapshot, Vec<EventRecord>) {
     let stats = Arc::new(Stats::default());
     let shared = Arc::new(Shared {
         max_performers: 4,
         live: AtomicUsize::new(0),
         idle_timeout: Duration::from_secs(30),
         flush_after: Duration::from_millis(400),
+        input_fps,
         stop_at: OnceLock::new(),
     });
     let (tx, rx) = bounded::<Work>(64);
@@ -1072,16 +1184,18 @@ pub fn run_datagrams(engine: &Arc<Engine>, datagrams: &[&[u8]]) -> StatsSnapshot
     let mut worker = Worker::new(engine.clone(), ev_tx, &stats, &shared);
     let mut names = HashMap::new();
     let from = SocketAddr::from(([127, 0, 0, 1], 9));
+    let mut events = Vec::new();
     for d in datagrams {
         recv.datagram(d, from, &mut names);
         while let Ok(m) = rx.try_recv() {
             worker.handle(m);
         }
-        while ev_rx.try_recv().is_ok() {}
+        events.extend(ev_rx.try_iter());
     }
     // Far in the future: every performer is flushed and evicted, as after an idle timeout.
     worker.sweep(Instant::now() + Duration::from_secs(3600));
-    stats.snapshot()
+    events.extend(ev_rx.try_iter());
+    (stats.snapshot(), events)
 }
 
 #[cfg(test)]

@@ -62,6 +62,8 @@ pub struct ReplayConfig {
     pub gap: f64,
     /// Skeleton repeat period in stream seconds.
     pub skeleton_every: f64,
+    /// Send `/mocap/rate` (the track's frames per second) after every skeleton.
+    pub send_rate: bool,
 }
 
 impl ReplayConfig {
@@ -73,6 +75,7 @@ impl ReplayConfig {
             looped: false,
             gap: 0.0,
             skeleton_every: 1.0,
+            send_rate: false,
         }
     }
 }
@@ -82,7 +85,7 @@ impl ReplayConfig {
 pub struct ReplaySummary {
     /// Frames sent over all tracks.
     pub frames: u64,
-    /// Skeleton messages sent.
+    /// Skeleton messages sent (and `/mocap/rate` messages, with `send_rate`).
     pub skeletons: u64,
 }
 
@@ -146,6 +149,10 @@ pub fn replay(
             while cur[j].next_skeleton <= due && due_of(t, cur[j].sent).is_some() {
                 socket.send(&osc::encode_skeleton(&t.performer, &t.channels))?;
                 sum.skeletons += 1;
+                if cfg.send_rate {
+                    socket.send(&osc::encode_rate(&t.performer, 1.0 / t.frame_time))?;
+                    sum.skeletons += 1;
+                }
                 cur[j].next_skeleton += cfg.skeleton_every.max(0.01);
             }
         }
@@ -239,7 +246,9 @@ mod tests {
         let order: Vec<(String, Option<i64>)> = got
             .iter()
             .map(|i| match i {
-                osc::Input::Skeleton { performer, .. } => (performer.clone(), None),
+                osc::Input::Skeleton { performer, .. } | osc::Input::Rate { performer, .. } => {
+                    (performer.clone(), None)
+                }
                 osc::Input::Frame {
                     performer, index, ..
                 } => (performer.clone(), *index),

@@ -164,6 +164,7 @@ fn probe_loader(every_frame: bool, sleep: Duration) -> Loader {
     Arc::new(move |_: &Path| {
         Ok(Engine {
             channels: vec!["J.Xrotation".into()],
+            frame_time: 1.0 / 30.0,
             make: Box::new(move || {
                 Box::new(Probe {
                     every_frame,

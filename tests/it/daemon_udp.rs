@@ -59,6 +59,7 @@ fn loader() -> Loader {
         );
         Ok(Engine {
             channels: vec![channel.to_string()],
+            frame_time: 1.0 / 30.0,
             make: Box::new(|| {
                 Box::new(Recognizer::with_classifier(
                     Levels,

@@ -20,6 +20,7 @@ mod plot;
 mod recognizer_alloc;
 mod recognizer_alloc_model;
 mod recognizer_exact;
+mod retime;
 mod spotting;
 mod synth;
 mod synth_distinct;

@@ -1,0 +1,70 @@
+//! Clips at another frame rate than the model's: the `--no-resample` flag `classify`, `eval`
+//! and `train` share, and the resampling with its note on stderr.
+
+use motionwarp::motion::Motion;
+use motionwarp::retime;
+
+/// Resampling of clips whose frame time is not the model's (or the first training clip's).
+#[derive(clap::Args, Clone, Copy, Debug, Default)]
+pub struct ResampleArgs {
+    /// Refuse clips at another frame rate than the model's (or the first training clip's)
+    /// instead of resampling them (slerp of the joint rotations, linear positions).
+    #[arg(long)]
+    pub no_resample: bool,
+}
+
+impl ResampleArgs {
+    /// Brings every motion to `frame_time` seconds per frame unless `--no-resample` (then
+    /// the command's own check refuses them), saying on stderr how many were resampled.
+    pub fn apply(&self, motions: &mut [Motion], frame_time: f32, target: &str) {
+        if self.no_resample {
+            return;
+        }
+        let mut rates: Vec<(f32, usize)> = Vec::new();
+        for m in motions.iter_mut() {
+            if !retime::rates_differ(m.frame_time, frame_time) {
+                continue;
+            }
+            match rates
+                .iter_mut()
+                .find(|(t, _)| !retime::rates_differ(*t, m.frame_time))
+            {
+                Some((_, n)) => *n += 1,
+                None => rates.push((m.frame_time, 1)),
+            }
+            *m = retime::resample(m, frame_time);
+        }
+        for (t, n) in rates {
+            eprintln!(
+                "motionwarp: note: {n} clip{} at {} resampled to {} ({target}; --no-resample refuses them)",
+                if n == 1 { "" } else { "s" },
+                fps(t),
+                fps(frame_time),
+            );
+        }
+    }
+
+    /// [`ResampleArgs::apply`] for one motion, the note naming it.
+    pub fn apply_one(&self, m: Motion, frame_time: f32, target: &str) -> Motion {
+        if self.no_resample || !retime::rates_differ(m.frame_time, frame_time) {
+            return m;
+        }
+        eprintln!(
+            "motionwarp: note: {}: {} resampled to {} ({target}; --no-resample refuses it)",
+            m.source,
+            fps(m.frame_time),
+            fps(frame_time),
+        );
+        retime::resample(&m, frame_time)
+    }
+}
+
+/// A frame time as a rate for messages (`30 fps`, `29.97 fps`).
+pub fn fps(frame_time: f32) -> String {
+    let f = 1.0 / frame_time as f64;
+    if (f - f.round()).abs() < 0.01 {
+        format!("{:.0} fps", f)
+    } else {
+        format!("{:.2} fps", f)
+    }
+}

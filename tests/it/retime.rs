@@ -1,0 +1,170 @@
+//! Input at another frame rate than the model's: clips resampled by `classify` (and refused
+//! with `--no-resample`), and a 120 Hz stream with `/mocap/rate` spotted like its 30 Hz form,
+//! its events in the sender's numbering.
+
+use motionwarp::daemon::{self, EventRecord, Spotting};
+use motionwarp::osc;
+use motionwarp::retime;
+use motionwarp::score::{score, SpotScore, Spotted, Truth};
+use motionwarp::synth::{self, StreamConfig, SynthConfig};
+use motionwarp::train::{self, TrainConfig};
+use std::path::Path;
+use std::process::Command;
+use std::sync::Arc;
+
+const BIN: &str = env!("CARGO_BIN_EXE_motionwarp");
+
+fn train_model(path: &Path) {
+    let cfg = SynthConfig {
+        per_class: 6,
+        seed: 11,
+        ..SynthConfig::default()
+    };
+    let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&cfg).into_iter().unzip();
+    let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
+    model.save(path).unwrap();
+}
+
+/// A performer's skeleton, optional rate and frames, as a bridge sends them.
+fn datagrams(performer: &str, m: &motionwarp::motion::Motion, fps: Option<f32>) -> Vec<Vec<u8>> {
+    let mut out = vec![osc::encode_skeleton(performer, &m.names)];
+    out.extend(fps.map(|f| osc::encode_rate(performer, f)));
+    for t in 0..m.frames() {
+        out.push(osc::encode_frame(performer, t as i64, m.frame(t)));
+    }
+    out
+}
+
+fn spot(engine: &Arc<daemon::Engine>, d: &[Vec<u8>], input_fps: Option<f32>) -> Vec<Spotted> {
+    let refs: Vec<&[u8]> = d.iter().map(Vec::as_slice).collect();
+    let (stats, events) = daemon::run_datagrams_events(engine, &refs, input_fps);
+    assert_eq!(stats.frames_taken as usize, d.len() - 1 - rate_messages(d));
+    events
+        .iter()
+        .map(|r: &EventRecord| Spotted::from(&r.event))
+        .collect()
+}
+
+fn rate_messages(d: &[Vec<u8>]) -> usize {
+    d.iter()
+        .filter(|m| matches!(osc::decode(m)[0], Ok(osc::Input::Rate { .. })))
+        .count()
+}
+
+fn truth(spans: &[synth::TruthSpan], scale: i64) -> Vec<Truth> {
+    spans
+        .iter()
+        .map(|s| Truth {
+            label: s.label.clone(),
+            start: s.start_frame as i64 * scale,
+            end: (s.end_frame as i64 - 1) * scale,
+        })
+        .collect()
+}
+
+fn f1(s: &SpotScore) -> f64 {
+    if s.precision + s.recall == 0.0 {
+        0.0
+    } else {
+        2.0 * s.precision * s.recall / (s.precision + s.recall)
+    }
+}
+
+#[test]
+fn a_120_hz_stream_with_its_rate_is_spotted_as_at_30_hz_in_its_own_numbering() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("model.json");
+    train_model(&model);
+    let engine = Arc::new((daemon::spotting_loader(Spotting::default()))(&model).unwrap());
+    let (data, spans) = synth::stream_data(&StreamConfig {
+        gestures: 12,
+        seed: 5,
+        ..StreamConfig::default()
+    });
+    let at30 = data.full_motion();
+    let at120 = retime::resample(&at30, 1.0 / 120.0);
+    assert_eq!(at120.frames(), 4 * (at30.frames() - 1) + 1);
+
+    let e30 = spot(&engine, &datagrams("ana", &at30, None), None);
+    let e120 = spot(&engine, &datagrams("ana", &at120, Some(120.0)), None);
+    // The same stream with the rate given by the daemon's default instead of the message.
+    let e120_default = spot(&engine, &datagrams("ana", &at120, None), Some(120.0));
+    let s30 = score(&e30, &truth(&spans, 1), 0.5);
+    let s120 = score(&e120, &truth(&spans, 4), 0.5);
+    eprintln!("30 Hz: {s30:?}\n120 Hz: {s120:?}");
+    assert!(f1(&s30) >= 0.9, "{s30:?}");
+    assert!((f1(&s120) - f1(&s30)).abs() <= 0.03, "{s30:?}\n{s120:?}");
+    assert_eq!(e120, e120_default);
+    // Sender numbering: every event is its 30 Hz twin at four times the frame numbers.
+    assert_eq!(e30.len(), e120.len(), "{e30:?}\n{e120:?}");
+    for (a, b) in e30.iter().zip(&e120) {
+        assert_eq!(a.label, b.label);
+        for (x, y) in [(a.start, b.start), (a.end, b.end), (a.emitted, b.emitted)] {
+            assert!((4 * x - y).abs() <= 8, "{a:?} vs {b:?}");
+        }
+    }
+
+    // Read as if it came at the model's rate, the 120 Hz stream is a motion four times
+    // slower: that is what the rate fixes.
+    let unannounced = spot(&engine, &datagrams("ana", &at120, None), None);
+    let wrong = score(&unannounced, &truth(&spans, 4), 0.5);
+    assert!(f1(&wrong) < f1(&s120) - 0.3, "{wrong:?}");
+}
+
+#[test]
+fn classify_resamples_a_120_fps_clip_and_no_resample_refuses_it_naming_it_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("model.json");
+    train_model(&model);
+    let cfg = SynthConfig {
+        per_class: 2,
+        seed: 99,
+        ..SynthConfig::default()
+    };
+    let files = synth::write_dataset(&dir.path().join("clips"), &cfg).unwrap();
+    let mut fast = Vec::new();
+    for f in files
+        .iter()
+        .filter(|f| f.extension().is_some_and(|e| e == "bvh"))
+    {
+        let d = motionwarp::bvh::read(f).unwrap();
+        let m = retime::resample(&d.full_motion(), 1.0 / 120.0);
+        let out = dir.path().join(format!(
+            "{}-120.bvh",
+            f.file_stem().unwrap().to_string_lossy()
+        ));
+        motionwarp::bvh::write_file(&out, &d.skeleton, &m).unwrap();
+        fast.push((f.clone(), out));
+    }
+    assert!(fast.len() >= 4);
+    let classify = |files: &[&Path], extra: &[&str]| {
+        Command::new(BIN)
+            .args(["classify", "--json", "--model"])
+            .arg(&model)
+            .args(extra)
+            .args(files)
+            .output()
+            .unwrap()
+    };
+    let labels = |out: &std::process::Output| -> Vec<serde_json::Value> {
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["label"].clone())
+            .collect()
+    };
+    let slow: Vec<&Path> = fast.iter().map(|(a, _)| a.as_path()).collect();
+    let quick: Vec<&Path> = fast.iter().map(|(_, b)| b.as_path()).collect();
+    let a = classify(&slow, &[]);
+    let b = classify(&quick, &[]);
+    assert!(a.status.success() && b.status.success());
+    assert_eq!(labels(&a), labels(&b));
+    let note = String::from_utf8_lossy(&b.stderr);
+    assert!(note.contains("120 fps resampled to 30 fps"), "{note}");
+
+    let refused = classify(&quick[..1], &["--no-resample"]);
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    let name = quick[0].display().to_string();
+    assert_eq!(err.matches(&name).count(), 1, "{err}");
+    assert!(err.contains("frame time"), "{err}");
+}
