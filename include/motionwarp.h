@@ -83,7 +83,9 @@ const char *mw_channel_name(const mw_recognizer *r, size_t i);
 
 // Declares the sender's own channel order once (as `/mocap/skeleton` does for `serve`):
 // `names[0..n]` are "Joint.Channel" names; from then on `mw_push` takes frames of `n` values
-// in that order, matched to the model's channels by name (extra ones ignored). Returns how
+// in that order, matched to the model's channels by name (extra ones ignored). A joint may
+// be sent as a quaternion, "Joint.Qw", "Joint.Qx", "Joint.Qy", "Joint.Qz" (any length and
+// sign), instead of the model's Euler channels, or the other way round: it is converted. Returns how
 // many of the model's channels the declaration lacks (they read 0), or -1 on error.
 // Declaring a different order ends the current take (its pending events come out of the
 // next calls). Allocates: call it outside the game loop.
@@ -91,7 +93,9 @@ const char *mw_channel_name(const mw_recognizer *r, size_t i);
 // # Safety
 // `r` is NULL or a live pointer from `mw_open`; `names` is NULL or points to `n` pointers,
 // each NULL or a NUL-terminated string.
-int mw_set_channels(mw_recognizer *r, const char *const *names, size_t n);
+int mw_set_channels(mw_recognizer *r,
+                    const char *const *names,
+                    size_t n);
 
 // Pushes one frame: `n` raw channel values in the model's order (`mw_channel_name`), or in
 // the order given to `mw_set_channels`; `index` is the sender's frame index (gaps up to

@@ -127,7 +127,7 @@ impl Default for FeatureConfig {
 pub enum FeatureError {
     /// A raw channel name is not `Joint.Channel` with a known channel.
     #[error(
-        "channel `{0}` is not `Joint.Xrotation|Yrotation|Zrotation|Xposition|Yposition|Zposition`"
+        "channel `{0}` is not `Joint.Xrotation|Yrotation|Zrotation|Xposition|Yposition|Zposition|Qw|Qx|Qy|Qz`"
     )]
     UnknownChannel(String),
     /// A joint has the same channel twice.
@@ -136,6 +136,12 @@ pub enum FeatureError {
     /// A joint has more than three rotation channels.
     #[error("joint `{0}` has more than three rotation channels")]
     TooManyRotations(String),
+    /// A joint's quaternion channels are not all four, or come with Euler channels.
+    #[error("joint `{0}`: quaternion channels must be all four (`Qw`, `Qx`, `Qy`, `Qz`) and replace its Euler rotation channels")]
+    BadQuaternion(String),
+    /// A joint sends a quaternion but the representation keeps Euler angles.
+    #[error("joint `{0}` sends a quaternion, which the `{1}` representation cannot use (it keeps Euler angles): use `quaternion` or `expmap`")]
+    QuaternionAsEuler(String, Rotation),
     /// The named heading joint has no rotation channels.
     #[error("heading joint `{0}` has no rotation channels in the input (or is excluded)")]
     NoHeadingJoint(String),
@@ -150,6 +156,9 @@ struct JointMap {
     rot: Vec<(usize, u8)>,
     /// Raw indices of the X, Y, Z positions present (usize::MAX when absent).
     pos: [usize; 3],
+    /// Raw indices of the quaternion channels `w, x, y, z` (usize::MAX when absent): a joint
+    /// sends these or Euler channels, not both.
+    quat: [usize; 4],
     /// First output index of this joint's rotation features.
     out_rot: usize,
     /// First output index of this joint's position features (in `pos` order, present ones).
@@ -209,9 +218,20 @@ pub fn constant_joints(motions: &[Motion], tol: f32) -> Vec<String> {
         .collect()
 }
 
-fn parse_channel(name: &str) -> Option<(&str, bool, u8)> {
+/// What one raw channel is: an Euler rotation or a position about an axis (0 = X), or a
+/// quaternion component (0 = w, then x, y, z).
+enum RawChannel {
+    Rotation(u8),
+    Position(u8),
+    Quaternion(usize),
+}
+
+fn parse_channel(name: &str) -> Option<(&str, RawChannel)> {
     let (joint, ch) = name.rsplit_once('.')?;
     let lower = ch.to_ascii_lowercase();
+    if let Some(c) = ["qw", "qx", "qy", "qz"].iter().position(|q| *q == lower) {
+        return Some((joint, RawChannel::Quaternion(c)));
+    }
     let (is_rot, rest) = if let Some(a) = lower.strip_suffix("rotation") {
         (true, a.to_string())
     } else if let Some(a) = lower.strip_suffix("position") {
@@ -225,7 +245,21 @@ fn parse_channel(name: &str) -> Option<(&str, bool, u8)> {
         "z" => 2,
         _ => return None,
     };
-    Some((joint, is_rot, axis))
+    Some((
+        joint,
+        if is_rot {
+            RawChannel::Rotation(axis)
+        } else {
+            RawChannel::Position(axis)
+        },
+    ))
+}
+
+impl JointMap {
+    /// Whether the joint has a rotation, as Euler or quaternion channels.
+    fn has_rotation(&self) -> bool {
+        !self.rot.is_empty() || self.quat[0] != usize::MAX
+    }
 }
 
 impl FeatureMap {
@@ -237,7 +271,7 @@ impl FeatureMap {
         // Joint name -> index in `order`, so a skeleton of many joints maps in linear time.
         let mut index: std::collections::HashMap<&str, usize> = std::collections::HashMap::new();
         for (i, n) in raw_names.iter().enumerate() {
-            let (joint, is_rot, axis) =
+            let (joint, channel) =
                 parse_channel(n).ok_or_else(|| FeatureError::UnknownChannel(n.clone()))?;
             let k = match index.get(joint) {
                 Some(&k) => k,
@@ -247,6 +281,7 @@ impl FeatureMap {
                     joints.push(JointMap {
                         rot: Vec::new(),
                         pos: [usize::MAX; 3],
+                        quat: [usize::MAX; 4],
                         out_rot: 0,
                         out_pos: 0,
                     });
@@ -254,19 +289,37 @@ impl FeatureMap {
                 }
             };
             let jm = &mut joints[k];
-            if is_rot {
-                if jm.rot.iter().any(|&(_, a)| a == axis) {
-                    return Err(FeatureError::Duplicate(n.clone()));
+            match channel {
+                RawChannel::Rotation(axis) => {
+                    if jm.rot.iter().any(|&(_, a)| a == axis) {
+                        return Err(FeatureError::Duplicate(n.clone()));
+                    }
+                    if jm.rot.len() == 3 {
+                        return Err(FeatureError::TooManyRotations(joint.to_string()));
+                    }
+                    jm.rot.push((i, axis));
                 }
-                if jm.rot.len() == 3 {
-                    return Err(FeatureError::TooManyRotations(joint.to_string()));
+                RawChannel::Position(axis) => {
+                    if jm.pos[axis as usize] != usize::MAX {
+                        return Err(FeatureError::Duplicate(n.clone()));
+                    }
+                    jm.pos[axis as usize] = i;
                 }
-                jm.rot.push((i, axis));
-            } else {
-                if jm.pos[axis as usize] != usize::MAX {
-                    return Err(FeatureError::Duplicate(n.clone()));
+                RawChannel::Quaternion(c) => {
+                    if jm.quat[c] != usize::MAX {
+                        return Err(FeatureError::Duplicate(n.clone()));
+                    }
+                    jm.quat[c] = i;
                 }
-                jm.pos[axis as usize] = i;
+            }
+        }
+        for (j, jm) in order.iter().zip(&joints) {
+            let q = jm.quat.iter().filter(|&&i| i != usize::MAX).count();
+            if q > 0 && (q < 4 || !jm.rot.is_empty()) {
+                return Err(FeatureError::BadQuaternion(j.clone()));
+            }
+            if q == 4 && matches!(config.rotation, Rotation::Euler | Rotation::Wrapped) {
+                return Err(FeatureError::QuaternionAsEuler(j.clone(), config.rotation));
             }
         }
         // Keep the included joints; assign output slots.
@@ -283,7 +336,7 @@ impl FeatureMap {
             if !config.positions {
                 jm.pos = [usize::MAX; 3];
             }
-            if jm.rot.is_empty() && jm.pos.iter().all(|&p| p == usize::MAX) {
+            if !jm.has_rotation() && jm.pos.iter().all(|&p| p == usize::MAX) {
                 continue;
             }
             jm.out_pos = names.len();
@@ -293,7 +346,7 @@ impl FeatureMap {
                 }
             }
             jm.out_rot = names.len();
-            if !jm.rot.is_empty() {
+            if jm.has_rotation() {
                 match config.rotation {
                     Rotation::Euler | Rotation::Wrapped => {
                         for &(_, a) in &jm.rot {
@@ -325,12 +378,12 @@ impl FeatureMap {
                     kept_names
                         .iter()
                         .position(|j| j == h)
-                        .filter(|&k| !kept[k].rot.is_empty())
+                        .filter(|&k| kept[k].has_rotation())
                         .ok_or_else(|| FeatureError::NoHeadingJoint(h.clone()))?,
                 ),
                 None => Some(
                     kept.iter()
-                        .position(|jm| !jm.rot.is_empty())
+                        .position(JointMap::has_rotation)
                         .ok_or_else(|| FeatureError::NoHeadingJoint("(first joint)".into()))?,
                 ),
             },
@@ -400,7 +453,16 @@ impl FeatureMap {
                         *p = src[i] as f64;
                     }
                 }
-                let mut q = if jm.rot.is_empty() {
+                let mut q = if jm.quat[0] != usize::MAX {
+                    // Sent as a quaternion: any length and either sign (canonical below).
+                    Quat {
+                        w: src[jm.quat[0]] as f64,
+                        x: src[jm.quat[1]] as f64,
+                        y: src[jm.quat[2]] as f64,
+                        z: src[jm.quat[3]] as f64,
+                    }
+                    .normalized()
+                } else if jm.rot.is_empty() {
                     Quat::IDENTITY
                 } else {
                     jm.rot.iter().fold(Quat::IDENTITY, |q, &(i, a)| {
@@ -426,7 +488,7 @@ impl FeatureMap {
                         o += 1;
                     }
                 }
-                if jm.rot.is_empty() {
+                if !jm.has_rotation() {
                     continue;
                 }
                 let o = jm.out_rot;
@@ -575,6 +637,54 @@ mod tests {
         for (o, e) in out.iter().zip([h, 0.0, 0.0, h]) {
             assert!((o - e).abs() < 1e-3, "{out:?}");
         }
+    }
+
+    #[test]
+    fn quaternion_channels_give_the_features_of_their_euler_form() {
+        let euler = names(&["J.Zrotation", "J.Xrotation", "J.Yrotation", "K.Xrotation"]);
+        let quat = names(&["J.Qw", "J.Qx", "J.Qy", "J.Qz", "K.Xrotation"]);
+        let frames = [[30.0f32, -50.0, 120.0, 10.0], [-170.0, 80.0, 5.0, -20.0]];
+        for rotation in [Rotation::Quaternion, Rotation::Expmap] {
+            let cfg = FeatureConfig {
+                rotation,
+                heading: Heading::Remove,
+                ..FeatureConfig::default()
+            };
+            let fe = FeatureMap::new(&cfg, &euler).unwrap();
+            let fq = FeatureMap::new(&cfg, &quat).unwrap();
+            assert_eq!(fe.names(), fq.names());
+            for f in frames {
+                let q = Quat::from_euler_degrees(&[2, 0, 1], f[..3].iter().map(|&v| v as f64));
+                // Either sign and any length: the sender's quaternion need not be canonical.
+                let s = -2.5;
+                let qf = [
+                    (q.w * s) as f32,
+                    (q.x * s) as f32,
+                    (q.y * s) as f32,
+                    (q.z * s) as f32,
+                    f[3],
+                ];
+                let (mut a, mut b) = (Vec::new(), Vec::new());
+                fe.apply_frames(&f, 1, &mut a);
+                fq.apply_frames(&qf, 1, &mut b);
+                for (x, y) in a.iter().zip(&b) {
+                    assert!((x - y).abs() < 1e-3, "{rotation}: {a:?} vs {b:?}");
+                }
+            }
+        }
+        let cfg = FeatureConfig::default();
+        assert_eq!(
+            FeatureMap::new(&cfg, &names(&["J.Qw", "J.Qx", "J.Qy"])),
+            Err(FeatureError::BadQuaternion("J".into()))
+        );
+        let eu = FeatureConfig {
+            rotation: Rotation::Euler,
+            ..FeatureConfig::default()
+        };
+        assert!(matches!(
+            FeatureMap::new(&eu, &quat),
+            Err(FeatureError::QuaternionAsEuler(..))
+        ));
     }
 
     #[test]

@@ -211,6 +211,36 @@ impl Quat {
         .normalized()
     }
 
+    /// Of the Euler triples equal to `e` (degrees: each angle ± 360°, and the
+    /// gimbal-equivalent `(a + 180, 180 − b, c + 180)`), the one nearest `reference`: what
+    /// keeps a curve of angles continuous when a rotation is turned back into angles.
+    pub(crate) fn nearest_euler_degrees(e: [f64; 3], reference: [f64; 3]) -> [f64; 3] {
+        let near = |v: f64, r: f64| v + 360.0 * ((r - v) / 360.0).round();
+        let mut best = [0.0; 3];
+        let mut best_d = f64::INFINITY;
+        for c in [e, [e[0] + 180.0, 180.0 - e[1], e[2] + 180.0]] {
+            let v = [
+                near(c[0], reference[0]),
+                near(c[1], reference[1]),
+                near(c[2], reference[2]),
+            ];
+            let d: f64 = (0..3).map(|k| (v[k] - reference[k]).powi(2)).sum();
+            if d < best_d {
+                best_d = d;
+                best = v;
+            }
+        }
+        best
+    }
+
+    /// The Euler angles in degrees about `axes` (the joint's order) of this rotation, the
+    /// equivalent triple nearest `reference`.
+    pub(crate) fn to_euler_degrees_near(self, axes: [u8; 3], reference: [f64; 3]) -> [f64; 3] {
+        let rot = [(0, axes[0]), (0, axes[1]), (0, axes[2])];
+        let e = self.to_euler(&rot).map(f64::to_degrees);
+        Quat::nearest_euler_degrees(e, reference)
+    }
+
     pub(crate) fn matrix(self) -> [[f64; 3]; 3] {
         let Quat { w, x, y, z } = self;
         [

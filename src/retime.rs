@@ -41,14 +41,16 @@ enum Group {
     Quaternion([usize; 4]),
 }
 
-/// What a channel name says about its interpolation.
-enum Kind {
+/// What a channel name says about its interpolation (and `stream` about its rotation form).
+pub(crate) enum Kind {
     Rotation(u8),
     Quat(usize),
     Other,
 }
 
-fn kind(name: &str) -> (&str, Kind) {
+/// The joint of a channel name and what the channel is: an Euler rotation about an axis
+/// (0 = X), a quaternion component (0 = w, then x, y, z), or anything else.
+pub(crate) fn kind(name: &str) -> (&str, Kind) {
     let Some((joint, ch)) = name.rsplit_once('.') else {
         return (name, Kind::Other);
     };
@@ -141,11 +143,8 @@ impl FramePlan {
                 Group::Euler(idx, axes) => {
                     let qa = Quat::from_euler_degrees(&axes, idx.iter().map(|&i| a[i] as f64));
                     let qb = Quat::from_euler_degrees(&axes, idx.iter().map(|&i| b[i] as f64));
-                    let q = qa.slerp(qb, u);
-                    let rot = [(0, axes[0]), (0, axes[1]), (0, axes[2])];
-                    let e = q.to_euler(&rot).map(f64::to_degrees);
                     let reference = idx.map(|i| a[i] as f64 + u * (b[i] as f64 - a[i] as f64));
-                    let v = nearest_triple(e, reference);
+                    let v = qa.slerp(qb, u).to_euler_degrees_near(axes, reference);
                     for (&i, v) in idx.iter().zip(v) {
                         out[i] = v as f32;
                     }
@@ -180,25 +179,17 @@ impl FramePlan {
     }
 }
 
-/// Of the Euler triples equal to `e` (degrees: each angle ± 360°, and the gimbal-equivalent
-/// `(a + 180, 180 − b, c + 180)`), the one nearest `reference`.
-fn nearest_triple(e: [f64; 3], reference: [f64; 3]) -> [f64; 3] {
-    let near = |v: f64, r: f64| v + 360.0 * ((r - v) / 360.0).round();
-    let mut best = [0.0; 3];
-    let mut best_d = f64::INFINITY;
-    for c in [e, [e[0] + 180.0, 180.0 - e[1], e[2] + 180.0]] {
-        let v = [
-            near(c[0], reference[0]),
-            near(c[1], reference[1]),
-            near(c[2], reference[2]),
-        ];
-        let d: f64 = (0..3).map(|k| (v[k] - reference[k]).powi(2)).sum();
-        if d < best_d {
-            best_d = d;
-            best = v;
+/// Output frames per input frame for these frame times, snapped to a whole number (or its
+/// inverse) within 0.01 %: BVH files print frame times rounded (`0.0333333` for 30 fps,
+/// `0.008333334` for 120), and 120 → 30 must find every fourth sample again, not drift off it.
+fn step_between(output_frame_time: f32, input_frame_time: f32) -> f64 {
+    let s = output_frame_time as f64 / input_frame_time as f64;
+    for c in [s.round(), 1.0 / (1.0 / s).round()] {
+        if c > 0.0 && (s - c).abs() <= 1e-4 * s {
+            return c;
         }
     }
-    best
+    s
 }
 
 /// Whether two frame times differ enough that a motion must be resampled (more than 0.1 %:
@@ -227,7 +218,7 @@ pub fn resample(m: &Motion, frame_time: f32) -> Motion {
     }
     let plan = FramePlan::new(&m.names);
     // Output frame k lies at input position k × step.
-    let step = frame_time as f64 / m.frame_time as f64;
+    let step = step_between(frame_time, m.frame_time);
     let last = ((n - 1) as f64 / step + ON_SAMPLE).floor() as usize;
     let mut values = vec![0.0f32; (last + 1) * c];
     for (k, out) in values.chunks_exact_mut(c.max(1)).enumerate() {
@@ -287,7 +278,7 @@ impl StreamRetimer {
         let w = plan.width();
         StreamRetimer {
             plan,
-            step: output_frame_time as f64 / input_frame_time as f64,
+            step: step_between(output_frame_time, input_frame_time),
             origin: None,
             prev: vec![0.0; w],
             prev_index: 0,
@@ -434,6 +425,10 @@ mod tests {
         let back = resample(&up, 1.0 / 30.0);
         assert_eq!(back.values, m.values);
         assert_eq!(back.frame_time, 1.0 / 30.0);
+        // Frame times as BVH files print them find the same samples again.
+        let mut printed = up.clone();
+        printed.frame_time = 0.008333334;
+        assert_eq!(resample(&printed, 0.0333333).values, m.values);
     }
 
     #[test]

@@ -123,12 +123,69 @@ impl FrameRing {
 }
 
 /// Where each of the model's channels sits in a sender's frame.
+///
+/// A joint may come in the other rotation form than the model's: quaternion channels
+/// (`Joint.Qw`, `Qx`, `Qy`, `Qz`) for a model of Euler channels, or the reverse. Such a joint
+/// is converted per frame ([`Convert`]), without allocating.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Mapping {
-    /// For each model channel, its position in the sender's frame (`None`: the sender lacks it).
+    /// For each model channel, its position in the sender's frame (`None`: the sender lacks it,
+    /// or it is converted from the sender's other rotation form).
     pub source: Vec<Option<usize>>,
     /// Values per sender frame.
     pub width: usize,
+    /// Joints converted between rotation forms.
+    pub convert: Vec<Convert>,
+    /// For each model channel, whether a conversion writes it.
+    converted: Vec<bool>,
+}
+
+/// One joint sent in the other rotation form than the model's (indices: `from` in the
+/// sender's frame, `to` in the model's).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Convert {
+    /// The model's Euler channels `to` (axes in the model's order, 0 = X) from the sender's
+    /// quaternion `from` (`w, x, y, z`, any length and sign); of the equal angle triples, the
+    /// one nearest the previous frame's, so the curves stay continuous.
+    QuaternionToEuler {
+        /// Sender indices of `w, x, y, z`.
+        from: [usize; 4],
+        /// Model indices of the three angles.
+        to: [usize; 3],
+        /// Their axes.
+        axes: [u8; 3],
+    },
+    /// The model's quaternion channels `to` from the sender's Euler channels `from` (axes in
+    /// the sender's order), in the hemisphere of the previous frame's.
+    EulerToQuaternion {
+        /// Sender indices of the three angles.
+        from: [usize; 3],
+        /// Their axes.
+        axes: [u8; 3],
+        /// Model indices of `w, x, y, z`.
+        to: [usize; 4],
+    },
+}
+
+/// Each joint's complete Euler triple (indices and axes, in order) and complete quaternion
+/// (`w, x, y, z` indices) among `names`.
+type Forms<'a> = std::collections::HashMap<&'a str, (Vec<(usize, u8)>, [Option<usize>; 4])>;
+
+fn rotation_forms(names: &[String]) -> Forms<'_> {
+    use crate::retime::Kind;
+    let mut forms: Forms = Default::default();
+    for (i, n) in names.iter().enumerate() {
+        let (joint, k) = crate::retime::kind(n);
+        match k {
+            Kind::Rotation(a) => forms.entry(joint).or_default().0.push((i, a)),
+            Kind::Quat(c) => {
+                let q = &mut forms.entry(joint).or_default().1;
+                q[c].get_or_insert(i);
+            }
+            Kind::Other => {}
+        }
+    }
+    forms
 }
 
 impl Mapping {
@@ -141,10 +198,45 @@ impl Mapping {
         for (i, d) in declared.iter().enumerate() {
             at.entry(d.as_str()).or_insert(i);
         }
-        let source = wanted.iter().map(|w| at.get(w.as_str()).copied()).collect();
+        let source: Vec<Option<usize>> =
+            wanted.iter().map(|w| at.get(w.as_str()).copied()).collect();
+        let mut converted = vec![false; wanted.len()];
+        let mut convert = Vec::new();
+        // A joint whose wanted rotation channels are all absent may come in the other form.
+        let have = rotation_forms(declared);
+        let mut want: Vec<(&str, _)> = rotation_forms(wanted).into_iter().collect();
+        want.sort_by_key(|(_, (e, q))| e.first().map(|p| p.0).or(q[0]));
+        for (joint, (we, wq)) in want {
+            let Some((he, hq)) = have.get(joint) else {
+                continue;
+            };
+            let absent = we.iter().all(|&(i, _)| source[i].is_none())
+                && wq.iter().flatten().all(|&i| source[i].is_none());
+            if !absent {
+                continue;
+            }
+            let full = |q: &[Option<usize>; 4]| -> Option<[usize; 4]> {
+                Some([q[0]?, q[1]?, q[2]?, q[3]?])
+            };
+            let triple = |e: &Vec<(usize, u8)>| -> Option<([usize; 3], [u8; 3])> {
+                match e[..] {
+                    [(a, x), (b, y), (c, z)] => Some(([a, b, c], [x, y, z])),
+                    _ => None,
+                }
+            };
+            if let (Some((to, axes)), Some(from)) = (triple(&we), full(hq)) {
+                to.iter().for_each(|&i| converted[i] = true);
+                convert.push(Convert::QuaternionToEuler { from, to, axes });
+            } else if let (Some(to), Some((from, axes))) = (full(&wq), triple(he)) {
+                to.iter().for_each(|&i| converted[i] = true);
+                convert.push(Convert::EulerToQuaternion { from, axes, to });
+            }
+        }
         Mapping {
             source,
             width: declared.len(),
+            convert,
+            converted,
         }
     }
 
@@ -153,6 +245,8 @@ impl Mapping {
         Mapping {
             source: (0..channels).map(Some).collect(),
             width: channels,
+            convert: Vec::new(),
+            converted: vec![false; channels],
         }
     }
 
@@ -160,17 +254,55 @@ impl Mapping {
     pub fn missing<'a>(&self, wanted: &'a [String]) -> Vec<&'a str> {
         self.source
             .iter()
+            .zip(&self.converted)
             .zip(wanted)
-            .filter(|(s, _)| s.is_none())
+            .filter(|((s, &c), _)| s.is_none() && !c)
             .map(|(_, w)| w.as_str())
             .collect()
     }
 
-    /// Reorders one sender frame into `out` (model order). A missing channel reads 0: the rest
-    /// value of an Euler angle, so the remaining channels still classify.
+    /// Reorders one sender frame into `out` (model order), converting the joints sent in the
+    /// other rotation form; `out` holds the previous frame (or zeros), which the conversions
+    /// stay continuous with. A missing channel reads 0: the rest value of an Euler angle, so
+    /// the remaining channels still classify.
     pub fn apply(&self, frame: &[f32], out: &mut [f32]) {
-        for (o, s) in out.iter_mut().zip(&self.source) {
-            *o = s.map_or(0.0, |i| frame[i]);
+        for ((o, s), &c) in out.iter_mut().zip(&self.source).zip(&self.converted) {
+            match s {
+                Some(i) => *o = frame[*i],
+                None if !c => *o = 0.0,
+                None => {}
+            }
+        }
+        use crate::quat::Quat;
+        for c in &self.convert {
+            match *c {
+                Convert::QuaternionToEuler { from, to, axes } => {
+                    let q = Quat {
+                        w: frame[from[0]] as f64,
+                        x: frame[from[1]] as f64,
+                        y: frame[from[2]] as f64,
+                        z: frame[from[3]] as f64,
+                    }
+                    .normalized();
+                    let e = q.to_euler_degrees_near(axes, to.map(|i| out[i] as f64));
+                    for (&i, v) in to.iter().zip(e) {
+                        out[i] = v as f32;
+                    }
+                }
+                Convert::EulerToQuaternion { from, axes, to } => {
+                    let q = Quat::from_euler_degrees(&axes, from.iter().map(|&i| frame[i] as f64));
+                    let prev = Quat {
+                        w: out[to[0]] as f64,
+                        x: out[to[1]] as f64,
+                        y: out[to[2]] as f64,
+                        z: out[to[3]] as f64,
+                    };
+                    let s = if q.dot(prev) < 0.0 { -1.0 } else { 1.0 };
+                    for (&i, v) in to.iter().zip([q.w, q.x, q.y, q.z]) {
+                        out[i] = (s * v) as f32;
+                    }
+                }
+            }
         }
     }
 }
@@ -387,6 +519,40 @@ mod tests {
         let mut out = [0.0; 3];
         m.apply(&[2.0, 99.0, 1.0], &mut out);
         assert_eq!(out, [1.0, 2.0, 0.0]);
+    }
+
+    #[test]
+    fn a_joint_in_the_other_rotation_form_is_converted_both_ways() {
+        let euler = s(&["R.Xposition", "J.Zrotation", "J.Xrotation", "J.Yrotation"]);
+        let quat = s(&["J.Qw", "J.Qx", "J.Qy", "J.Qz", "R.Xposition"]);
+        let to_euler = Mapping::new(&quat, &euler);
+        assert!(to_euler.missing(&euler).is_empty());
+        assert_eq!(to_euler.convert.len(), 1);
+        let to_quat = Mapping::new(&euler, &quat);
+        assert!(to_quat.missing(&quat).is_empty());
+        // 90° about Z, then 10° about X (Z X Y order), sent with the other sign and length 2.
+        let (h, t) = (std::f64::consts::FRAC_PI_4, 5f64.to_radians());
+        let (qz, qx) = ([h.cos(), 0.0, 0.0, h.sin()], [t.cos(), t.sin(), 0.0, 0.0]);
+        // The Hamilton product qz · qx (both have two zero components).
+        let q = [qz[0] * qx[0], qz[0] * qx[1], qz[3] * qx[1], qz[3] * qx[0]];
+        let sent: Vec<f32> = q.iter().map(|&v| (-2.0 * v) as f32).chain([7.0]).collect();
+        let mut out = [0.0f32; 4];
+        to_euler.apply(&sent, &mut out);
+        for (o, e) in out.iter().zip([7.0, 90.0, 10.0, 0.0]) {
+            assert!((o - e).abs() < 1e-3, "{out:?}");
+        }
+        // The next frame 360° on stays continuous with this one.
+        let mut back = [0.0f32; 5];
+        to_quat.apply(&out, &mut back);
+        for (b, e) in back.iter().zip(q.iter().map(|&v| v as f32).chain([7.0])) {
+            assert!((b - e).abs() < 1e-5, "{back:?}");
+        }
+        out[1] = 450.0;
+        to_euler.apply(&sent, &mut out);
+        assert!((out[1] - 450.0).abs() < 1e-3, "{out:?}");
+        // A joint sent in both forms by nobody is missing, as before.
+        let none = Mapping::new(&s(&["J.Qw", "J.Qx"]), &euler);
+        assert_eq!(none.missing(&euler).len(), 4);
     }
 
     #[test]

@@ -168,7 +168,9 @@ pub unsafe extern "C" fn mw_channel_name(r: *const mw_recognizer, i: usize) -> *
 
 /// Declares the sender's own channel order once (as `/mocap/skeleton` does for `serve`):
 /// `names[0..n]` are "Joint.Channel" names; from then on `mw_push` takes frames of `n` values
-/// in that order, matched to the model's channels by name (extra ones ignored). Returns how
+/// in that order, matched to the model's channels by name (extra ones ignored). A joint may
+/// be sent as a quaternion, "Joint.Qw", "Joint.Qx", "Joint.Qy", "Joint.Qz" (any length and
+/// sign), instead of the model's Euler channels, or the other way round: it is converted. Returns how
 /// many of the model's channels the declaration lacks (they read 0), or -1 on error.
 /// Declaring a different order ends the current take (its pending events come out of the
 /// next calls). Allocates: call it outside the game loop.

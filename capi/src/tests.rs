@@ -294,6 +294,87 @@ fn pushes_give_exactly_the_events_serve_gives() {
 }
 
 #[test]
+fn a_take_sent_as_quaternions_gives_the_events_of_its_euler_form() {
+    let idx: Vec<i64> = (0..900).collect();
+    let (names, frames, want) = take_and_serve_events(&idx);
+    assert!(want.len() >= 3, "{want:?}");
+    // Every joint's three Euler channels (degrees, intrinsic in channel order) become
+    // Qw Qx Qy Qz, computed here independently of the library.
+    let mut joints: Vec<(String, Vec<(usize, char)>)> = Vec::new();
+    let mut keep = Vec::new();
+    for (i, n) in names.iter().enumerate() {
+        let (j, ch) = n.rsplit_once('.').unwrap();
+        match ch.strip_suffix("rotation") {
+            Some(a) => match joints.iter_mut().find(|(k, _)| k == j) {
+                Some((_, v)) => v.push((i, a.chars().next().unwrap())),
+                None => joints.push((j.to_string(), vec![(i, a.chars().next().unwrap())])),
+            },
+            None => keep.push(i),
+        }
+    }
+    let mut qnames: Vec<String> = keep.iter().map(|&i| names[i].clone()).collect();
+    for (j, _) in &joints {
+        qnames.extend(["Qw", "Qx", "Qy", "Qz"].map(|c| format!("{j}.{c}")));
+    }
+    let mul = |a: [f64; 4], b: [f64; 4]| {
+        [
+            a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+            a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+            a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+            a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
+        ]
+    };
+    let qframes: Vec<Vec<f32>> = frames
+        .iter()
+        .map(|f| {
+            let mut out: Vec<f32> = keep.iter().map(|&i| f[i]).collect();
+            for (_, chans) in &joints {
+                let q = chans.iter().fold([1.0, 0.0, 0.0, 0.0], |q, &(i, a)| {
+                    let (s, c) = ((f[i] as f64).to_radians() * 0.5).sin_cos();
+                    let r = match a {
+                        'X' => [c, s, 0.0, 0.0],
+                        'Y' => [c, 0.0, s, 0.0],
+                        _ => [c, 0.0, 0.0, s],
+                    };
+                    mul(q, r)
+                });
+                out.extend(q.map(|v| v as f32));
+            }
+            out
+        })
+        .collect();
+    unsafe {
+        let r = open();
+        let cs: Vec<CString> = qnames.iter().map(|s| c(s)).collect();
+        let ptrs: Vec<*const c_char> = cs.iter().map(|s| s.as_ptr()).collect();
+        assert_eq!(mw_set_channels(r, ptrs.as_ptr(), ptrs.len()), 0);
+        let mut got = Vec::new();
+        let mut ev = blank();
+        for (f, &i) in qframes.iter().zip(&idx) {
+            match mw_push(r, f.as_ptr(), f.len(), i, &mut ev) {
+                1 => got.push(seen_c(&ev)),
+                0 => {}
+                e => panic!("mw_push {e}: {}", last_error()),
+            }
+        }
+        while mw_flush(r, &mut ev) == 1 {
+            got.push(seen_c(&ev));
+        }
+        mw_close(r);
+        // The same gestures over the same frames; scores equal up to f32 rounding of the
+        // quaternions sent.
+        let span = |v: &[Seen]| -> Vec<(String, i64, i64, i64)> {
+            v.iter().map(|e| (e.0.clone(), e.1, e.2, e.4)).collect()
+        };
+        assert_eq!(span(&got), span(&want));
+        for (g, w) in got.iter().zip(&want) {
+            let (a, b) = (f32::from_bits(g.3), f32::from_bits(w.3));
+            assert!((a - b).abs() <= 1e-3 * b.abs().max(1.0), "{g:?} vs {w:?}");
+        }
+    }
+}
+
+#[test]
 fn push_allocates_nothing_after_construction() {
     let n = 900;
     // A restart from 0 at frame 600, so flushing into the queue is counted too.

@@ -36,6 +36,15 @@ pub enum ChannelKind {
     Yrotation,
     /// Rotation about Z, degrees.
     Zrotation,
+    /// Quaternion scalar part `w` (a joint declares `Qw Qx Qy Qz`, in that order, instead of
+    /// its three Euler rotation channels).
+    Qw,
+    /// Quaternion `x`.
+    Qx,
+    /// Quaternion `y`.
+    Qy,
+    /// Quaternion `z`.
+    Qz,
 }
 
 impl ChannelKind {
@@ -48,6 +57,10 @@ impl ChannelKind {
             ChannelKind::Xrotation => "Xrotation",
             ChannelKind::Yrotation => "Yrotation",
             ChannelKind::Zrotation => "Zrotation",
+            ChannelKind::Qw => "Qw",
+            ChannelKind::Qx => "Qx",
+            ChannelKind::Qy => "Qy",
+            ChannelKind::Qz => "Qz",
         }
     }
 
@@ -60,11 +73,15 @@ impl ChannelKind {
             "Xrotation" => ChannelKind::Xrotation,
             "Yrotation" => ChannelKind::Yrotation,
             "Zrotation" => ChannelKind::Zrotation,
+            "Qw" => ChannelKind::Qw,
+            "Qx" => ChannelKind::Qx,
+            "Qy" => ChannelKind::Qy,
+            "Qz" => ChannelKind::Qz,
             _ => return None,
         })
     }
 
-    /// Whether this is a rotation (degrees, unwrapped on load).
+    /// Whether this is an Euler rotation (degrees, unwrapped on load).
     pub fn is_rotation(self) -> bool {
         matches!(
             self,
@@ -72,17 +89,29 @@ impl ChannelKind {
         )
     }
 
-    /// Whether this is a translation (file units).
-    pub fn is_position(self) -> bool {
-        !self.is_rotation()
+    /// Whether this is a quaternion component (`Qw`, `Qx`, `Qy`, `Qz`).
+    pub fn is_quaternion(self) -> bool {
+        matches!(
+            self,
+            ChannelKind::Qw | ChannelKind::Qx | ChannelKind::Qy | ChannelKind::Qz
+        )
     }
 
-    /// The axis letter: `'X'`, `'Y'` or `'Z'`.
+    /// Whether this is a translation (file units).
+    pub fn is_position(self) -> bool {
+        matches!(
+            self,
+            ChannelKind::Xposition | ChannelKind::Yposition | ChannelKind::Zposition
+        )
+    }
+
+    /// The axis letter: `'X'`, `'Y'` or `'Z'` (`'W'` for `Qw`).
     pub fn axis(self) -> char {
         match self {
-            ChannelKind::Xposition | ChannelKind::Xrotation => 'X',
-            ChannelKind::Yposition | ChannelKind::Yrotation => 'Y',
-            ChannelKind::Zposition | ChannelKind::Zrotation => 'Z',
+            ChannelKind::Xposition | ChannelKind::Xrotation | ChannelKind::Qx => 'X',
+            ChannelKind::Yposition | ChannelKind::Yrotation | ChannelKind::Qy => 'Y',
+            ChannelKind::Zposition | ChannelKind::Zrotation | ChannelKind::Qz => 'Z',
+            ChannelKind::Qw => 'W',
         }
     }
 }
@@ -429,7 +458,7 @@ impl BvhData {
         let mut names = Vec::new();
         for (i, j) in sk.joints().iter().enumerate() {
             for (k, c) in j.channels.iter().enumerate() {
-                let take = if c.is_rotation() {
+                let take = if c.is_rotation() || c.is_quaternion() {
                     keep_rot[i]
                 } else {
                     pos_joint == Some(i)

@@ -34,7 +34,7 @@ enum Pending {
 }
 
 /// Channels one joint can have: X, Y and Z position and rotation.
-const MAX_JOINT_CHANNELS: usize = 6;
+const MAX_JOINT_CHANNELS: usize = 7;
 
 fn parse_float(tok: &str) -> Result<f32, ErrorKind> {
     match tok.parse::<f32>() {
@@ -243,7 +243,7 @@ pub(super) fn scan(text: &str, file: &str) -> Result<Scanned, BvhError> {
                     _ => return Err(header(n, "CHANNELS needs a channel count".into())),
                 };
                 // Checked before anything is reserved: the count is the file's word, and a
-                // joint has at most one channel of each of the six kinds.
+                // joint has at most three positions and three Euler or four quaternion channels.
                 if count > MAX_JOINT_CHANNELS {
                     return Err(header(
                         n,
@@ -267,6 +267,26 @@ pub(super) fn scan(text: &str, file: &str) -> Result<Scanned, BvhError> {
                         n,
                         format!("CHANNELS says {count} but names {}", chans.len()),
                     ));
+                }
+                let quats: Vec<ChannelKind> = chans
+                    .iter()
+                    .copied()
+                    .filter(|c| c.is_quaternion())
+                    .collect();
+                if !quats.is_empty() {
+                    use ChannelKind::{Qw, Qx, Qy, Qz};
+                    if quats != [Qw, Qx, Qy, Qz] {
+                        return Err(header(
+                            n,
+                            "quaternion channels must be all four, in the order Qw Qx Qy Qz".into(),
+                        ));
+                    }
+                    if chans.iter().any(|c| c.is_rotation()) {
+                        return Err(header(
+                            n,
+                            "a joint has either Euler rotation channels or quaternion channels, not both".into(),
+                        ));
+                    }
                 }
                 joints[j].channels = chans;
             }
@@ -433,11 +453,41 @@ mod tests {
             let text = std::fs::read_to_string(format!("{CORPUS}/{name}")).unwrap();
             let e = read_str(&text, &name).unwrap_err().to_string();
             assert!(e.contains(&format!("{name}:5:")), "{e}");
-            assert!(e.contains("at most 6"), "{e}");
+            assert!(e.contains("at most 7"), "{e}");
         }
         let text = std::fs::read_to_string(format!("{CORPUS}/valid-one-joint.bvh")).unwrap();
         let d = read_str(&text, "valid").unwrap();
         assert_eq!((d.frames, d.values.len()), (1, 6));
+    }
+
+    #[test]
+    fn quaternion_channels_load_and_bad_sets_are_named() {
+        let bvh = |ch: &str, vals: &str| {
+            format!("HIERARCHY\nROOT R\n{{\nOFFSET 0 0 0\nCHANNELS {ch}\nEnd Site\n{{\nOFFSET 0 1 0\n}}\n}}\nMOTION\nFrames: 1\nFrame Time: 0.01\n{vals}\n")
+        };
+        let ok = bvh(
+            "7 Xposition Yposition Zposition Qw Qx Qy Qz",
+            "1 2 3 0.5 0.5 0.5 0.5",
+        );
+        let d = read_str(&ok, "q").unwrap();
+        assert_eq!(
+            d.skeleton.channel_names()[3..],
+            ["R.Qw", "R.Qx", "R.Qy", "R.Qz"]
+        );
+        let m = d.motion(&crate::bvh::Selection::default()).unwrap();
+        assert_eq!(m.names, ["R.Qw", "R.Qx", "R.Qy", "R.Qz"]);
+        assert_eq!(m.values, [0.5; 4]);
+        for (ch, says) in [
+            ("4 Qx Qw Qy Qz", "in the order Qw Qx Qy Qz"),
+            ("3 Qw Qx Qy", "all four"),
+            ("7 Zrotation Qw Qx Qy Qz Xrotation Yrotation", "not both"),
+            ("5 Zrotation Qw Qx Qy Qz", "not both"),
+        ] {
+            let n: usize = ch[..1].parse().unwrap();
+            let vals = vec!["0"; n].join(" ");
+            let e = read_str(&bvh(ch, &vals), "q").unwrap_err().to_string();
+            assert!(e.contains("q:5:") && e.contains(says), "{ch}: {e}");
+        }
     }
 
     /// 40,000 joints took 12 s to inspect with the quadratic lookups; read in one pass now

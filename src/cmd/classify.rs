@@ -44,6 +44,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 args.resample
                     .apply_one(m, model.frame_time, "the model's rate")
             })
+            .map(|m| super::rate::to_channels(m, &model.channels))
             .and_then(|m| clf.classify_motion(&m).map_err(anyhow::Error::from));
         let d = match result {
             Ok(d) => d,

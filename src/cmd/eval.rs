@@ -373,6 +373,10 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
     let mut data = load_dataset(args, &sel)?;
     args.resample
         .apply(&mut data.motions, model.frame_time, "the model's rate");
+    data.motions = std::mem::take(&mut data.motions)
+        .into_iter()
+        .map(|m| super::rate::to_channels(m, &model.channels))
+        .collect();
     if args.downsample > 1 {
         data.motions = data
             .motions

@@ -59,6 +59,27 @@ impl ResampleArgs {
     }
 }
 
+/// `m` in the channels `wanted` when it sends some of their joints in the other rotation form
+/// (quaternion channels for a model of Euler channels, or the reverse; see
+/// [`motionwarp::stream::Mapping`]); as it is otherwise, so a channel really missing is
+/// reported by whoever needs it.
+pub fn to_channels(m: Motion, wanted: &[String]) -> Motion {
+    if wanted.iter().all(|w| m.index_of(w).is_some()) {
+        return m;
+    }
+    let map = motionwarp::stream::Mapping::new(&m.names, wanted);
+    if map.convert.is_empty() || !map.missing(wanted).is_empty() {
+        return m;
+    }
+    let mut frame = vec![0.0f32; wanted.len()];
+    let mut values = Vec::with_capacity(m.frames() * wanted.len());
+    for t in 0..m.frames() {
+        map.apply(m.frame(t), &mut frame);
+        values.extend_from_slice(&frame);
+    }
+    Motion::new(wanted.to_vec(), m.frame_time, m.source, values)
+}
+
 /// A frame time as a rate for messages (`30 fps`, `29.97 fps`).
 pub fn fps(frame_time: f32) -> String {
     let f = 1.0 / frame_time as f64;

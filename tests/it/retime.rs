@@ -112,6 +112,44 @@ fn a_120_hz_stream_with_its_rate_is_spotted_as_at_30_hz_in_its_own_numbering() {
 }
 
 #[test]
+fn a_stream_sent_as_quaternions_gives_the_events_of_its_euler_form() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("model.json");
+    train_model(&model);
+    let engine = Arc::new((daemon::spotting_loader(Spotting::default()))(&model).unwrap());
+    let (data, spans) = synth::stream_data(&StreamConfig {
+        gestures: 12,
+        seed: 7,
+        ..StreamConfig::default()
+    });
+    let euler = data.full_motion();
+    // Each joint's Euler channels replaced by its quaternion, in the joint's place.
+    let mut qnames: Vec<String> = Vec::new();
+    for n in &euler.names {
+        let (j, ch) = n.rsplit_once('.').unwrap();
+        if !ch.ends_with("rotation") {
+            qnames.push(n.clone());
+        } else if !qnames.iter().any(|q| q == &format!("{j}.Qw")) {
+            qnames.extend(["Qw", "Qx", "Qy", "Qz"].map(|c| format!("{j}.{c}")));
+        }
+    }
+    let map = motionwarp::stream::Mapping::new(&euler.names, &qnames);
+    assert!(map.missing(&qnames).is_empty() && !map.convert.is_empty());
+    let mut frame = vec![0.0; qnames.len()];
+    let mut values = Vec::new();
+    for t in 0..euler.frames() {
+        map.apply(euler.frame(t), &mut frame);
+        values.extend_from_slice(&frame);
+    }
+    let quat = motionwarp::motion::Motion::new(qnames, euler.frame_time, "q".into(), values);
+    let a = spot(&engine, &datagrams("ana", &euler, None), None);
+    let b = spot(&engine, &datagrams("ana", &quat, None), None);
+    let s = score(&a, &truth(&spans, 1), 0.5);
+    assert!(f1(&s) >= 0.9, "{s:?}");
+    assert_eq!(a, b);
+}
+
+#[test]
 fn classify_resamples_a_120_fps_clip_and_no_resample_refuses_it_naming_it_once() {
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("model.json");
