@@ -238,6 +238,33 @@ impl Segmenter {
         })
     }
 
+    /// A fresh segmenter for another performer with this one's model and configuration,
+    /// sharing the model's read-only data ([`Classifier::share`]): what the daemon makes
+    /// each new performer with. It copies the thresholds this one derived from the
+    /// prototypes instead of deriving them again, and starts with an empty stream and no
+    /// collection.
+    pub fn another(&self) -> Self {
+        Segmenter {
+            classifier: self.classifier.share(),
+            labels: self.labels.clone(),
+            speed_map: self.speed_map.clone(),
+            weights: self.weights.clone(),
+            ring: FrameRing::new(self.ring.channels(), self.ring.capacity()),
+            feat: Vec::with_capacity(self.feat.capacity()),
+            hist: vec![0.0; self.hist.len()],
+            seen: 0,
+            newest: None,
+            open: None,
+            held: None,
+            quick_last: 0,
+            segments: 0,
+            last_us: 0,
+            rule: self.rule.clone(),
+            collected: None,
+            ..*self
+        }
+    }
+
     /// Starts (or stops) keeping every candidate the gates accept, with its features,
     /// for [`Segmenter::take_collected`]; the learned rule still decides what is emitted.
     pub fn collect(&mut self, on: bool) {

@@ -117,22 +117,23 @@ pub fn make_spotter(
     })
 }
 
-/// Makes one spotter per performer. The recognisers share one copy of the model's
-/// prototypes ([`Recognizer::another`]), so many performers do not each fill the cache
-/// with their own.
+/// Makes one spotter per performer from a template built once at load: every performer
+/// shares the template's copy of the model's prototypes, bounds' tables and thresholds
+/// ([`Recognizer::another`], [`crate::segment::Segmenter::another`]), so a join only
+/// allocates the performer's own buffers, and many performers do not each fill the cache
+/// with their own copy.
 fn spotter_factory(
-    model: Arc<crate::model::Model>,
-    how: Spotting,
+    model: &crate::model::Model,
+    how: &Spotting,
 ) -> Result<Box<dyn Fn() -> Box<dyn Spotter> + Send + Sync>, String> {
-    Ok(match &how {
+    Ok(match how {
         Spotting::Windows(c) => {
-            let template = Recognizer::new(&model, c)?;
+            let template = Recognizer::new(model, c)?;
             Box::new(move || Box::new(template.another()) as Box<dyn Spotter>)
         }
-        Spotting::Segments(_) => {
-            // Fail here, once, rather than in a worker for every new performer.
-            make_spotter(&model, &how)?;
-            Box::new(move || make_spotter(&model, &how).expect("validated at load"))
+        Spotting::Segments(c) => {
+            let template = crate::segment::Segmenter::new(model, c)?;
+            Box::new(move || Box::new(template.another()) as Box<dyn Spotter>)
         }
     })
 }
@@ -172,7 +173,7 @@ pub fn spotting_loader(how: Spotting) -> Loader {
         );
         let channels = model.channels.clone();
         let frame_time = model.frame_time;
-        let make = spotter_factory(Arc::new(model), how.clone())
+        let make = spotter_factory(&model, &how)
             .map_err(|e| anyhow::anyhow!("{}: unusable model: {e}", path.display()))?;
         Ok(Engine {
             channels,
