@@ -450,7 +450,13 @@ impl Classifier {
     /// where [`Classifier::new`] for each would copy the model's data into each (50
     /// performers of a 60-prototype model: ≈ 200 MB instead of 4 MB, and a cache that
     /// holds none of it). Settings (open set, pruning) are copied; counters start at 0.
+    ///
+    /// Its buffers start as large as this one's (zeroed, untouched until used: see
+    /// [`Warper::sized_like`]), and it looks up the band geometries this one shared
+    /// ([`Classifier::share_geometries`]): a classifier warmed up on the longest candidates
+    /// makes others that allocate nothing on them either, without classifying anything.
     pub fn share(&self) -> Classifier {
+        use crate::warp::sized_like as like;
         let mut c = Classifier::assemble(
             self.map.clone(),
             self.channels.clone(),
@@ -458,12 +464,25 @@ impl Classifier {
             self.frame_time,
             self.weights.clone(),
             Arc::clone(&self.clusters),
-            Warper::new(*self.warper.config(), self.warper.layout().clone()),
+            self.warper.sized_like(),
             self.scoring,
         );
         c.open_set = self.open_set;
         c.pruning = self.pruning;
+        c.envelope = self.envelope.sized_like();
+        c.rest = self.rest.iter().map(like).collect();
+        c.feat = like(&self.feat);
+        c.seq = self.seq.sized_like();
+        c.warp = self.warp.sized_like();
+        c.raw = like(&self.raw);
         c
+    }
+
+    /// Makes the band geometries computed so far (one per prototype length, candidate
+    /// length and radius met) read-only and shared with the classifiers
+    /// [`Classifier::share`] makes from now on, so they need not compute or keep their own.
+    pub fn share_geometries(&mut self) {
+        self.envelope.share_geometries();
     }
 
     /// Rejection on (the default) or off. Off, every cluster is a candidate and the

@@ -209,18 +209,21 @@ impl Recognizer<ModelClassifier> {
     /// A recogniser for one performer on `model` (frames in `model.channels` order, at the
     /// model's frame time), or what is wrong with the model.
     pub fn new(model: &Model, config: &RecognizerConfig) -> Result<Self, String> {
-        Ok(Recognizer::with_classifier(
-            ModelClassifier::new(model)?,
-            model.frame_time,
-            config,
-        ))
+        let mut r =
+            Recognizer::with_classifier(ModelClassifier::new(model)?, model.frame_time, config);
+        // What the warm-up computed of the band geometry serves every `another` too.
+        r.classifier.classifier.share_geometries();
+        Ok(r)
     }
 
     /// A fresh recogniser for another performer with this one's model and configuration,
-    /// sharing the model's read-only data ([`Classifier::share`]): what a process serving
-    /// many performers (the daemon, a game with several players) makes each one with.
+    /// sharing the model's read-only data and band geometries ([`Classifier::share`]): what
+    /// a process serving many performers (the daemon, a game with several players) makes
+    /// each one with. Its buffers start as large as this one's warm-up made them, so it
+    /// runs no warm-up of its own and allocates nothing on the push path either: joining
+    /// costs allocations, not classifications.
     pub fn another(&self) -> Self {
-        Recognizer::with_classifier(self.classifier.share(), self.frame_time, &self.config)
+        Recognizer::build(self.classifier.share(), self.frame_time, &self.config)
     }
 }
 
@@ -415,6 +418,14 @@ impl<C: WindowClassifier> Recognizer<C> {
     /// # Panics
     /// When the classifier has no clusters or no channels.
     pub fn with_classifier(classifier: C, frame_time: f32, config: &RecognizerConfig) -> Self {
+        let mut r = Recognizer::build(classifier, frame_time, config);
+        r.warm_up();
+        r
+    }
+
+    /// [`Recognizer::with_classifier`] without the warm-up, for a classifier whose buffers
+    /// are already sized.
+    fn build(classifier: C, frame_time: f32, config: &RecognizerConfig) -> Self {
         let k = classifier.clusters();
         let ch = classifier.channels();
         let width = classifier.frame_width();
@@ -453,7 +464,7 @@ impl<C: WindowClassifier> Recognizer<C> {
         } else {
             usize::MAX
         };
-        let mut r = Recognizer {
+        Recognizer {
             classifier,
             labels,
             lengths,
@@ -490,9 +501,7 @@ impl<C: WindowClassifier> Recognizer<C> {
             dropped_rounds: 0,
             frame_time,
             config: config.clone(),
-        };
-        r.warm_up();
-        r
+        }
     }
 
     /// Classifies one window of every length once, so classifier scratch buffers reach their

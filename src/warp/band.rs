@@ -32,6 +32,17 @@ impl Band {
         Band::default()
     }
 
+    /// An empty band with room for rows as many as `self` held (no allocation in
+    /// [`Band::compute`] up to them).
+    pub fn sized_like(&self) -> Self {
+        Band {
+            lo: Vec::with_capacity(self.lo.capacity()),
+            hi: Vec::with_capacity(self.hi.capacity()),
+            width: 0,
+            cells: 0,
+        }
+    }
+
     /// Recomputes the band for an `n × m` matrix (A has `n` rows, B has `m` columns), reusing storage.
     pub fn compute(&mut self, n: usize, m: usize, radius: usize) {
         self.lo.clear();

@@ -126,6 +126,41 @@ impl Sequence {
     }
 }
 
+/// A buffer for another owner of the same scratch: `v`'s length and capacity, zeroed.
+/// Zeroed memory from the allocator is not touched until written, so a copy of a warmed-up
+/// buffer costs neither the time to fill it nor resident memory it does not use, and it
+/// never needs to grow where `v` did not. Only for buffers whose cells are written before
+/// they are read (scratch), never for ones whose contents mean something.
+pub(crate) fn sized_like<T: Clone + Default>(v: &Vec<T>) -> Vec<T> {
+    let mut x = vec![T::default(); v.capacity()];
+    x.truncate(v.len());
+    x
+}
+
+impl Sequence {
+    /// An empty sequence with room for what `self` holds (see [`sized_like`]).
+    pub(crate) fn sized_like(&self) -> Sequence {
+        Sequence {
+            curves: self.curves,
+            values: sized_like(&self.values),
+            derivs: sized_like(&self.derivs),
+        }
+    }
+}
+
+impl Warp {
+    /// An empty result with room for what `self` holds (see [`sized_like`]).
+    pub(crate) fn sized_like(&self) -> Warp {
+        Warp {
+            cost: 0.0,
+            group_costs: sized_like(&self.group_costs),
+            paths: self.paths.iter().map(sized_like).collect(),
+            warped: sized_like(&self.warped),
+            frames: 0,
+        }
+    }
+}
+
 /// Which curves share a path and how much each curve weighs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Layout {
@@ -241,6 +276,18 @@ impl Warper {
     /// A warper for motions with curve `names`, unit weights.
     pub fn for_names(config: WarpConfig, names: &[String]) -> Self {
         Self::new(config, Layout::new(names, config.mode, None))
+    }
+
+    /// A warper of the same configuration and layout whose buffers are already as large as
+    /// this one's: warmed up on the longest inputs, it makes one for another performer that
+    /// does not allocate on them either, without running anything.
+    pub fn sized_like(&self) -> Warper {
+        Warper {
+            config: self.config,
+            layout: self.layout.clone(),
+            scratch: self.scratch.sized_like(),
+            runs: self.runs.sized_like(),
+        }
     }
 
     /// The configuration.

@@ -23,6 +23,16 @@ pub(crate) struct Runs {
     i_range: Vec<(u32, u32)>,
 }
 
+impl Runs {
+    /// Empty runs with room for what `self` holds.
+    pub(crate) fn sized_like(&self) -> Runs {
+        Runs {
+            j_range: super::sized_like(&self.j_range),
+            i_range: super::sized_like(&self.i_range),
+        }
+    }
+}
+
 /// Uniform cubic B-spline of curve `c` of `b` (time-major, `curves` wide, `m` frames) at time `u`.
 #[inline]
 pub(crate) fn bspline(b: &[f32], curves: usize, m: usize, c: usize, u: f32) -> f32 {

@@ -16,6 +16,7 @@ mod eval;
 mod features;
 mod fuzz_stable;
 mod inspect;
+mod performer_cost;
 mod plot;
 mod recognizer_alloc;
 mod recognizer_alloc_model;

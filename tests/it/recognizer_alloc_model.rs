@@ -26,22 +26,33 @@ fn push_with_a_trained_model_allocates_nothing_after_construction() {
         fps: 1.0 / model.frame_time,
         ..StreamConfig::default()
     });
-    let mut feed = Feed::new(&model.channels);
-    feed.skeleton(&synth::skeleton().channel_names());
     let w = take.skeleton.channel_count();
-    let mut rec = Recognizer::new(&model, &RecognizerConfig::default()).unwrap();
-    let mut events = Vec::with_capacity(64);
-    let before = allocs();
-    arm(true);
-    for t in 0..take.frames {
-        if let Ok(f) = feed.frame(Some(t as i64), &take.values[t * w..(t + 1) * w]) {
-            if let Some(e) = rec.push_indexed(f.values, f.index) {
-                events.push(e);
+    let template = Recognizer::new(&model, &RecognizerConfig::default()).unwrap();
+    // The template warmed up; another performer's recogniser is sized from it and has
+    // classified nothing, yet must not allocate either.
+    let another = template.another();
+    assert!(template.classifier().windows() > 0);
+    assert_eq!(
+        another.classifier().windows(),
+        0,
+        "joining classified windows"
+    );
+    for (who, mut rec) in [("template", template), ("another", another)] {
+        let mut feed = Feed::new(&model.channels);
+        feed.skeleton(&synth::skeleton().channel_names());
+        let mut events = Vec::with_capacity(64);
+        let before = allocs();
+        arm(true);
+        for t in 0..take.frames {
+            if let Ok(f) = feed.frame(Some(t as i64), &take.values[t * w..(t + 1) * w]) {
+                if let Some(e) = rec.push_indexed(f.values, f.index) {
+                    events.push(e);
+                }
             }
         }
+        arm(false);
+        assert_eq!(allocs() - before, 0, "{who}: allocations on the push path");
+        // The loop did real work: rounds ran and gestures were spotted.
+        assert!(rec.rounds() > 10 && !events.is_empty(), "{who}: {events:?}");
     }
-    arm(false);
-    assert_eq!(allocs() - before, 0, "allocations on the push path");
-    // The loop did real work: rounds ran and gestures were spotted.
-    assert!(rec.rounds() > 10 && !events.is_empty(), "{events:?}");
 }

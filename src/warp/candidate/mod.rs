@@ -59,6 +59,9 @@ const SLOTS: usize = 8;
 /// 60 prototypes; more than this (offline runs over clips of many lengths) starts over.
 const GEOMETRIES: usize = 16384;
 
+/// Band geometries by (prototype frames, candidate frames, band radius).
+type Geometries = rustc_hash::FxHashMap<(usize, usize, usize), Geometry>;
+
 /// Sliding-window envelopes of one candidate B, built on demand per radius. Reuses its
 /// storage: no allocation once warmed up on the longest candidate.
 #[derive(Clone, Debug, Default)]
@@ -87,7 +90,12 @@ pub struct CandidateEnvelope {
     /// window lengths meet the same prototypes every round.
     /// (FxHash: the std SipHash of these three integers cost ~3 % of a recogniser's time,
     /// a few lookups per prototype per window.)
-    geometry: rustc_hash::FxHashMap<(usize, usize, usize), Geometry>,
+    geometry: Geometries,
+    /// Geometries shared read-only with the envelopes made from this one
+    /// ([`CandidateEnvelope::sized_like`]): a recogniser's template computes them while
+    /// warming up, and every other performer's looks them up here instead of computing
+    /// (and keeping) its own.
+    shared: std::sync::Arc<Geometries>,
     /// One row's element bounds.
     elems: Vec<f32>,
     /// Rows (or blocks) the last bound summed before it stopped.
@@ -103,6 +111,42 @@ impl CandidateEnvelope {
     /// An empty envelope; [`CandidateEnvelope::reset`] binds it to a candidate.
     pub fn new() -> Self {
         CandidateEnvelope::default()
+    }
+
+    /// An envelope for another owner: buffers as large as this one's (see
+    /// [`crate::warp::Warper::sized_like`]), bound to no candidate, sharing this one's
+    /// geometries ([`CandidateEnvelope::share_geometries`] first moves its own there).
+    pub fn sized_like(&self) -> Self {
+        use crate::warp::sized_like as like;
+        CandidateEnvelope {
+            m: 0,
+            curves: 0,
+            radii: like(&self.radii),
+            tables: like(&self.tables),
+            victim: 0,
+            floor: 0,
+            block_floor: 0,
+            g: like(&self.g),
+            h: like(&self.h),
+            band: self.band.sized_like(),
+            geometry: Geometries::default(),
+            shared: std::sync::Arc::clone(&self.shared),
+            elems: like(&self.elems),
+            summed: 0,
+            built: 0,
+            rest: like(&self.rest),
+        }
+    }
+
+    /// Moves the geometries computed so far to the read-only store that the envelopes
+    /// [`CandidateEnvelope::sized_like`] makes share.
+    pub fn share_geometries(&mut self) {
+        if self.geometry.is_empty() {
+            return;
+        }
+        let mut all = (*self.shared).clone();
+        all.extend(self.geometry.drain());
+        self.shared = std::sync::Arc::new(all);
     }
 
     /// Binds to candidate `b`, dropping the tables of the previous one. Call it whenever
@@ -136,6 +180,9 @@ impl CandidateEnvelope {
     /// Where prototypes of `n` frames meet the current candidate (kept in `geometry`).
     fn geometry(&mut self, n: usize, radius: usize) -> &Geometry {
         let m = self.m;
+        if let Some(g) = self.shared.get(&(n, m, radius)) {
+            return g;
+        }
         if self.geometry.len() >= GEOMETRIES && !self.geometry.contains_key(&(n, m, radius)) {
             // Offline use meets many lengths: start over rather than grow without bound.
             self.geometry.clear();

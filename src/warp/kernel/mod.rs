@@ -146,6 +146,40 @@ fn bytes(x: &[f32]) -> &[u8] {
 }
 
 impl Scratch {
+    /// Buffers as large as these, holding nothing (no band, no B seen): what
+    /// [`super::Warper::sized_like`] gives another owner.
+    pub fn sized_like(&self) -> Scratch {
+        use super::sized_like as like;
+        Scratch {
+            band: self.band.sized_like(),
+            traced: false,
+            schedule: self.schedule,
+            slots: self.slots,
+            lanes: self.lanes,
+            frame: self.frame,
+            parts: self.parts,
+            dp: like(&self.dp),
+            init: like(&self.init),
+            av: like(&self.av),
+            ad: like(&self.ad),
+            bv: like(&self.bv),
+            bd: like(&self.bd),
+            w: like(&self.w),
+            idx: like(&self.idx),
+            spans: like(&self.spans),
+            colstride: self.colstride,
+            cost: like(&self.cost),
+            cost_stride: self.cost_stride,
+            band_key: None,
+            b_seen: BSeen {
+                addr: 0,
+                values: Vec::with_capacity(self.b_seen.values.capacity()),
+                derivs: Vec::with_capacity(self.b_seen.derivs.capacity()),
+                key: Default::default(),
+            },
+        }
+    }
+
     /// Whether `bv`/`bd` already hold `b` transposed for `key`; records `b` otherwise.
     ///
     /// A B seen at a new address is not copied (a stream of different B pays nothing);

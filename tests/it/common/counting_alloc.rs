@@ -7,7 +7,7 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-/// Counts `alloc` and `realloc` calls on threads that called [`arm`]`(true)`.
+/// Counts `alloc` and `realloc` calls (and live bytes) on threads that called [`arm`]`(true)`.
 pub struct Counting;
 
 #[global_allocator]
@@ -17,6 +17,7 @@ thread_local! {
     // `const`: reading them never allocates, so the allocator may touch them.
     static ARMED: Cell<bool> = const { Cell::new(false) };
     static ALLOCS: Cell<usize> = const { Cell::new(0) };
+    static LIVE: Cell<isize> = const { Cell::new(0) };
 }
 
 /// Starts (or stops) counting this thread's allocations.
@@ -29,24 +30,39 @@ pub fn allocs() -> usize {
     ALLOCS.with(Cell::get)
 }
 
-fn count() {
+/// Bytes allocated minus bytes freed on this thread while armed: what the armed code
+/// still holds (its own frees of memory allocated before arming count against it).
+#[allow(dead_code)] // capi's tests include this file and count calls only
+pub fn live_bytes() -> isize {
+    LIVE.with(Cell::get)
+}
+
+fn armed() -> bool {
     // `try_with`: during thread teardown the locals may be gone; such allocations are not
     // the armed code's.
-    if ARMED.try_with(Cell::get).unwrap_or(false) {
+    ARMED.try_with(Cell::get).unwrap_or(false)
+}
+
+fn count(grown: isize) {
+    if armed() {
         let _ = ALLOCS.try_with(|n| n.set(n.get() + 1));
+        let _ = LIVE.try_with(|n| n.set(n.get() + grown));
     }
 }
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        count();
+        count(l.size() as isize);
         System.alloc(l)
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        if armed() {
+            let _ = LIVE.try_with(|n| n.set(n.get() - l.size() as isize));
+        }
         System.dealloc(p, l)
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        count();
+        count(n as isize - l.size() as isize);
         System.realloc(p, l, n)
     }
 }
