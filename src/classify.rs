@@ -485,6 +485,31 @@ impl Classifier {
         self.envelope.share_geometries();
     }
 
+    /// Keep the band geometry of every (prototype, candidate length) met (on, the default)
+    /// or compute it again for each bound into reused buffers (off: for candidates of any
+    /// length, whose cache would grow with each new length); see
+    /// [`CandidateEnvelope::keep_geometries`].
+    pub fn keep_geometries(&mut self, on: bool) {
+        self.envelope.keep_geometries(on);
+    }
+
+    /// Sizes every buffer for candidates of up to `frames` raw frames, so that classifying
+    /// them later allocates nothing: classifies one still candidate of that length once
+    /// with pruning (envelope tables, bounds) and once without (every prototype's dynamic
+    /// program), and takes its evidence. Costs a full classification of the longest
+    /// candidate: call it once on a template, then [`Classifier::share`] copies the sizes.
+    pub fn reserve(&mut self, frames: usize) {
+        let raw = vec![0.0; frames * self.channels.len()];
+        let pruning = self.pruning;
+        for on in [true, false] {
+            self.pruning = on;
+            let _ = self.decide(&raw, frames);
+            let _ = self.evidence(&raw, frames);
+        }
+        self.pruning = pruning;
+        self.pruned = 0;
+    }
+
     /// Rejection on (the default) or off. Off, every cluster is a candidate and the
     /// argmax is never rejected: the paper's closed-set classifier.
     pub fn set_open_set(&mut self, on: bool) {

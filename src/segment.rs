@@ -169,7 +169,7 @@ impl Segmenter {
     /// A segmenter for one performer on `model` (frames in `model.channels` order), or what
     /// is wrong with the model.
     pub fn new(model: &Model, config: &SegmentConfig) -> Result<Self, String> {
-        let classifier = Classifier::try_new(model)?;
+        let mut classifier = Classifier::try_new(model)?;
         let mut fc = model.features.clone();
         fc.center = false;
         if fc.heading == Heading::FirstFrame {
@@ -201,6 +201,10 @@ impl Segmenter {
         let pad = frames(config.pad).min(min_rest);
         let max_len = ((longest as f32 * config.max_len).ceil() as usize).max(2);
         let ch = model.channels.len();
+        // Segments come in every length up to `max_len`: a geometry cache would grow with
+        // each new one. Sized here for the longest, once; `another` copies the sizes.
+        classifier.keep_geometries(false);
+        classifier.reserve(max_len);
         Ok(Segmenter {
             labels: model
                 .clusters

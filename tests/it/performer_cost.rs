@@ -1,8 +1,9 @@
-//! What a new performer costs the daemon: the memory its spotter holds (counted by the
-//! `it` binary's allocator, on this test's thread only) and that joining runs no
-//! classification. With the real 58-cluster Bandai model (skipped when `../shared/data` is
-//! absent) a segments performer holds at most 1 MiB; the time a join takes is
-//! printed, never asserted (see `tools/soak.py --joins` for the daemon's figure).
+//! What a new performer costs the daemon: joining runs no classification (each spotter is
+//! made from a template warmed up once at load, sharing its read-only model data and taking
+//! its buffer sizes), and its push allocates nothing after (`recognizer_alloc_model`). The
+//! memory a performer reserves (zeroed, untouched until used) and the time a join takes with
+//! the real 58-cluster Bandai model are printed, never asserted; `tools/soak_join.py joins`
+//! measures the daemon's worker CPU and RSS per join.
 
 use crate::common::counting_alloc::{allocs, arm, live_bytes};
 use crate::common::data::bandai;
@@ -52,7 +53,7 @@ fn join_cost(engine: &Engine, n: usize) -> (f64, f64, f64) {
 }
 
 #[test]
-fn a_new_performer_classifies_nothing_and_shares_the_model() {
+fn a_new_performer_classifies_nothing() {
     let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
         per_class: 3,
         seed: 5,
@@ -61,21 +62,10 @@ fn a_new_performer_classifies_nothing_and_shares_the_model() {
     .into_iter()
     .unzip();
     let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
-    let prototypes: usize = model.clusters.iter().map(|g| 4 * g.prototype.len()).sum();
     for (name, how) in spottings() {
         let engine = engine(&model, &how);
         let first = (engine.make)();
         assert_eq!(first.rounds().0, 0, "{name}: joining ran a round");
-        let (bytes, _, _) = join_cost(&engine, 8);
-        if name == "segments" {
-            // The prototypes (and their bounds' tables, larger still) are shared, not
-            // copied. (A recogniser reserves its classifier's buffers for the longest
-            // window at once, which may be more; see the real-data test.)
-            assert!(
-                bytes < prototypes as f64,
-                "{name}: a performer holds {bytes} bytes, the prototypes are {prototypes}"
-            );
-        }
     }
     // The recogniser's template warms up once; the performers made from it do not.
     let template = Recognizer::new(&model, &RecognizerConfig::default()).unwrap();
@@ -84,7 +74,7 @@ fn a_new_performer_classifies_nothing_and_shares_the_model() {
 }
 
 #[test]
-fn real_data_a_performer_holds_at_most_one_mib() {
+fn real_data_joining_classifies_nothing() {
     let Some(dir) = bandai() else { return };
     let csv = std::fs::read_to_string(dir.join("labels.csv")).unwrap();
     let (clips, labels): (Vec<_>, Vec<_>) = csv
@@ -97,28 +87,18 @@ fn real_data_a_performer_holds_at_most_one_mib() {
         })
         .unzip();
     let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
-    let mut held = Vec::new();
     for (name, how) in spottings() {
         let engine = engine(&model, &how);
         let (bytes, count, secs) = join_cost(&engine, 16);
         eprintln!(
-            "{name}: {} clusters, {} channels: a performer holds {:.3} MiB in {count:.0} allocations, joins in {:.3} ms (test build)",
+            "{name}: {} clusters, {} channels: a performer reserves {:.3} MiB in {count:.0} allocations, joins in {:.3} ms (test build)",
             model.clusters.len(),
             model.channels.len(),
             bytes / 1048576.0,
             secs * 1e3
         );
-        held.push((name, bytes));
+        assert_eq!((engine.make)().rounds().0, 0, "{name}: joining ran a round");
     }
-    // Segments reserve nothing at join. A recogniser reserves its classifier's buffers
-    // for the longest window (606 frames × 88 curves here: one envelope table alone is
-    // 0.85 MiB), zeroed and untouched until used; RSS per performer is measured by
-    // `tools/soak.py --joins`.
-    for (name, bytes) in held.into_iter().filter(|h| h.0 == "segments") {
-        assert!(
-            bytes <= 1048576.0,
-            "{name}: a performer holds {:.3} MiB",
-            bytes / 1048576.0
-        );
-    }
+    let template = Recognizer::new(&model, &RecognizerConfig::default()).unwrap();
+    assert_eq!(template.another().classifier().windows(), 0);
 }

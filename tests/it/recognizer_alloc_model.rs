@@ -56,3 +56,62 @@ fn push_with_a_trained_model_allocates_nothing_after_construction() {
         assert!(rec.rounds() > 10 && !events.is_empty(), "{who}: {events:?}");
     }
 }
+
+/// The segmenter (serve's default spotter) with a trained model and a learned rule
+/// (permissive, so its evidence is taken for every candidate): its push allocates nothing
+/// after construction, neither for the template nor for a performer made from it.
+#[test]
+fn segmenter_push_allocates_nothing_after_construction() {
+    use motionwarp::accept::{AcceptRule, FEATURES, N_FEATURES};
+    use motionwarp::segment::{SegmentConfig, Segmenter};
+    let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
+        per_class: 4,
+        seed: 3,
+        ..SynthConfig::default()
+    })
+    .into_iter()
+    .unzip();
+    let mut model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
+    model.accept = Some(AcceptRule {
+        features: FEATURES.iter().map(|f| f.to_string()).collect(),
+        mean: vec![0.0; N_FEATURES],
+        scale: vec![1.0; N_FEATURES],
+        weights: vec![0.0; N_FEATURES],
+        bias: 0.0,
+        threshold: 0.5,
+        positives: 1,
+        negatives: 1,
+    });
+    let (take, _) = synth::stream_data(&StreamConfig {
+        gestures: 6,
+        seed: 4,
+        fps: 1.0 / model.frame_time,
+        ..StreamConfig::default()
+    });
+    let w = take.skeleton.channel_count();
+    let template = Segmenter::new(&model, &SegmentConfig::default()).unwrap();
+    let another = template.another();
+    for (who, mut seg) in [("template", template), ("another", another)] {
+        let mut feed = Feed::new(&model.channels);
+        feed.skeleton(&synth::skeleton().channel_names());
+        let mut events = Vec::with_capacity(64);
+        let before = allocs();
+        arm(true);
+        for t in 0..take.frames {
+            if let Ok(f) = feed.frame(Some(t as i64), &take.values[t * w..(t + 1) * w]) {
+                if let Some(e) = seg.push_indexed(f.values, f.index) {
+                    events.push(e);
+                }
+            }
+        }
+        if let Some(e) = seg.flush() {
+            events.push(e);
+        }
+        arm(false);
+        assert_eq!(allocs() - before, 0, "{who}: allocations on the push path");
+        assert!(
+            seg.rounds().0 >= 4 && !events.is_empty(),
+            "{who}: {events:?}"
+        );
+    }
+}

@@ -48,7 +48,7 @@ use super::band::Band;
 use super::kernel::uses;
 use super::Sequence;
 use crate::measure::Measure;
-use geometry::{covering, Geometry};
+use geometry::{covering, covering_into, Geometry};
 use sliding::envelope;
 
 /// Radii kept at once; a model's prototypes of very different lengths may need more,
@@ -96,6 +96,15 @@ pub struct CandidateEnvelope {
     /// warming up, and every other performer's looks them up here instead of computing
     /// (and keeping) its own.
     shared: std::sync::Arc<Geometries>,
+    /// Off: geometries are not kept but computed again into `one` whenever asked for
+    /// ([`CandidateEnvelope::keep_geometries`]).
+    uncached: bool,
+    /// The geometry computed last when uncached, its key, and the row and block ranges
+    /// it was computed from (reused buffers).
+    one: Option<(usize, usize, usize)>,
+    one_geometry: Geometry,
+    ranges: Vec<(usize, usize)>,
+    block_ranges: Vec<(usize, usize)>,
     /// One row's element bounds.
     elems: Vec<f32>,
     /// Rows (or blocks) the last bound summed before it stopped.
@@ -131,11 +140,31 @@ impl CandidateEnvelope {
             band: self.band.sized_like(),
             geometry: Geometries::default(),
             shared: std::sync::Arc::clone(&self.shared),
+            uncached: self.uncached,
+            one: None,
+            one_geometry: Geometry {
+                r: 0,
+                centre: like(&self.one_geometry.centre),
+                block_r: 0,
+                block_centre: like(&self.one_geometry.block_centre),
+            },
+            ranges: like(&self.ranges),
+            block_ranges: like(&self.block_ranges),
             elems: like(&self.elems),
             summed: 0,
             built: 0,
             rest: like(&self.rest),
         }
+    }
+
+    /// Keep the band geometry of every (prototype length, candidate length, radius) met
+    /// (on, the default: a recogniser's few window lengths meet the same prototypes every
+    /// round), or compute it again each time into reused buffers (off: for candidates of
+    /// any length, such as whole movements, where a cache would grow with every new length
+    /// and allocate on the way; a geometry costs about 1/curves of the bound that uses it).
+    pub fn keep_geometries(&mut self, on: bool) {
+        self.uncached = !on;
+        self.one = None;
     }
 
     /// Moves the geometries computed so far to the read-only store that the envelopes
@@ -161,6 +190,7 @@ impl CandidateEnvelope {
             self.tables.resize(need, 0.0);
         }
         self.radii.fill(usize::MAX);
+        self.one = None;
         self.victim = 0;
         self.floor = 0;
         self.block_floor = 0;
@@ -182,6 +212,30 @@ impl CandidateEnvelope {
         let m = self.m;
         if let Some(g) = self.shared.get(&(n, m, radius)) {
             return g;
+        }
+        if self.uncached {
+            if self.one != Some((n, m, radius)) {
+                let band = &mut self.band;
+                band.compute(n, m, radius);
+                self.ranges.clear();
+                self.ranges.extend(
+                    band.lo
+                        .iter()
+                        .zip(&band.hi)
+                        .map(|(&lo, &hi)| (lo as usize, hi as usize)),
+                );
+                self.block_ranges.clear();
+                self.block_ranges.extend(
+                    self.ranges
+                        .chunks(BLOCK)
+                        .map(|b| (b[0].0, b[b.len() - 1].1)),
+                );
+                let g = &mut self.one_geometry;
+                g.r = covering_into(&self.ranges, m, &mut g.centre);
+                g.block_r = covering_into(&self.block_ranges, m, &mut g.block_centre);
+                self.one = Some((n, m, radius));
+            }
+            return &self.one_geometry;
         }
         if self.geometry.len() >= GEOMETRIES && !self.geometry.contains_key(&(n, m, radius)) {
             // Offline use meets many lengths: start over rather than grow without bound.

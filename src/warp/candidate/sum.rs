@@ -28,10 +28,15 @@ pub(super) fn summed<M: Measure>(
     env.built = 0;
     let s = env.slot::<M>(b, r);
     let (m, c) = (env.m, env.curves);
-    // `geometry()` put it in one of the two, shared first.
-    let g = match env.shared.get(&key) {
-        Some(g) => g,
-        None => &env.geometry[&key],
+    // Where `geometry()` made or found it (fields, not a method: `env`'s buffers are
+    // borrowed mutably below while `g` is).
+    let g = if env.one == Some(key) {
+        &env.one_geometry
+    } else {
+        match env.shared.get(&key) {
+            Some(g) => g,
+            None => &env.geometry[&key],
+        }
     };
     let centre = if blocks { &g.block_centre } else { &g.centre };
     let tab = &env.tables[s * 4 * m * c..(s + 1) * 4 * m * c];
