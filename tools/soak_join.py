@@ -149,8 +149,11 @@ def stream(a, burst):
     to = ("127.0.0.1", a.port)
     t_burst = None
     if burst:
+        # Frames of the model's width: each name becomes a performer (until the table is
+        # full), as a misconfigured bridge's would.
+        with open(a.model) as f:
+            one = [0.0] * len(json.load(f)["channels"])
         t = time.perf_counter()
-        one = [0.0] * len(channels)
         for i in range(burst):
             sock.sendto(frame_message("burst-%05d" % i, 0, one), to)
         t_burst = time.perf_counter() - t
@@ -211,11 +214,13 @@ def burst(a):
     print(json.dumps({"mode": "burst", "alone": alone, "after_burst": after, "same_events": same}))
     for name, r in (("alone", alone), ("after %d names" % a.burst, after)):
         lat = sorted(e["latency_ms"] for e in r["events"] if e["latency_ms"] is not None)
-        print("%s: %d events, latency ms min/median/max %s, RSS %.1f MiB, stop %s s, refused %s"
+        print("%s: %d events, latency ms min/median/max %s, RSS %.1f MiB, stop %s s, counters %s"
               % (name, len(r["events"]),
                  "/".join("%.1f" % x for x in (lat[0], lat[len(lat) // 2], lat[-1])) if lat else "-",
                  (r["rss_kib"] or 0) / 1024, None if r["stop_s"] is None else round(r["stop_s"], 3),
-                 (r["final_counters"] or {}).get("performers_refused")), file=sys.stderr)
+                 {k: (r["final_counters"] or {}).get(k) for k in
+                  ("packets", "performers", "performers_refused", "evicted", "overload")}),
+              file=sys.stderr)
     print("same events (label, start, end, emitted frame): %s" % same, file=sys.stderr)
 
 

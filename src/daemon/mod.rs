@@ -375,8 +375,29 @@ fn load_guarded(loader: &Loader, path: &Path) -> anyhow::Result<Engine> {
     })
 }
 
+/// Keeps large allocations on their own zero pages (glibc): a performer's classifier
+/// buffers are sized for the longest candidate up front (megabytes, zeroed) and touched
+/// only as far as its candidates reach. glibc raises its mmap threshold to the size of any
+/// large block freed (the model file's text, 25 MB for the Bandai model), after which such
+/// buffers come from the heap and `calloc` clears them: measured on the 58-cluster model,
+/// a join then took 0.8–0.95 ms of the worker and 1.4–1.9 MiB of RSS instead of 0.10 ms
+/// and 0.15 MiB. Setting the threshold fixes it (and turns the raising off).
+fn keep_large_allocations_lazy() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        // SAFETY: mallopt only sets a malloc parameter; any value is valid to pass.
+        unsafe {
+            libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
+        }
+    }
+}
+
 /// Loads the model, binds the socket and starts the threads; returns once listening.
+///
+/// On Linux with glibc it fixes malloc's mmap threshold at 128 KiB for the process (see
+/// `keep_large_allocations_lazy`): what makes a new performer cheap.
 pub fn spawn(cfg: ServeConfig) -> anyhow::Result<Handle> {
+    keep_large_allocations_lazy();
     let engine = Arc::new(
         load_guarded(&cfg.loader, &cfg.model)
             .with_context(|| format!("loading the model {}", cfg.model.display()))?,
@@ -691,6 +712,8 @@ struct Performer {
     fps: Option<f32>,
     /// Its frames turned to the model's rate, when it sends at another.
     retime: Option<StreamRetimer>,
+    /// Frames it has taken (up to 2: all that [`Performer::stray`] asks).
+    taken: u8,
 }
 
 impl Performer {
@@ -704,7 +727,15 @@ impl Performer {
             flushed: false,
             fps,
             retime: retimer(engine, fps),
+            taken: 0,
         }
+    }
+
+    /// Declared no skeleton nor rate and took at most one frame: what a flood of names (a
+    /// bridge misconfigured, a hostile sender) leaves behind, and what a full table evicts
+    /// first.
+    fn stray(&self) -> bool {
+        self.declared.is_none() && self.fps.is_none() && self.taken <= 1
     }
 
     /// An event of the spotter in the sender's frame numbering.
@@ -885,16 +916,17 @@ impl<'a> Worker<'a> {
             .fetch_update(Ordering::AcqRel, Ordering::Acquire, take)
             .is_err()
         {
-            // Full: the longest-silent performer of this worker makes room if it has been
-            // quiet a while, so names that sent one frame cannot hold the table.
+            // Full: a stray (no skeleton, one frame) of this worker makes room at once, so
+            // a flood of names cannot hold the table against a real performer that
+            // follows; else the longest-silent performer if it has been quiet a while.
             let now = Instant::now();
             let victim = self
                 .performers
                 .iter()
-                .map(|(n, p)| (now.saturating_duration_since(p.seen), n))
-                .filter(|(q, _)| *q >= EVICT_WHEN_FULL_AFTER)
-                .max_by_key(|(q, _)| *q)
-                .map(|(_, n)| n.clone());
+                .map(|(n, p)| (p.stray(), now.saturating_duration_since(p.seen), n))
+                .filter(|(stray, q, _)| *stray || *q >= EVICT_WHEN_FULL_AFTER)
+                .max_by_key(|(stray, q, _)| (*stray, *q))
+                .map(|(_, _, n)| n.clone());
             let admitted = match victim {
                 Some(v) => {
                     self.remove(&v);
@@ -992,6 +1024,7 @@ impl<'a> Worker<'a> {
                     Ok(a) => {
                         p.seen = Instant::now();
                         p.flushed = false;
+                        p.taken = p.taken.saturating_add(1).min(2);
                         stats.frames_taken.inc();
                         if a.restarted {
                             restart(&mut *p.spotter, &mut p.retime, &mut out);

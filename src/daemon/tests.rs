@@ -205,9 +205,12 @@ fn max_performers_refuses_counted_then_makes_room_from_the_silent() {
     cfg.workers = 1;
     let h = spawn(cfg).unwrap();
     let s = sender();
+    // Three that stream (two frames each: not strays), then seven new names.
     for i in 0..10 {
-        s.send_to(&frame(&format!("p{i}"), 0), h.local_addr())
-            .unwrap();
+        for t in 0..if i < 3 { 2 } else { 1 } {
+            s.send_to(&frame(&format!("p{i}"), t), h.local_addr())
+                .unwrap();
+        }
     }
     let snap = wait_for(h.stats(), |s| {
         s.performers + s.dropped.performers_refused == 10
@@ -218,6 +221,40 @@ fn max_performers_refuses_counted_then_makes_room_from_the_silent() {
     s.send_to(&frame("late", 0), h.local_addr()).unwrap();
     let snap = wait_for(h.stats(), |s| s.performers == 4);
     assert_eq!((snap.performers, snap.evicted), (4, 1), "{snap:?}");
+    h.shutdown();
+}
+
+#[test]
+fn a_full_table_of_strays_gives_way_to_a_real_performer_at_once() {
+    let (mut cfg, _rx) = probe_config(true);
+    cfg.max_performers = 3;
+    cfg.workers = 1;
+    let h = spawn(cfg).unwrap();
+    let s = sender();
+    // A flood of names, one frame each, then a performer that streams right after.
+    for i in 0..50 {
+        s.send_to(&frame(&format!("stray{i}"), 0), h.local_addr())
+            .unwrap();
+    }
+    for t in 0..5 {
+        s.send_to(&frame("dancer", t), h.local_addr()).unwrap();
+    }
+    let snap = wait_for(h.stats(), |s| s.frames_taken == 55);
+    // Every name got in, each taking a stray's place: nothing refused, nothing waited.
+    assert_eq!(
+        (
+            snap.performers,
+            snap.dropped.performers_refused,
+            snap.evicted
+        ),
+        (51, 0, 48),
+        "{snap:?}"
+    );
+    // The dancer, no longer a stray, is not evicted by the next stray.
+    s.send_to(&frame("stray-late", 0), h.local_addr()).unwrap();
+    s.send_to(&frame("dancer", 5), h.local_addr()).unwrap();
+    let snap = wait_for(h.stats(), |s| s.frames_taken == 57);
+    assert_eq!((snap.performers, snap.evicted), (52, 49), "{snap:?}");
     h.shutdown();
 }
 
