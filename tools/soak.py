@@ -99,6 +99,26 @@ def parse_counters(line):
     return out
 
 
+def stop_daemon(proc, log):
+    """SIGINT, then the seconds until it exited (None: killed after 10 s) and the last
+    counters line of its log."""
+    t_sig = time.perf_counter()
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=10)
+        stop_s = time.perf_counter() - t_sig
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        stop_s = None
+    final = None
+    with open(log) as f:
+        for line in f:
+            c = parse_counters(line)
+            if c:
+                final = c
+    return stop_s, final
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--bin", default="target/release/motionwarp")
@@ -194,20 +214,7 @@ def main():
             file=sys.stderr, flush=True)
     stop.set()
     th.join()
-    t_sig = time.perf_counter()
-    proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(timeout=10)
-        stop_s = time.perf_counter() - t_sig
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        stop_s = None
-    final = None
-    with open(log.name) as f:
-        for line in f:
-            c = parse_counters(line)
-            if c:
-                final = c
+    stop_s, final = stop_daemon(proc, log.name)
     with open(events.name) as f:
         n_events = sum(1 for _ in f)
     result = {"performers": a.performers, "rate_hz": a.rate, "minutes": a.minutes,

@@ -24,7 +24,6 @@ Each run starts its own daemon and stops it with SIGINT (the stop time is printe
 import argparse
 import json
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -33,7 +32,7 @@ import threading
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from soak import frame_message, osc_message, parse_counters, read_bvh, rss_kib  # noqa: E402
+from soak import frame_message, osc_message, read_bvh, rss_kib, stop_daemon  # noqa: E402
 
 
 def start(a, extra):
@@ -51,24 +50,6 @@ def start(a, extra):
             sys.exit("serve exited: %s" % open(log.name).read())
         time.sleep(0.05)
     sys.exit("serve did not get ready in 60 s")
-
-
-def stop(proc, log):
-    t = time.perf_counter()
-    proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(timeout=10)
-        took = time.perf_counter() - t
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        took = None
-    final = None
-    with open(log) as f:
-        for line in f:
-            c = parse_counters(line)
-            if c:
-                final = c
-    return took, final
 
 
 def worker_ns(pid):
@@ -123,7 +104,7 @@ def joins(a):
     idle0 = worker_ns(proc.pid)
     time.sleep(span)
     idle = (worker_ns(proc.pid) - idle0)
-    took, final = stop(proc, log)
+    took, final = stop_daemon(proc, log)
     n = (final or {}).get("performers_created") or a.names
     out = {"mode": "joins", "cmd": " ".join(cmd), "names_sent": a.names,
            "worker_ms_per_join": (cpu1 - cpu0 - idle) / 1e6 / n,
@@ -187,7 +168,7 @@ def stream(a, burst):
     done.set()
     th.join()
     rss = rss_kib(proc.pid)
-    took, final = stop(proc, log)
+    took, final = stop_daemon(proc, log)
     evs = []
     for n in sorted(seen):
         at, e = seen[n]
