@@ -24,6 +24,7 @@ pub mod cluster;
 pub mod compose;
 pub mod eval;
 pub mod features;
+pub mod generate;
 pub mod model;
 mod quat;
 pub mod train;

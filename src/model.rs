@@ -19,8 +19,11 @@ use std::path::{Path, PathBuf};
 
 /// The model file format this build writes. Version 2 added [`Model::accept`], the learned
 /// acceptance rule of spotting; version 1 files still load, without one (they spot with
-/// their gates only).
-pub const SCHEMA_VERSION: u32 = 2;
+/// their gates only). Version 3 added what `motionwarp generate` needs: [`Model::skeleton`],
+/// [`Model::feature_ranges`], [`GenericModel::member_frames`] and
+/// [`GenericModel::deviation_time`]; older files load without them (generation then asks
+/// for `--skeleton`, keeps the prototype's length and a default time scale).
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// The oldest model file format this build reads.
 pub const OLDEST_SCHEMA_VERSION: u32 = 1;
@@ -80,6 +83,122 @@ pub struct Model {
     /// trained without it and in version 1 files: spotting then uses the gates alone.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub accept: Option<crate::accept::AcceptRule>,
+    /// The training clips' BVH hierarchy, so new clips can be written
+    /// ([`crate::generate`]); `None` in models from before version 3 and in models
+    /// trained from motions without a file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub skeleton: Option<SkeletonSpec>,
+    /// Per feature curve, `[min, max]` over the training clips: the ranges generated takes
+    /// are kept in; empty in models from before version 3.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub feature_ranges: Vec<[f32; 2]>,
+}
+
+/// A BVH hierarchy as the model file keeps it: joints (offsets, channel layout, end
+/// sites) and each channel's value at rest.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SkeletonSpec {
+    /// The joints in file order, root first, parents before children.
+    pub joints: Vec<JointSpec>,
+    /// One value per channel of the hierarchy (frame order): the training clips' mean,
+    /// written for the channels the model does not describe (for example the root
+    /// position of a rotations-only model), so a new clip stands where the takes stood.
+    pub rest: Vec<f32>,
+}
+
+/// One joint of a [`SkeletonSpec`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JointSpec {
+    /// The joint's name.
+    pub name: String,
+    /// Index of the parent joint; `None` for the root.
+    pub parent: Option<usize>,
+    /// Offset from the parent, file units.
+    pub offset: [f32; 3],
+    /// Channel names in file order (`Zrotation`, `Xposition`, …): the rotation channels'
+    /// order is the joint's Euler order.
+    pub channels: Vec<String>,
+    /// The `End Site` offset of a leaf joint.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end_site: Option<[f32; 3]>,
+}
+
+impl SkeletonSpec {
+    /// The spec of `skeleton`, with `rest` one value per channel.
+    ///
+    /// # Panics
+    /// When `rest` does not have one value per channel.
+    pub fn new(skeleton: &crate::bvh::Skeleton, rest: Vec<f32>) -> SkeletonSpec {
+        assert_eq!(
+            rest.len(),
+            skeleton.channel_count(),
+            "one rest value per channel"
+        );
+        SkeletonSpec {
+            joints: skeleton
+                .joints()
+                .iter()
+                .map(|j| JointSpec {
+                    name: j.name.clone(),
+                    parent: j.parent,
+                    offset: j.offset,
+                    channels: j.channels.iter().map(|c| c.name().to_string()).collect(),
+                    end_site: j.end_site,
+                })
+                .collect(),
+            rest,
+        }
+    }
+
+    /// The hierarchy as a [`crate::bvh::Skeleton`], or what is wrong with it.
+    pub fn skeleton(&self) -> Result<crate::bvh::Skeleton, String> {
+        if self.joints.is_empty() {
+            return Err("skeleton.joints is empty".into());
+        }
+        let mut joints = Vec::with_capacity(self.joints.len());
+        for (i, j) in self.joints.iter().enumerate() {
+            match j.parent {
+                None if i > 0 => {
+                    return Err(format!(
+                        "skeleton.joints[{i}] has no parent (only the first joint is the root)"
+                    ))
+                }
+                Some(p) if p >= i => {
+                    return Err(format!(
+                        "skeleton.joints[{i}].parent is {p} (must be an earlier joint)"
+                    ))
+                }
+                _ => {}
+            }
+            let mut channels = Vec::with_capacity(j.channels.len());
+            for (k, c) in j.channels.iter().enumerate() {
+                channels.push(crate::bvh::ChannelKind::parse(c).ok_or_else(|| {
+                    format!("skeleton.joints[{i}].channels[{k}] is `{c}` (not a BVH channel)")
+                })?);
+            }
+            check_finite(&format!("skeleton.joints[{i}].offset"), &j.offset)?;
+            if let Some(e) = &j.end_site {
+                check_finite(&format!("skeleton.joints[{i}].end_site"), e)?;
+            }
+            joints.push(crate::bvh::Joint {
+                name: j.name.clone(),
+                parent: j.parent,
+                offset: j.offset,
+                channels,
+                end_site: j.end_site,
+            });
+        }
+        let sk = crate::bvh::Skeleton::new(joints);
+        if self.rest.len() != sk.channel_count() {
+            return Err(format!(
+                "skeleton.rest has {} values, expected one per channel ({})",
+                self.rest.len(),
+                sk.channel_count()
+            ));
+        }
+        check_finite("skeleton.rest", &self.rest)?;
+        Ok(sk)
+    }
 }
 
 /// One cluster's generic model.
@@ -122,6 +241,15 @@ pub struct GenericModel {
     pub prototype_source: String,
     /// The members' source clips.
     pub member_sources: Vec<String>,
+    /// Frames of each member (as `member_sources`), the tempo range generation draws
+    /// from; empty in models from before version 3.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub member_frames: Vec<usize>,
+    /// Time scale, seconds, of the members' deviations from the mean (from their lag-1
+    /// autocorrelation): how smooth generated deviations are; `None` in models from
+    /// before version 3 and for clusters of one member.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deviation_time: Option<f32>,
 }
 
 fn no_energy_gate() -> [f32; 2] {
@@ -283,6 +411,13 @@ impl Model {
         if let Some(rule) = &self.accept {
             rule.validate()?;
         }
+        if let Some(spec) = &self.skeleton {
+            let sk = spec.skeleton()?;
+            let have: std::collections::HashSet<String> = sk.channel_names().into_iter().collect();
+            if let Some(c) = self.channels.iter().find(|c| !have.contains(*c)) {
+                return Err(format!("channel `{c}` is not in `skeleton`"));
+            }
+        }
         if self.channels.is_empty() {
             return Err("`channels` is empty".into());
         }
@@ -310,6 +445,24 @@ impl Model {
             ));
         }
         let c = self.curves();
+        if !self.feature_ranges.is_empty() {
+            if self.feature_ranges.len() != c {
+                return Err(format!(
+                    "`feature_ranges` has {} entries, expected one per feature curve ({c})",
+                    self.feature_ranges.len()
+                ));
+            }
+            if let Some(k) = self
+                .feature_ranges
+                .iter()
+                .position(|&[lo, hi]| !(lo.is_finite() && hi.is_finite() && lo <= hi))
+            {
+                let [lo, hi] = self.feature_ranges[k];
+                return Err(format!(
+                    "feature_ranges[{k}] is [{lo}, {hi}] (must be finite, lo ≤ hi)"
+                ));
+            }
+        }
         if self.weights.len() != c {
             return Err(format!(
                 "`weights` has {} entries, expected one per feature curve ({c})",
@@ -388,6 +541,32 @@ impl Model {
                     at("directness_max"),
                     g.directness_max
                 ));
+            }
+            if !g.member_frames.is_empty() {
+                if g.member_frames.len() != g.members {
+                    return Err(format!(
+                        "{} has {} entries, expected one per member ({})",
+                        at("member_frames"),
+                        g.member_frames.len(),
+                        g.members
+                    ));
+                }
+                if let Some(k) = g
+                    .member_frames
+                    .iter()
+                    .position(|&n| n == 0 || n > MAX_PROTOTYPE_FRAMES)
+                {
+                    return Err(format!(
+                        "{}[{k}] is {} (must be 1 to {MAX_PROTOTYPE_FRAMES})",
+                        at("member_frames"),
+                        g.member_frames[k]
+                    ));
+                }
+            }
+            if let Some(d) = g.deviation_time {
+                if !(d.is_finite() && d >= 0.0) {
+                    return Err(format!("{} is {d} (must be ≥ 0)", at("deviation_time")));
+                }
             }
             let [lo, hi] = g.energy_range;
             if !(lo >= 0.0 && lo <= hi) || hi.is_nan() {

@@ -303,6 +303,9 @@ pub fn fit_with_trees(
                 members: b.members.len(),
                 prototype_source: clips[b.proto].source.clone(),
                 member_sources: b.members.iter().map(|&m| clips[m].source.clone()).collect(),
+                // Generation's facts are added by `generate::describe`.
+                member_frames: Vec::new(),
+                deviation_time: None,
             }
         })
         .collect();
@@ -354,6 +357,9 @@ pub fn fit_with_trees(
         },
         // Learned afterwards from streams, by `accept::learn`.
         accept: None,
+        // The hierarchy is the caller's to add: training sees motions, not files.
+        skeleton: None,
+        feature_ranges: Vec::new(),
     };
     Ok((model, stats, trees))
 }

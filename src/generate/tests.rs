@@ -1,0 +1,215 @@
+use super::check::{deviation_stats, warper, Novelty};
+use super::invert::Inverse;
+use super::*;
+use crate::classify::Classifier;
+use crate::features::{FeatureConfig, FeatureMap, Rotation};
+use crate::synth::{self, SynthConfig};
+use crate::train::{self, TrainConfig};
+use crate::warp::Sequence;
+use std::sync::OnceLock;
+
+/// Synthetic clips and the model trained on them, once for every test.
+fn trained() -> &'static (Vec<(Motion, String)>, Model) {
+    static CELL: OnceLock<(Vec<(Motion, String)>, Model)> = OnceLock::new();
+    CELL.get_or_init(|| {
+        let data = synth::generate(&SynthConfig {
+            per_class: 8,
+            noise_deg: 0.0,
+            ..SynthConfig::default()
+        });
+        let (clips, labels): (Vec<Motion>, Vec<String>) = data.iter().cloned().unzip();
+        let mut model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {})
+            .expect("the synthetic set trains");
+        describe(&mut model, &clips).unwrap();
+        (data, model)
+    })
+}
+
+#[test]
+fn inverse_rebuilds_raw_channels_that_give_the_same_features() {
+    // Every Euler order, a root position, angles well past ±90 and 180.
+    let channels: Vec<String> = [
+        "Hips.Xposition",
+        "Hips.Yposition",
+        "Hips.Zposition",
+        "Hips.Zrotation",
+        "Hips.Xrotation",
+        "Hips.Yrotation",
+        "A.Xrotation",
+        "A.Yrotation",
+        "A.Zrotation",
+        "B.Yrotation",
+        "B.Zrotation",
+        "B.Xrotation",
+        "C.Xrotation",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let mut rng = StdRng::seed_from_u64(3);
+    let frames = 40;
+    let raw: Vec<f32> = (0..frames * channels.len())
+        .map(|_| rng.gen_range(-170.0..170.0))
+        .collect();
+    for rotation in Rotation::ALL {
+        let cfg = FeatureConfig {
+            rotation,
+            positions: true,
+            ..FeatureConfig::default()
+        };
+        let map = FeatureMap::new(&cfg, &channels).unwrap();
+        let mut feats = Vec::new();
+        map.apply_frames(&raw, frames, &mut feats);
+        let inv = Inverse::build(rotation, &channels, map.names(), vec![0.0; channels.len()]);
+        let back = inv.raw(&feats, frames);
+        let mut again = Vec::new();
+        map.apply_frames(&back, frames, &mut again);
+        // Euler features are equal up to 360° (the input jumps, the output is unwrapped).
+        let tol = |d: f32| {
+            if matches!(rotation, Rotation::Wrapped | Rotation::Euler) {
+                let r = d.rem_euclid(360.0);
+                r.min(360.0 - r)
+            } else {
+                d.abs()
+            }
+        };
+        for (k, (a, b)) in feats.iter().zip(&again).enumerate() {
+            assert!(
+                tol(a - b) < 2e-3,
+                "{rotation}: feature {} frame {}: {a} vs {b}",
+                map.names()[k % map.names().len()],
+                k / map.names().len()
+            );
+        }
+        // Rotations come out unwrapped: no jump of more than 180° between frames.
+        let r = channels.len();
+        for t in 1..frames {
+            for i in 3..r {
+                assert!((back[t * r + i] - back[(t - 1) * r + i]).abs() <= 180.0 + 1e-3);
+            }
+        }
+    }
+}
+
+#[test]
+fn the_same_seed_gives_the_same_take_and_another_seed_another() {
+    let (_, model) = trained();
+    let g = Generator::new(model, GenerateConfig::default()).unwrap();
+    let a = g.sample(0, 0).unwrap();
+    assert_eq!(a, g.sample(0, 0).unwrap());
+    assert_ne!(a.aligned, g.sample(0, 1).unwrap().aligned);
+    let other = Generator::new(
+        model,
+        GenerateConfig {
+            seed: 2,
+            ..GenerateConfig::default()
+        },
+    )
+    .unwrap();
+    assert_ne!(a.aligned, other.sample(0, 0).unwrap().aligned);
+}
+
+#[test]
+fn takes_depart_from_the_mean_by_sigma_and_smoothly() {
+    let (_, model) = trained();
+    let g = Generator::new(model, GenerateConfig::default()).unwrap();
+    let white = Generator::new(
+        model,
+        GenerateConfig {
+            smoothness: Some(0.0),
+            ..GenerateConfig::default()
+        },
+    )
+    .unwrap();
+    for cluster in 0..model.clusters.len() {
+        for take in 0..3 {
+            let s = deviation_stats(model, cluster, &g.sample(cluster, take).unwrap().aligned);
+            // Each parameter is N(μ, σ²): the mean squared z-score is near 1 (a generator
+            // returning the mean scores 0).
+            assert!((0.5..1.6).contains(&s.z2), "cluster {cluster}: {s:?}");
+            // Neighbouring frames move together (white noise: ≈ 0).
+            assert!(s.lag1 > 0.7, "cluster {cluster}: {s:?}");
+            let w = deviation_stats(
+                model,
+                cluster,
+                &white.sample(cluster, take).unwrap().aligned,
+            );
+            assert!(w.lag1 < 0.3, "white noise is not smooth: {w:?}");
+        }
+        let mean = deviation_stats(model, cluster, &model.clusters[cluster].mean);
+        assert!(mean.z2 < 1e-9, "the mean has no deviation: {mean:?}");
+    }
+}
+
+#[test]
+fn takes_are_classified_as_their_cluster_and_are_no_copies() {
+    let (data, model) = trained();
+    let g = Generator::new(model, GenerateConfig::default()).unwrap();
+    let mut clf = Classifier::new(model);
+    let map = FeatureMap::new(&model.features, &model.channels).unwrap();
+    let mut w = warper(model);
+    let (mut right, mut total) = (0, 0);
+    for (cluster, gm) in model.clusters.iter().enumerate() {
+        let members: Vec<Sequence> = data
+            .iter()
+            .filter(|(m, _)| gm.member_sources.contains(&m.source))
+            .map(|(m, _)| Sequence::from_motion(&map.apply(m)))
+            .collect();
+        assert_eq!(members.len(), gm.members);
+        let mut takes = Vec::new();
+        for take in 0..4 {
+            let s = g.sample(cluster, take).unwrap();
+            let d = clf.classify_motion(&s.raw).unwrap();
+            total += 1;
+            right += usize::from(d.label.as_deref() == Some(gm.label.as_str()));
+            // The tempo is drawn within the members' lengths.
+            let (lo, hi) = (
+                *gm.member_frames.iter().min().unwrap(),
+                *gm.member_frames.iter().max().unwrap(),
+            );
+            assert!(
+                (lo..=hi).contains(&s.raw.frames()),
+                "{} frames",
+                s.raw.frames()
+            );
+            takes.push(Sequence::from_motion(&map.apply(&s.raw)));
+        }
+        // No take is a near copy: each lies about as far from its nearest member as the
+        // members lie from each other. A draw from the Gaussians is expected a little
+        // nearer (√((2n−1)/2n) of the members' spacing for squared costs, 0.91 for n = 3),
+        // a copy at 0. (The mean is caught by the z-scores, not here: in the warp's
+        // metric it lies nearly as far.)
+        let nov = Novelty::measure(&mut w, &takes, &members);
+        if let (Some(low), true) = (nov.member_low(), members.len() >= 3) {
+            let least = nov.generated.iter().copied().fold(f32::INFINITY, f32::min);
+            assert!(least >= 0.75 * low, "cluster {cluster}: {nov:?}");
+        }
+        // A copy of a member is caught.
+        let copy = Novelty::measure(&mut w, &members[..1], &members);
+        if members.len() > 1 {
+            assert_eq!(copy.novel(), 0, "{copy:?}");
+        }
+    }
+    assert!(
+        right * 100 >= 95 * total,
+        "{right} of {total} takes labelled as their cluster"
+    );
+}
+
+#[test]
+fn centred_models_are_refused_with_the_reason() {
+    let (_, model) = trained();
+    let mut m = model.clone();
+    m.features.center = true;
+    let e = Generator::new(&m, GenerateConfig::default()).unwrap_err();
+    assert!(e.to_string().contains("--center"), "{e}");
+}
+
+#[test]
+fn smooth_noise_has_unit_variance() {
+    let mut rng = StdRng::seed_from_u64(9);
+    let mut z = vec![0.0f32; 20_000];
+    smooth_noise(&mut rng, 6.0, &mut z);
+    let var = z.iter().map(|v| (*v as f64).powi(2)).sum::<f64>() / z.len() as f64;
+    assert!((0.85..1.15).contains(&var), "{var}");
+}
