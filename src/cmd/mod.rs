@@ -11,6 +11,7 @@ mod cpu;
 pub mod demo;
 pub mod eval;
 pub mod eval_stream;
+pub mod generate;
 pub mod inspect;
 mod labels;
 pub mod plot;
@@ -54,6 +55,8 @@ pub enum Command {
     Bench(bench::Args),
     /// Pictures as SVG: how one motion warps onto another.
     Plot(plot::Args),
+    /// Write new BVH takes drawn from a model's generic models.
+    Generate(generate::Args),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -68,5 +71,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo(a) => demo::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Plot(a) => plot::run(a),
+        Command::Generate(a) => generate::run(a),
     }
 }

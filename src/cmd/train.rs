@@ -344,6 +344,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             None => println!("spotting acceptance rule: nothing to learn from (no rule)"),
         }
     }
+    // What `generate` needs: the hierarchy, tempo range, deviations' time scale, ranges.
+    model.skeleton = Some(super::generate::skeleton_spec(&files)?);
+    motionwarp::generate::describe(&mut model, &clips).map_err(anyhow::Error::msg)?;
     model.training.created = utc_now();
     model.training.files = files.iter().map(|f| f.display().to_string()).collect();
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {

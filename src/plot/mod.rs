@@ -1,5 +1,6 @@
 //! SVG pictures for people who would rather look than read: the alignment of two motions
-//! ([`align`]) and the clustering dendrogram with its `D_max` cut ([`dendrogram`]).
+//! ([`align`]) the clustering dendrogram with its `D_max` cut ([`dendrogram`]) and generated takes over
+//! their cluster's mean ± 2σ ([`generated`]).
 //!
 //! Drawing lives here, behind the command line, so the engine stays free of it: the
 //! functions take what the library computed (a [`motionwarp::warp::Warp`], a
@@ -7,6 +8,7 @@
 
 pub mod align;
 pub mod dendrogram;
+pub mod generated;
 
 use plotters::prelude::*;
 use std::path::Path;

@@ -15,6 +15,7 @@ mod docs_check;
 mod eval;
 mod features;
 mod fuzz_stable;
+mod generate;
 mod inspect;
 mod performer_cost;
 mod plot;
