@@ -7,15 +7,22 @@
 //! - [`Scoring::Cost`] (the default of [`crate::train::TrainConfig`]): `score_i =
 //!   −c(T_i←x)/(n_i + m)`, minus the normalised warp cost: nearest prototype. Measured
 //!   on the Bandai clips with one style held out (elderly, 60 clips, all other styles
-//!   trained, auto `D_max`): 53/60 right against 23/60 for the likelihood and 48/60 for
-//!   1-NN over all training clips; the per-parameter Gaussians of clusters of a few
-//!   clips are too sharp for a style they never saw.
-//! - [`Scoring::Likelihood`], the paper's θ:
+//!   trained, auto `D_max`): 53/60 right against 48/60 for 1-NN over all training clips;
+//!   the likelihood as first scored (per prototype parameter, per-parameter Gaussians)
+//!   23/60, scored along the path with tied Laplace densities 54/60.
+//! - [`Scoring::Likelihood`], the paper's θ, scored along the warping path (model files
+//!   with a [`Density`], version 3 on):
 //!
 //! ```text
-//! log θ_i = log P(G_i) + Σ_l w_l Σ_{params p of joint l} log g_ip(s_p)
-//! score_i = log θ_i / W_i,      W_i = frames_i · Σ_curves w_c
+//! score_i = Σ_path Σ_c w_c ln N(v_ic) / Σ_path Σ_c w_c
+//!         + [ln P(G_i) − ½ Σ_path Σ_c w_c ρ((x_jc − μ_ic)² / v_ic)] / ((n_i + m) · Σ_c w_c)
 //! ```
+//!
+//!   for every cell `(i, j)` of the path of candidate frame `j` onto prototype frame `i`,
+//!   with the density's penalty `ρ` and normaliser `N` ([`Density::penalty`],
+//!   [`Density::log_norm`]). Files before version 3 are scored per prototype parameter
+//!   with Gaussians, `log θ_i / W_i` with `W_i = frames_i · Σ_c w_c` over the candidate
+//!   warped onto the prototype, the scoring their thresholds were learned for.
 //!
 //! For the likelihood:
 //!
@@ -24,12 +31,12 @@
 //!   cancels in the argmax, so it could not express "the hands matter more". motionwarp
 //!   reads `w_l` as exponents, `∏ g_il^{w_l}`: a weighted log-likelihood, where a larger
 //!   weight makes a joint's fit count more.
-//! - **Normalised per parameter.** `log θ_i` sums over `frames_i × curves` parameters, so
-//!   raw sums of prototypes of different lengths are not comparable (a longer prototype
-//!   collects more terms). The score divides by the weighted parameter count `W_i`: the
-//!   average weighted log-density per parameter. Between clusters of one length the
-//!   argmax is the paper's; thresholds learned on one prototype length mean the same
-//!   on another.
+//! - **Normalised by both lengths.** The fit is summed over the path and divided by the
+//!   frames of the prototype *and* the candidate, as the warp cost is
+//!   ([`crate::train::normalised_cost`]). Per prototype parameter (the first reading),
+//!   the candidate frames a deletion squeezes onto one prototype frame were averaged and
+//!   counted once: on the Bandai clips with one style held out that alone cost 30 points
+//!   (`docs/evaluation.md`). The normaliser is averaged per matched parameter.
 //!
 //! **Decision rule**: the winner is the argmax over *all* clusters (for cost scoring the
 //! nearest prototype); only then is it checked: the result is rejected when the
@@ -49,7 +56,7 @@
 //! [`Classifier::set_pruning`] switches that off to check it.
 
 use crate::features::FeatureMap;
-use crate::model::{Model, Scoring};
+use crate::model::{Density, Model, Scoring};
 use crate::motion::Motion;
 use crate::warp::bounds::{
     lb_keogh_blocks_below, lb_keogh_rows_below, CandidateEnvelope, RowBlocks,
@@ -222,6 +229,13 @@ struct Cluster {
     blocks: RowBlocks,
     mean: Vec<f32>,
     inv_var: Vec<f32>,
+    /// The parameters' density; `None` (files before version 3): the Gaussian of the
+    /// warped candidate per prototype parameter.
+    density: Option<Density>,
+    /// With a density: each parameter's log-normaliser, [`Density::log_norm`].
+    log_norm: Vec<f32>,
+    /// `ln P(G_i)`.
+    ln_prior: f64,
     /// `log P(G_i)/W_i + Σ w_c·(−½ ln 2πv)/W_i`: the score of a perfect fit.
     offset: f64,
     /// `1 / W_i`.
@@ -384,6 +398,16 @@ impl Classifier {
                     proto,
                     mean: g.mean.clone(),
                     inv_var: g.variance.iter().map(|&v| 1.0 / v).collect(),
+                    density: model.density,
+                    log_norm: match model.density {
+                        Some(d) => g
+                            .variance
+                            .iter()
+                            .map(|&v| d.log_norm(v as f64) as f32)
+                            .collect(),
+                        None => Vec::new(),
+                    },
+                    ln_prior: (g.prior as f64).ln(),
                     offset: ((g.prior as f64).ln() + norm) / w_total,
                     inv_w: 1.0 / w_total,
                     gate: g.cost_gate,
@@ -1100,24 +1124,59 @@ impl Classifier {
             f32::INFINITY,
         );
         let curves = self.weights.len();
+        let w_frame: f64 = self.weights.iter().map(|&w| w as f64).sum();
         for (i, c) in self.clusters.iter().enumerate() {
             self.warper.warp_into(&c.proto, &self.seq, &mut self.warp);
-            let mut z = 0.0f64;
-            for ((x, mu), iv) in self
-                .warp
-                .warped
-                .chunks(curves)
-                .zip(c.mean.chunks(curves))
-                .zip(c.inv_var.chunks(curves))
-            {
-                let mut zf = 0.0f32;
-                for k in 0..curves {
-                    let d = x[k] - mu[k];
-                    zf += self.weights[k] * d * d * iv[k];
+            let score = match c.density {
+                Some(density) => {
+                    // Along the path: every candidate frame against the prototype frame
+                    // it is matched to, the fit summed and normalised by both lengths
+                    // as the warp cost is; the normaliser averaged per matched parameter.
+                    let (mut fit, mut norm, mut count) = (0.0f64, 0.0f64, 0.0f64);
+                    let ranges = &self.warper.layout().ranges;
+                    for (path, &(c0, c1)) in self.warp.paths.iter().zip(ranges) {
+                        let (c0, c1) = (c0 as usize, c1 as usize);
+                        for &(pi, pj) in path {
+                            let (pi, pj) = (pi as usize * curves, pj as usize * curves);
+                            let x = &self.seq.values[pj + c0..pj + c1];
+                            let mu = &c.mean[pi + c0..pi + c1];
+                            let iv = &c.inv_var[pi + c0..pi + c1];
+                            let ln = &c.log_norm[pi + c0..pi + c1];
+                            let w = &self.weights[c0..c1];
+                            let (mut ff, mut nf, mut wf) = (0.0f32, 0.0f32, 0.0f32);
+                            for k in 0..c1 - c0 {
+                                let d = x[k] - mu[k];
+                                ff += w[k] * density.penalty(d * d * iv[k]);
+                                nf += w[k] * ln[k];
+                                wf += w[k];
+                            }
+                            fit += ff as f64;
+                            norm += nf as f64;
+                            count += wf as f64;
+                        }
+                    }
+                    let both = ((c.proto.frames() + m) as f64 * w_frame).max(f64::MIN_POSITIVE);
+                    (norm / count.max(f64::MIN_POSITIVE) + (c.ln_prior - 0.5 * fit) / both) as f32
                 }
-                z += zf as f64;
-            }
-            let score = (c.offset - 0.5 * z * c.inv_w) as f32;
+                None => {
+                    let mut z = 0.0f64;
+                    for ((x, mu), iv) in self
+                        .warp
+                        .warped
+                        .chunks(curves)
+                        .zip(c.mean.chunks(curves))
+                        .zip(c.inv_var.chunks(curves))
+                    {
+                        let mut zf = 0.0f32;
+                        for k in 0..curves {
+                            let d = x[k] - mu[k];
+                            zf += self.weights[k] * d * d * iv[k];
+                        }
+                        z += zf as f64;
+                    }
+                    (c.offset - 0.5 * z * c.inv_w) as f32
+                }
+            };
             if best.0.cluster == NO_CLUSTER || score > best.0.score {
                 let cost = crate::train::normalised_cost(self.warp.cost, c.proto.frames(), m);
                 best = (

@@ -22,7 +22,9 @@ use std::path::{Path, PathBuf};
 /// their gates only). Version 3 added what `motionwarp generate` needs: [`Model::skeleton`],
 /// [`Model::feature_ranges`], [`GenericModel::member_frames`] and
 /// [`GenericModel::deviation_time`]; older files load without them (generation then asks
-/// for `--skeleton`, keeps the prototype's length and a default time scale).
+/// for `--skeleton`, keeps the prototype's length and a default time scale). Version 3 also
+/// added [`Model::density`], the likelihood scored along the warping path; older files
+/// score the likelihood as they were trained to.
 pub const SCHEMA_VERSION: u32 = 3;
 
 /// The oldest model file format this build reads.
@@ -52,6 +54,52 @@ pub enum Scoring {
     Cost,
 }
 
+/// The density of one parameter (a frame of one curve of a generic model) around its
+/// mean, with the parameter's variance `v`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum Density {
+    /// The paper's Gaussian `N(μ, v)`.
+    Gaussian,
+    /// Laplace with the same variance (scale `b = √(v/2)`): a deviation costs in
+    /// proportion to its size, not its square, so a few joints a style moves differently
+    /// cannot outvote the rest.
+    Laplace,
+    /// Student-t with `nu` degrees of freedom and scale `√v`: Gaussian near the mean,
+    /// logarithmic far from it.
+    StudentT {
+        /// Degrees of freedom (> 0).
+        nu: f32,
+    },
+}
+
+impl Density {
+    /// What a deviation of `z2 = d²/v` costs: `−2 ×` the log-density up to its
+    /// normaliser ([`Density::log_norm`]): `z²` (Gaussian), `2√(2z²)` (Laplace),
+    /// `(ν+1)·ln(1 + z²/ν)` (Student-t). Training's thresholds and the classifier share
+    /// it, so a threshold means what the score it is compared with means.
+    #[inline]
+    pub fn penalty(self, z2: f32) -> f32 {
+        match self {
+            Density::Gaussian => z2,
+            Density::Laplace => 2.0 * (2.0 * z2).sqrt(),
+            Density::StudentT { nu } => (nu + 1.0) * (z2 / nu).ln_1p(),
+        }
+    }
+
+    /// The log of the density's normaliser for variance `v`: `−½ ln 2πv` (Gaussian, and
+    /// the Student-t, whose constant in `ν` is the same for every parameter and cancels),
+    /// `−½ ln 2v` (Laplace, `−ln 2b`).
+    pub fn log_norm(self, v: f64) -> f64 {
+        match self {
+            Density::Gaussian | Density::StudentT { .. } => {
+                -0.5 * (2.0 * std::f64::consts::PI * v).ln()
+            }
+            Density::Laplace => -0.5 * (2.0 * v).ln(),
+        }
+    }
+}
+
 /// A trained model: generic models plus what is needed to apply them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Model {
@@ -75,6 +123,12 @@ pub struct Model {
     /// Weight of each feature curve (its joint's weight `w_l`), used both in the warp
     /// cost and as exponents of the likelihood.
     pub weights: Vec<f32>,
+    /// The density of every parameter under [`Scoring::Likelihood`], scored along the
+    /// warping path and normalised like the warp cost (see [`crate::classify`]). `None`
+    /// (files before version 3): the Gaussian of the warped candidate per prototype
+    /// parameter, the scoring those files' thresholds were learned for.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub density: Option<Density>,
     /// The generic models.
     pub clusters: Vec<GenericModel>,
     /// Where the model came from.
@@ -411,6 +465,11 @@ impl Model {
         if let Some(rule) = &self.accept {
             rule.validate()?;
         }
+        if let Some(Density::StudentT { nu }) = self.density {
+            if !(nu.is_finite() && nu > 0.0) {
+                return Err(format!("density: nu must be a positive number, got {nu}"));
+            }
+        }
         if let Some(spec) = &self.skeleton {
             let sk = spec.skeleton()?;
             let have: std::collections::HashSet<String> = sk.channel_names().into_iter().collect();
@@ -640,6 +699,43 @@ mod tests {
             assert!(e.contains(file) && e.contains(field), "{e}");
         }
         load("valid-one-cluster.json").expect("the base of the crash files is valid");
+    }
+
+    #[test]
+    fn density_is_optional_round_trips_and_is_validated() {
+        let base = load("valid-one-cluster.json").unwrap();
+        assert_eq!(base.density, None, "files before version 3 have none");
+        assert!(!serde_json::to_string(&base).unwrap().contains("density"));
+        for d in [
+            Density::Gaussian,
+            Density::Laplace,
+            Density::StudentT { nu: 4.0 },
+        ] {
+            let mut m = base.clone();
+            m.density = Some(d);
+            let text = serde_json::to_string(&m).unwrap();
+            let back = Model::from_json(&text, Path::new("m.json")).unwrap();
+            assert_eq!(back.density, Some(d));
+        }
+        let mut m = base.clone();
+        m.density = Some(Density::StudentT { nu: 0.0 });
+        assert!(m.validate().unwrap_err().contains("nu"));
+    }
+
+    #[test]
+    fn density_penalties() {
+        // Near the mean the Student-t is the Gaussian; far from it it grows like a log.
+        let t = Density::StudentT { nu: 1e4 };
+        assert!((t.penalty(2.0) - 2.0).abs() < 1e-3);
+        let t5 = Density::StudentT { nu: 5.0 };
+        assert!(t5.penalty(100.0) < Density::Gaussian.penalty(100.0) / 5.0);
+        // Laplace of the same variance: 2|d|/b with b = √(v/2), so z² = 2 costs 4.
+        assert!((Density::Laplace.penalty(2.0) - 4.0).abs() < 1e-6);
+        assert_eq!(Density::Laplace.penalty(0.0), 0.0);
+        // Normalisers: a wider density is lower everywhere.
+        for d in [Density::Gaussian, Density::Laplace, t5] {
+            assert!(d.log_norm(4.0) < d.log_norm(1.0), "{d:?}");
+        }
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! ([`FitStats`]).
 
 use crate::features::FeatureConfig;
-use crate::model::Scoring;
+use crate::model::{Density, Scoring};
 use crate::warp::WarpConfig;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -51,6 +51,20 @@ pub struct TrainConfig {
     /// clusters estimate thousands of variances from a handful of clips; shrinking
     /// keeps the ones that came out small by chance from dominating the score.
     pub variance_shrink: f32,
+    /// Cross-style variance floor: each parameter's variance is at least this × the
+    /// cluster's cross-style variance of its curve, the mean squared deviation from the
+    /// cluster's mean of the label's clips in *other* clusters (mostly other styles),
+    /// warped onto the prototype with the same band (0: off). A cluster of a few takes
+    /// of one style says how that style repeats itself, not how far another style lies;
+    /// the other clusters of the label, all inside the training set, say that.
+    pub variance_cross: f32,
+    /// One variance for every parameter of every cluster: the pooled within-cluster
+    /// variance over all curves (floored by `variance_floor`), instead of one per
+    /// parameter. Per-parameter variances of clusters of a few takes of one style are
+    /// far too sharp for a style never seen (see `docs/evaluation.md`).
+    pub variance_tied: bool,
+    /// The density of each parameter under likelihood scoring.
+    pub density: Density,
     /// Cost gate = this × the largest member cost (with labels, floored by
     /// `cross_margin` × the label's cross-style costs, see the module docs).
     pub cost_margin: f32,
@@ -87,6 +101,9 @@ impl Default for TrainConfig {
             variance_floor: 1e-3,
             variance_floor_rel: 0.05,
             variance_shrink: 0.0,
+            variance_cross: 1.0,
+            variance_tied: true,
+            density: Density::Laplace,
             cost_margin: 1.5,
             cross_margin: 1.75,
             energy_margin: 4.0,

@@ -32,6 +32,10 @@
 //!    `c`'s pooled within-cluster variance. A singleton cluster has no variance of
 //!    its own and takes the pooled one (floored), which is more honest than the bare
 //!    floor (it would make one clip's model absurdly sharp).
+//!    By default ([`TrainConfig::variance_tied`]) every parameter takes one tied
+//!    variance (the pooled one averaged over curves), floored per curve by
+//!    [`TrainConfig::variance_cross`] × the cross-style spread: the label's clips in other
+//!    clusters warped onto the prototype, their mean squared deviation from the mean.
 //! 5. **Priors**: `1/K` ([`Priors::Uniform`], the paper's choice) or `N_i/N`.
 //! 6. **Rejection**, learned from the training clips:
 //!    - cost gate `τ_i = cost_margin · base_i`. `base_i = max_x ĉ(x)`, with `ĉ(x) =
@@ -184,6 +188,19 @@ pub fn fit_with_trees(
             return Err(TrainError::Config(format!("{name} must be > 0, got {v}")));
         }
     }
+    if let crate::model::Density::StudentT { nu } = cfg.density {
+        if !(nu.is_finite() && nu > 0.0) {
+            return Err(TrainError::Config(format!(
+                "density: nu must be > 0, got {nu}"
+            )));
+        }
+    }
+    if !(cfg.variance_cross.is_finite() && cfg.variance_cross >= 0.0) {
+        return Err(TrainError::Config(format!(
+            "variance_cross must be ≥ 0, got {}",
+            cfg.variance_cross
+        )));
+    }
     if !(0.0..=1.0).contains(&cfg.directness_floor) {
         return Err(TrainError::Config(format!(
             "directness_floor must be in [0, 1], got {}",
@@ -283,10 +300,13 @@ pub fn fit_with_trees(
                 .variance
                 .chunks(names.len())
                 .flat_map(|f| f.iter().zip(&weights))
-                .map(|(&v, &w)| w as f64 * -0.5 * (2.0 * std::f64::consts::PI * v as f64).ln())
+                .map(|(&v, &w)| w as f64 * cfg.density.log_norm(v as f64))
                 .sum::<f64>()
                 / w_total.max(f64::MIN_POSITIVE);
-            let score_threshold = ((prior as f64).ln() / w_total.max(f64::MIN_POSITIVE) + norm
+            // The score's prior term is ln P over the weighted frames of both motions
+            // (see crate::classify); here for a candidate as long as the prototype.
+            let score_threshold = ((prior as f64).ln() / (2.0 * w_total).max(f64::MIN_POSITIVE)
+                + norm
                 - 0.5 * b.allowed_z2) as f32;
             GenericModel {
                 label: b.label.unwrap_or_else(|| format!("cluster-{i}")),
@@ -332,6 +352,7 @@ pub fn fit_with_trees(
         warp: cfg.warp,
         scoring: cfg.scoring,
         weights,
+        density: Some(cfg.density),
         clusters,
         training: TrainingInfo {
             program: format!("motionwarp {}", env!("CARGO_PKG_VERSION")),
@@ -345,6 +366,9 @@ pub fn fit_with_trees(
                 "variance_floor": cfg.variance_floor,
                 "variance_floor_rel": cfg.variance_floor_rel,
                 "variance_shrink": cfg.variance_shrink,
+                "variance_cross": cfg.variance_cross,
+                "variance_tied": cfg.variance_tied,
+                "density": cfg.density,
                 "cost_margin": cfg.cost_margin,
                 "cross_margin": cfg.cross_margin,
                 "energy_margin": cfg.energy_margin,

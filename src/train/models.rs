@@ -19,6 +19,12 @@ pub(super) struct Built {
     pub(super) variance: Vec<f32>,
     /// Members warped onto the prototype, one `frames × curves` block each.
     pub(super) warped: Vec<Vec<f32>>,
+    /// Per curve, the cross-style variance: mean squared deviation from `mean` of the
+    /// label's clips outside the cluster, warped onto the prototype (empty when not
+    /// asked for or the label has no other clips).
+    pub(super) cross: Vec<f32>,
+    /// Each member's warping paths onto the prototype (one per warp group).
+    pub(super) paths: Vec<Vec<Vec<(u32, u32)>>>,
     /// Largest normalised member cost (None for singletons).
     pub(super) cost_base: Option<f32>,
     /// Least δ of the prototype to any other clip of its group, for the fallback gate.
@@ -63,10 +69,12 @@ pub(super) fn build_generic_models(
                 let ps = &seqs[proto];
                 let n = ps.frames();
                 let mut warped = Vec::with_capacity(members.len());
+                let mut paths = Vec::with_capacity(members.len());
                 let mut base: Option<f32> = None;
                 for (&l, &m) in local.iter().zip(&members) {
                     w.warp_into(ps, &seqs[m], out);
                     warped.push(out.warped.clone());
+                    paths.push(out.paths.clone());
                     let c = if m == proto {
                         // The prototype costs nothing onto itself; what it would cost as
                         // a new motion is better told by its nearest fellow member.
@@ -99,6 +107,11 @@ pub(super) fn build_generic_models(
                         variance[q] = (ss / (cnt - 1.0)) as f32;
                     }
                 }
+                let cross = if cfg.variance_cross > 0.0 {
+                    cross_variance(w, out, ps, &mean, curves, cut, &members, seqs)
+                } else {
+                    Vec::new()
+                };
                 Built {
                     label: cut.label.clone(),
                     proto,
@@ -108,6 +121,8 @@ pub(super) fn build_generic_models(
                     mean,
                     variance,
                     warped,
+                    cross,
+                    paths,
                     cost_base: base,
                     nearest_other,
                     cost_gate: 0.0,
@@ -153,19 +168,39 @@ pub(super) fn build_generic_models(
         })
         .collect();
     let lambda = cfg.variance_shrink.clamp(0.0, 1.0);
+    let kappa = cfg.variance_cross.max(0.0);
+    // The tied variance: the pooled within-cluster variance averaged over the curves.
+    let tied = (!pooled.is_empty() && cfg.variance_tied).then(|| {
+        let mean = pooled.iter().map(|&v| v as f64).sum::<f64>() / pooled.len() as f64;
+        (mean as f32).max(cfg.variance_floor)
+    });
+    // A parameter's variance from its own estimate `own` (None: a singleton, or a
+    // leave-one-out of two members): tied, or shrunk and floored; then the cross floor.
+    let finish = |own: Option<f64>, c: usize, cross: &[f32]| -> f64 {
+        let v = match (tied, own) {
+            (Some(t), _) => t as f64,
+            (None, None) => pooled[c] as f64,
+            (None, Some(v)) => {
+                let lam = lambda as f64;
+                ((1.0 - lam) * v + lam * pooled[c] as f64).max(floor[c] as f64)
+            }
+        };
+        cross.get(c).map_or(v, |&x| v.max(kappa as f64 * x as f64))
+    };
     for b in &mut built {
         let singleton = b.members.len() < 2;
+        let cross = &b.cross;
         for f in b.variance.chunks_mut(curves) {
-            for ((v, &fl), &pv) in f.iter_mut().zip(&floor).zip(&pooled) {
-                *v = if singleton {
-                    pv
-                } else {
-                    ((1.0 - lambda) * *v + lambda * pv).max(fl)
-                };
+            for (c, v) in f.iter_mut().enumerate() {
+                *v = finish((!singleton).then_some(*v as f64), c, cross) as f32;
             }
         }
     }
-    // Leave-one-out mean squared z-scores, needing the floors and pooled variances.
+    // Leave-one-out scores of the members, scored as the classifier scores a candidate
+    // (along its warping path, normalised by both lengths), needing the floors and
+    // pooled variances: each member against the mean and variance of the others.
+    let density = cfg.density;
+    let w_frame: f64 = layout.weights.iter().map(|&w| w as f64).sum();
     for b in &mut built {
         b.allowed_z2 = f64::NAN;
         let n = b.members.len();
@@ -183,29 +218,66 @@ pub(super) fn build_generic_models(
                 s2[q] += v * v;
             }
         }
-        let w_total: f64 = b.frames as f64 * layout.weights.iter().map(|&w| w as f64).sum::<f64>();
         let mut worst = 0.0f64;
-        for x in &b.warped {
+        for ((x, paths), &mi) in b.warped.iter().zip(&b.paths).zip(&b.members) {
+            let raw = &seqs[mi].values;
             let mut z = 0.0f64;
-            for q in 0..p {
-                let c = q % curves;
-                let v = x[q] as f64;
-                let m = (s1[q] - v) / (cnt - 1.0);
-                let var = if n >= 3 {
-                    ((s2[q] - v * v - (cnt - 1.0) * m * m) / (cnt - 2.0)).max(0.0)
-                } else {
-                    pooled[c] as f64
-                };
-                let lam = lambda as f64;
-                let var = ((1.0 - lam) * var + lam * pooled[c] as f64).max(floor[c] as f64);
-                z += layout.weights[c] as f64 * (v - m) * (v - m) / var;
+            for (path, &(c0, c1)) in paths.iter().zip(&layout.ranges) {
+                for &(i, j) in path {
+                    for c in c0 as usize..c1 as usize {
+                        let q = i as usize * curves + c;
+                        let xq = x[q] as f64;
+                        let m = (s1[q] - xq) / (cnt - 1.0);
+                        let own = (n >= 3).then(|| {
+                            ((s2[q] - xq * xq - (cnt - 1.0) * m * m) / (cnt - 2.0)).max(0.0)
+                        });
+                        let var = finish(own, c, &b.cross);
+                        let d = raw[j as usize * curves + c] as f64 - m;
+                        let pen = density.penalty((d * d / var) as f32);
+                        z += layout.weights[c] as f64 * pen as f64;
+                    }
+                }
             }
-            worst = worst.max(z / w_total.max(f64::MIN_POSITIVE));
+            let both = (b.frames + seqs[mi].frames()) as f64 * w_frame;
+            worst = worst.max(z / both.max(f64::MIN_POSITIVE));
         }
         b.allowed_z2 = cfg.score_margin as f64 * worst + cfg.score_slack as f64;
     }
     for b in &mut built {
         b.warped = Vec::new();
+        b.paths = Vec::new();
     }
     built
+}
+
+/// Per curve, the mean squared deviation from the cluster's `mean` of the clips of its
+/// group (label) that are not its `members`, each warped onto the prototype `ps` with
+/// the training warp: how far the label's other styles lie from this cluster. Empty
+/// when the group has no other clips.
+#[allow(clippy::too_many_arguments)] // the closure's state, passed as it is
+fn cross_variance(
+    w: &mut Warper,
+    out: &mut Warp,
+    ps: &Sequence,
+    mean: &[f32],
+    curves: usize,
+    cut: &GroupCut,
+    members: &[usize],
+    seqs: &[Sequence],
+) -> Vec<f32> {
+    let mut sum = vec![0.0f64; curves];
+    let mut count = 0usize;
+    for &o in cut.members.iter().filter(|o| !members.contains(o)) {
+        w.warp_into(ps, &seqs[o], out);
+        for (x, mu) in out.warped.chunks(curves).zip(mean.chunks(curves)) {
+            for ((s, &x), &mu) in sum.iter_mut().zip(x).zip(mu) {
+                *s += (x as f64 - mu as f64).powi(2);
+            }
+        }
+        count += ps.frames();
+    }
+    if count == 0 {
+        return Vec::new();
+    }
+    sum.iter().map(|&s| (s / count as f64) as f32).collect()
 }

@@ -128,11 +128,11 @@ fn check(
         fast.pruned(),
         test.len() * model.clusters.len()
     );
-    // Ten classes: chance is 10 %. Only the default (cost) scoring is held to more
-    // than chance here: the paper's likelihood measured 23/60 on unseen styles.
-    let need = if cfg.scoring == Scoring::Cost { 2 } else { 5 };
+    // Ten classes: chance is 10 %. Both scorings are held to half right: the paper's
+    // likelihood scored per prototype parameter with per-parameter Gaussians measured
+    // 23/60 on this style; along the path with tied Laplace densities 48/60.
     assert!(
-        right * need >= test.len(),
+        right * 2 >= test.len(),
         "{:?}: {right}/{} right",
         cfg.scoring,
         test.len()

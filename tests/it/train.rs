@@ -238,6 +238,56 @@ fn unrelated_motion_is_rejected_with(scoring: Scoring) {
     );
 }
 
+/// The likelihood's thresholds are learned from the members scored as the classifier
+/// scores a candidate (along the path, normalised by both lengths, the model's density):
+/// with no margin and no slack, a threshold is exactly the worst member's leave-one-out
+/// score, so every training clip, scored against a mean that includes it, passes it.
+/// Scoring thresholds and candidates on different scales (per prototype parameter
+/// against per frame of both motions, or another density) rejects members here.
+#[test]
+fn likelihood_thresholds_accept_every_training_member() {
+    use motionwarp::model::Density;
+    for density in [
+        Density::Laplace,
+        Density::Gaussian,
+        Density::StudentT { nu: 5.0 },
+    ] {
+        let (motions, labels) = clips(5, 31, &["wave", "punch", "squat", "bow"]);
+        let cfg = TrainConfig {
+            density,
+            score_margin: 1.0,
+            score_slack: 0.0,
+            ..config(Scoring::Likelihood)
+        };
+        let model = fit(&motions, Some(&labels), &cfg, &no_progress).unwrap();
+        assert_eq!(model.density, Some(density));
+        let mut c = Classifier::new(&model);
+        c.set_open_set(false);
+        let mut checked = 0;
+        for (m, label) in motions.iter().zip(&labels) {
+            let d = c.classify_motion(m).unwrap();
+            let k = d.cluster;
+            let own = &model.clusters[k];
+            if own.members < 3 || !own.member_sources.contains(&m.source) {
+                continue;
+            }
+            assert_eq!(d.label.as_deref(), Some(label.as_str()), "{}", m.source);
+            assert!(
+                d.score >= own.score_threshold,
+                "{density:?}: {} scores {} below its cluster's threshold {}",
+                m.source,
+                d.score,
+                own.score_threshold
+            );
+            checked += 1;
+        }
+        assert!(
+            checked * 2 >= motions.len(),
+            "{density:?}: only {checked} members checked"
+        );
+    }
+}
+
 #[test]
 fn model_file_round_trip_classifies_identically() {
     for scoring in SCORINGS {
