@@ -32,7 +32,7 @@
 //!    `c`'s pooled within-cluster variance. A singleton cluster has no variance of
 //!    its own and takes the pooled one (floored), which is more honest than the bare
 //!    floor (it would make one clip's model absurdly sharp).
-//!    By default ([`TrainConfig::variance_tied`]) every parameter takes one tied
+//!    With [`TrainConfig::variance_tied`] (off by default) every parameter takes one tied
 //!    variance (the pooled one averaged over curves), floored per curve by
 //!    [`TrainConfig::variance_cross`] × the cross-style spread: the label's clips in other
 //!    clusters warped onto the prototype, their mean squared deviation from the mean.

@@ -33,8 +33,11 @@ fn real_data_pruning_is_exact_and_unseen_style_is_labelled() {
     let motions: Vec<Motion> = train.iter().map(|c| c.0.clone()).collect();
     let labels: Vec<String> = train.iter().map(|c| c.1.clone()).collect();
     for scoring in [Scoring::Cost, Scoring::Likelihood] {
+        let lik = scoring == Scoring::Likelihood;
         let cfg = TrainConfig {
             scoring,
+            variance_tied: lik,
+            variance_cross: if lik { 1.0 } else { 0.0 },
             ..TrainConfig::default()
         };
         check(&motions, &labels, &test, &cfg, held);
