@@ -335,52 +335,39 @@ pub fn learn(
     cfg: &crate::train::TrainConfig,
     lc: &LearnConfig,
 ) -> Result<Option<AcceptRule>, String> {
+    let folds = crate::train::held_out(clips, labels, groups, cfg).map_err(|e| e.to_string())?;
+    learn_from(&folds, clips, labels, lc)
+}
+
+/// [`learn`] from held-out models already trained ([`crate::train::held_out`] on the same
+/// clips), so that training can share them with [`crate::rescore::learn`].
+pub fn learn_from(
+    held_out: &[crate::train::HeldOut],
+    clips: &[crate::motion::Motion],
+    labels: &[String],
+    lc: &LearnConfig,
+) -> Result<Option<AcceptRule>, String> {
     use crate::compose::{self, Clip, ComposeConfig};
     use crate::score::{judge_stream, Spotted};
     use rand::seq::SliceRandom;
     use rand::SeedableRng;
     use rayon::prelude::*;
 
-    let mut values: Vec<String> = groups.to_vec();
-    values.sort();
-    values.dedup();
-    let groups: Vec<String> = if values.len() >= 2 {
-        groups.to_vec()
-    } else {
-        (0..clips.len())
-            .map(|i| format!("part {}", i % 5))
-            .collect()
-    };
-    let mut names: Vec<&String> = groups.iter().collect();
-    names.sort();
-    names.dedup();
-    let folds: Vec<FoldCandidates> = names
+    let folds: Vec<FoldCandidates> = held_out
         .par_iter()
-        .map(|&g| -> Result<FoldCandidates, String> {
-            let (train, train_labels): (Vec<crate::motion::Motion>, Vec<String>) = clips
-                .iter()
-                .zip(labels)
-                .zip(&groups)
-                .filter(|(_, h)| *h != g)
-                .map(|((c, l), _)| (c.clone(), l.clone()))
-                .unzip();
-            if train.is_empty() {
-                return Ok((Vec::new(), Vec::new(), 0));
-            }
-            let model = crate::train::fit(&train, Some(&train_labels), cfg, &|_, _| {})
-                .map_err(|e| format!("learning the acceptance rule without {g}: {e}"))?;
+        .map(|f| -> Result<FoldCandidates, String> {
+            let model = &f.model;
             let index: Vec<usize> = model
                 .channels
                 .iter()
                 .map(|c| clips[0].names.iter().position(|n| n == c))
                 .collect::<Option<_>>()
                 .ok_or("a training clip lacks a channel of its own model")?;
-            let raw: Vec<(Vec<f32>, &str)> = clips
+            let raw: Vec<(Vec<f32>, &str)> = f
+                .test
                 .iter()
-                .zip(labels)
-                .zip(&groups)
-                .filter(|(_, h)| *h == g)
-                .map(|((c, l), _)| {
+                .map(|&i| (&clips[i], &labels[i]))
+                .map(|(c, l)| {
                     let w = c.curves();
                     let v = c
                         .values
@@ -392,12 +379,12 @@ pub fn learn(
                 .collect();
             let mut order: Vec<usize> = (0..raw.len()).collect();
             order.shuffle(&mut rand::rngs::StdRng::seed_from_u64(lc.seed));
-            let angles = compose::angle_channels(&model.channels);
+            let angles = compose::channel_kinds(&model.channels);
             let fps = 1.0 / model.frame_time;
             let mut seg_cfg = lc.segment.clone();
             seg_cfg.learned = false;
             let run = |v: &[f32]| -> Result<Vec<crate::segment::Collected>, String> {
-                let mut s = crate::segment::Segmenter::new(&model, &seg_cfg)?;
+                let mut s = crate::segment::Segmenter::new(model, &seg_cfg)?;
                 s.collect(true);
                 let w = model.channels.len();
                 for (i, f) in v.chunks_exact(w).enumerate() {

@@ -58,6 +58,7 @@
 use crate::features::FeatureMap;
 use crate::model::{Density, Model, Scoring};
 use crate::motion::Motion;
+use crate::rescore::Rescorer;
 use crate::warp::bounds::{
     lb_keogh_blocks_below, lb_keogh_rows_below, CandidateEnvelope, RowBlocks,
 };
@@ -288,6 +289,21 @@ pub struct Classifier {
     /// Per cluster, what the first pass of the search in progress found out, so the
     /// second needs no bound or dynamic program already done.
     known: Vec<Known>,
+    /// The model's discriminative layer and each cluster's class in it (read-only).
+    rescore: Option<Arc<Rescoring>>,
+    /// Whether [`Classifier::decide`] uses it (when the model has one).
+    rescoring: bool,
+    /// Per class of the layer, its nearest (cluster, normalised cost) of the candidate.
+    class_best: Vec<(usize, f32)>,
+    /// The layer's features of the candidate.
+    class_x: Vec<f32>,
+}
+
+/// A model's [`Rescorer`] with the class of each cluster in it.
+#[derive(Debug)]
+struct Rescoring {
+    rescorer: Rescorer,
+    class_of: Vec<usize>,
 }
 
 /// What the first pass of a bounded search proved about one cluster's normalised cost.
@@ -418,7 +434,7 @@ impl Classifier {
                 }
             })
             .collect();
-        Ok(Classifier::assemble(
+        let mut c = Classifier::assemble(
             map,
             model.channels.clone(),
             model.clusters.iter().map(|g| g.label.clone()).collect(),
@@ -427,7 +443,28 @@ impl Classifier {
             Arc::new(clusters),
             Warper::new(model.warp, layout),
             model.scoring,
-        ))
+        );
+        if let Some(r) = &model.rescore {
+            let class_of = model
+                .clusters
+                .iter()
+                .map(|g| r.classes.iter().position(|c| *c == g.label))
+                .collect::<Option<Vec<usize>>>()
+                .ok_or("rescore: a cluster's label is not one of its classes")?;
+            c.set_rescore(Some(Arc::new(Rescoring {
+                rescorer: r.clone(),
+                class_of,
+            })));
+        }
+        Ok(c)
+    }
+
+    fn set_rescore(&mut self, r: Option<Arc<Rescoring>>) {
+        let k = r.as_ref().map_or(0, |r| r.rescorer.classes.len());
+        self.class_best = vec![(NO_CLUSTER, f32::INFINITY); k];
+        self.class_x = vec![0.0; k];
+        self.rescoring = r.is_some();
+        self.rescore = r;
     }
 
     /// A classifier over the given model data with fresh buffers and default settings.
@@ -466,6 +503,10 @@ impl Classifier {
             hint: vec![0.0; k],
             visit: Vec::with_capacity(k),
             known: vec![Known::Nothing; k],
+            rescore: None,
+            rescoring: false,
+            class_best: Vec::new(),
+            class_x: Vec::new(),
         }
     }
 
@@ -491,8 +532,10 @@ impl Classifier {
             self.warper.sized_like(),
             self.scoring,
         );
+        c.set_rescore(self.rescore.clone());
         c.open_set = self.open_set;
         c.pruning = self.pruning;
+        c.rescoring = self.rescoring;
         c.envelope = self.envelope.sized_like();
         c.rest = self.rest.iter().map(like).collect();
         c.feat = like(&self.feat);
@@ -532,6 +575,19 @@ impl Classifier {
         }
         self.pruning = pruning;
         self.pruned = 0;
+    }
+
+    /// Deciding by the model's discriminative layer ([`crate::rescore`], the default when
+    /// the model has one) or by the nearest prototype alone (off). Applies to
+    /// [`Classifier::decide`] and what calls it; the bounded search of the sliding-window
+    /// recogniser ([`Classifier::begin_above`]) always ranks by cost.
+    pub fn set_rescoring(&mut self, on: bool) {
+        self.rescoring = on && self.rescore.is_some();
+    }
+
+    /// Whether decisions go through the discriminative layer.
+    pub fn rescoring(&self) -> bool {
+        self.rescoring
     }
 
     /// Rejection on (the default) or off. Off, every cluster is a candidate and the
@@ -672,6 +728,7 @@ impl Classifier {
     fn decide_mapped(&mut self, frames: usize) -> (Verdict, f32) {
         self.seq.set_values(&self.feat, self.weights.len());
         let (best, cost) = match self.scoring {
+            Scoring::Cost if self.rescoring => self.rescored(frames),
             Scoring::Cost => self.nearest(frames),
             Scoring::Likelihood => self.most_likely(frames),
         };
@@ -743,6 +800,62 @@ impl Classifier {
                 rejected: false,
             },
             best.1,
+        )
+    }
+
+    /// The class the discriminative layer picks from every class's nearest normalised
+    /// cost, its nearest cluster and that cost. Each class's nearest is exact: a cluster
+    /// is skipped only when its bound exceeds its own class's best so far.
+    fn rescored(&mut self, m: usize) -> (Verdict, f32) {
+        self.bounds(m);
+        self.order
+            .sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let r = Arc::clone(self.rescore.as_ref().expect("rescoring needs a layer"));
+        self.class_best.fill((NO_CLUSTER, f32::INFINITY));
+        for k in 0..self.order.len() {
+            let (lb, i) = self.order[k];
+            let class = r.class_of[i];
+            let best = self.class_best[class];
+            let n = self.clusters[i].proto.frames();
+            if self.pruning && lb > best.1 {
+                self.pruned += 1;
+                continue;
+            }
+            let limit = if self.pruning {
+                raw_limit(best.1, n, m)
+            } else {
+                f32::INFINITY
+            };
+            let rest: &[f32] = if self.pruning { &self.rest[i] } else { &[] };
+            match self
+                .warper
+                .cost_below_rest(&self.clusters[i].proto, &self.seq, limit, rest)
+            {
+                Some(cost) => nearer(&mut self.class_best[class], i, cost, n, m, f32::INFINITY),
+                None => self.pruned += 1,
+            }
+        }
+        // A class without a finite cost counts as far as the farthest class that has one.
+        let far = self
+            .class_best
+            .iter()
+            .map(|b| b.1)
+            .filter(|c| c.is_finite())
+            .fold(crate::rescore::COST_FLOOR, f32::max);
+        for (x, b) in self.class_x.iter_mut().zip(&self.class_best) {
+            *x = Rescorer::feature(if b.1.is_finite() { b.1 } else { far });
+        }
+        let (cluster, cost) = self.class_best[r.rescorer.best(&self.class_x)];
+        if cluster == NO_CLUSTER {
+            return self.nearest(m);
+        }
+        (
+            Verdict {
+                cluster,
+                score: -cost,
+                rejected: false,
+            },
+            cost,
         )
     }
 
@@ -1192,9 +1305,36 @@ impl Classifier {
         best
     }
 
+    /// Every cluster's normalised warp cost to a whole motion (no pruning, no gates): what
+    /// a discriminative layer learns from ([`crate::rescore::learn`]).
+    pub fn cluster_costs(&mut self, m: &Motion) -> Result<Vec<f32>, ClassifyError> {
+        let raw = self.raw_of(m)?;
+        let frames = m.frames();
+        self.map.apply_frames(&raw, frames, &mut self.feat);
+        self.raw = raw;
+        self.seq.set_values(&self.feat, self.weights.len());
+        Ok(self
+            .clusters
+            .iter()
+            .map(|c| {
+                let cost = self.warper.cost(&c.proto, &self.seq);
+                crate::train::normalised_cost(cost, c.proto.frames(), frames)
+            })
+            .collect())
+    }
+
     /// Classifies a whole motion, picking the model's channels by name (the motion may
     /// hold more, in any order).
     pub fn classify_motion(&mut self, m: &Motion) -> Result<Decision, ClassifyError> {
+        let raw = self.raw_of(m)?;
+        let d = self.classify(&raw, m.frames());
+        self.raw = raw;
+        Ok(d)
+    }
+
+    /// The model's channels of `m`, time-major, in the classifier's reused buffer (hand
+    /// it back to `self.raw`), after checking the frame time, channels and values.
+    fn raw_of(&mut self, m: &Motion) -> Result<Vec<f32>, ClassifyError> {
         if (m.frame_time - self.frame_time).abs() > 0.01 * self.frame_time {
             return Err(ClassifyError::FrameTime {
                 motion: m.source.clone(),
@@ -1232,9 +1372,7 @@ impl Classifier {
                 raw.push(f[k]);
             }
         }
-        let d = self.classify(&raw, m.frames());
-        self.raw = raw;
-        Ok(d)
+        Ok(raw)
     }
 }
 

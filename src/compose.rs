@@ -4,7 +4,9 @@
 //! composed stream plays clips one after another as a capture bridge would send them (every
 //! raw channel, the clips' own frames) with a rest between them: the previous clip's last
 //! pose held for half the gap, then a blend to the next clip's first pose over the other
-//! half (angles on the shortest way round, positions straight). A gap of 0 puts clips back
+//! half (angles on the shortest way round, positions straight). A performer does not jump
+//! across the stage between two gestures, so each clip's floor position (X and Z; BVH's Y
+//! is up) is carried on from where the previous one ended. A gap of 0 puts clips back
 //! to back. Sensor noise can be added to every rotation channel of the rests, and
 //! [`idle`] makes a stream of an idle performer (held poses with noise, slow drifts
 //! between them) on which every label is a false trigger.
@@ -60,19 +62,40 @@ pub struct Composed {
     pub truth: Vec<Truth>,
 }
 
-/// Which channels hold angles: rotation channels (`…rotation`, any case) wrap at 360°, and
-/// only they get sensor noise.
-pub fn angle_channels(names: &[String]) -> Vec<bool> {
+/// What a raw channel is, for composing: how it blends, whether it gets sensor noise, and
+/// whether it is carried on from clip to clip.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Channel {
+    /// A rotation channel (`…rotation`, any case): wraps at 360°, gets sensor noise.
+    Angle,
+    /// A floor-plane position (`…Xposition`, `…Zposition`): continues from the previous
+    /// clip.
+    Floor,
+    /// Anything else (the height `…Yposition`): blended straight.
+    Other,
+}
+
+/// Each channel's [`Channel`] kind, by name.
+pub fn channel_kinds(names: &[String]) -> Vec<Channel> {
     names
         .iter()
-        .map(|n| n.to_ascii_lowercase().ends_with("rotation"))
+        .map(|n| {
+            let n = n.to_ascii_lowercase();
+            if n.ends_with("rotation") {
+                Channel::Angle
+            } else if n.ends_with("xposition") || n.ends_with("zposition") {
+                Channel::Floor
+            } else {
+                Channel::Other
+            }
+        })
         .collect()
 }
 
 /// `a` moved towards `b` by `t` (0..1), angles the shortest way round.
-fn blend_into(out: &mut Vec<f32>, a: &[f32], b: &[f32], t: f32, angles: &[bool]) {
-    out.extend(a.iter().zip(b).zip(angles).map(|((&a, &b), &ang)| {
-        let d = if ang {
+fn blend_into(out: &mut Vec<f32>, a: &[f32], b: &[f32], t: f32, kinds: &[Channel]) {
+    out.extend(a.iter().zip(b).zip(kinds).map(|((&a, &b), &k)| {
+        let d = if k == Channel::Angle {
             (b - a + 540.0).rem_euclid(360.0) - 180.0
         } else {
             b - a
@@ -86,25 +109,25 @@ fn hold(
     out: &mut Vec<f32>,
     pose: &[f32],
     frames: usize,
-    angles: &[bool],
+    kinds: &[Channel],
     noise: Option<&Normal<f32>>,
     rng: &mut rand::rngs::StdRng,
 ) {
     for _ in 0..frames {
-        out.extend(pose.iter().zip(angles).map(|(&v, &ang)| match noise {
-            Some(n) if ang => v + n.sample(rng),
+        out.extend(pose.iter().zip(kinds).map(|(&v, &k)| match noise {
+            Some(n) if k == Channel::Angle => v + n.sample(rng),
             _ => v,
         }));
     }
 }
 
 /// Plays `clips` in order with `cfg`'s rests between them (see the module docs). Every clip
-/// must have `angles.len()` channels and at least one frame.
+/// must have `kinds.len()` channels and at least one frame.
 ///
 /// # Panics
 /// When a clip's length is not a multiple of the channel count, or a clip is empty.
-pub fn compose(clips: &[Clip<'_>], angles: &[bool], fps: f32, cfg: &ComposeConfig) -> Composed {
-    let w = angles.len();
+pub fn compose(clips: &[Clip<'_>], kinds: &[Channel], fps: f32, cfg: &ComposeConfig) -> Composed {
+    let w = kinds.len();
     let mut rng = rand::rngs::StdRng::seed_from_u64(cfg.seed);
     let normal = (cfg.noise_deg > 0.0).then(|| Normal::new(0.0, cfg.noise_deg).expect("sd > 0"));
     let frames = |s: f32| (s.max(0.0) * fps).round() as usize;
@@ -112,48 +135,61 @@ pub fn compose(clips: &[Clip<'_>], angles: &[bool], fps: f32, cfg: &ComposeConfi
     let (held, blend) = (gap / 2, gap - gap / 2);
     let mut values = Vec::new();
     let mut truth = Vec::with_capacity(clips.len());
-    let mut last: Option<&[f32]> = None;
+    // The previous clip's last frame as played (its floor position carried on).
+    let mut last: Option<Vec<f32>> = None;
+    let mut shift = vec![0f32; w];
+    let mut first = Vec::with_capacity(w);
     let mut scratch = Vec::with_capacity(w);
     for c in clips {
         assert!(
             !c.values.is_empty() && c.values.len() % w == 0,
             "a clip of whole frames"
         );
-        let first = &c.values[..w];
-        match last {
+        // Floor channels continue from where the previous clip ended.
+        for k in 0..w {
+            shift[k] = match (&last, kinds[k]) {
+                (Some(prev), Channel::Floor) => prev[k] - c.values[k],
+                _ => 0.0,
+            };
+        }
+        first.clear();
+        first.extend(c.values[..w].iter().zip(&shift).map(|(v, d)| v + d));
+        match &last {
             None => hold(
                 &mut values,
-                first,
+                &first,
                 frames(cfg.lead),
-                angles,
+                kinds,
                 normal.as_ref(),
                 &mut rng,
             ),
             Some(prev) => {
-                hold(&mut values, prev, held, angles, normal.as_ref(), &mut rng);
+                hold(&mut values, prev, held, kinds, normal.as_ref(), &mut rng);
                 for i in 1..=blend {
                     let t = i as f32 / (blend + 1) as f32;
                     scratch.clear();
-                    blend_into(&mut scratch, prev, first, t, angles);
-                    hold(&mut values, &scratch, 1, angles, normal.as_ref(), &mut rng);
+                    blend_into(&mut scratch, prev, &first, t, kinds);
+                    hold(&mut values, &scratch, 1, kinds, normal.as_ref(), &mut rng);
                 }
             }
         }
         let start = values.len() / w;
-        values.extend_from_slice(c.values);
+        for f in c.values.chunks_exact(w) {
+            values.extend(f.iter().zip(&shift).map(|(v, d)| v + d));
+        }
         truth.push(Truth {
             label: c.label.to_string(),
             start: start as i64,
             end: (values.len() / w) as i64 - 1,
         });
-        last = Some(&c.values[c.values.len() - w..]);
+        last = Some(values[values.len() - w..].to_vec());
     }
-    if let Some(prev) = last {
+    if let Some(prev) = &last {
         hold(
             &mut values,
             prev,
             frames(cfg.lead),
-            angles,
+            kinds,
             normal.as_ref(),
             &mut rng,
         );
@@ -170,14 +206,14 @@ pub fn compose(clips: &[Clip<'_>], angles: &[bool], fps: f32, cfg: &ComposeConfi
 /// spotted on it is a false trigger.
 pub fn idle(
     poses: &[&[f32]],
-    angles: &[bool],
+    kinds: &[Channel],
     fps: f32,
     seconds: f32,
     drift: f32,
     noise_deg: f32,
     seed: u64,
 ) -> Vec<f32> {
-    let w = angles.len();
+    let w = kinds.len();
     let total = (seconds.max(0.0) * fps).round() as usize;
     let mut out = Vec::with_capacity(total * w);
     if poses.is_empty() || w == 0 {
@@ -188,17 +224,29 @@ pub fn idle(
     let mut at = rng.gen_range(0..poses.len());
     let drift_frames = ((drift * fps).round() as usize).max(1);
     let mut scratch = Vec::with_capacity(w);
+    // One place on the floor: the poses' floor positions are the first pose's.
+    let floor = poses[0];
+    let poses: Vec<Vec<f32>> = poses
+        .iter()
+        .map(|p| {
+            p.iter()
+                .zip(floor)
+                .zip(kinds)
+                .map(|((&v, &f), &k)| if k == Channel::Floor { f } else { v })
+                .collect()
+        })
+        .collect();
     while out.len() < total * w {
         let held = (rng.gen_range(2.0..4.0) * fps) as usize;
-        hold(&mut out, poses[at], held, angles, normal.as_ref(), &mut rng);
+        hold(&mut out, &poses[at], held, kinds, normal.as_ref(), &mut rng);
         let next = rng.gen_range(0..poses.len());
         for i in 1..=drift_frames {
             // Smoothstep: a person eases in and out of a shift of weight.
             let x = i as f32 / (drift_frames + 1) as f32;
             let t = x * x * (3.0 - 2.0 * x);
             scratch.clear();
-            blend_into(&mut scratch, poses[at], poses[next], t, angles);
-            hold(&mut out, &scratch, 1, angles, normal.as_ref(), &mut rng);
+            blend_into(&mut scratch, &poses[at], &poses[next], t, kinds);
+            hold(&mut out, &scratch, 1, kinds, normal.as_ref(), &mut rng);
         }
         at = next;
     }
@@ -217,7 +265,7 @@ mod tests {
     #[test]
     fn clips_keep_their_frames_and_truth_spans_are_exact() {
         let (a, b) = (clip(0.0, 10), clip(100.0, 5));
-        let angles = vec![true, true];
+        let angles = vec![Channel::Angle, Channel::Angle];
         let cfg = ComposeConfig {
             gap: 1.0,
             lead: 0.5,
@@ -267,7 +315,7 @@ mod tests {
                     label: "b",
                 },
             ],
-            &[true, false],
+            &[Channel::Angle, Channel::Other],
             10.0,
             &ComposeConfig {
                 gap: 0.0,
@@ -282,16 +330,70 @@ mod tests {
     }
 
     #[test]
+    fn floor_positions_carry_on_from_clip_to_clip() {
+        let names: Vec<String> = ["Hips.Xposition", "Hips.Yposition", "Hips.Zrotation"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let kinds = channel_kinds(&names);
+        assert_eq!(kinds, [Channel::Floor, Channel::Other, Channel::Angle]);
+        // Each clip walks 3 units along X from its own start, far apart in the library.
+        let walk = |x0: f32, y: f32| -> Vec<f32> {
+            (0..4).flat_map(|i| [x0 + i as f32, y, 10.0]).collect()
+        };
+        let (a, b) = (walk(0.0, 90.0), walk(500.0, 80.0));
+        let clips = [
+            Clip {
+                values: &a,
+                label: "a",
+            },
+            Clip {
+                values: &b,
+                label: "b",
+            },
+        ];
+        let cfg = ComposeConfig {
+            gap: 0.4,
+            lead: 0.0,
+            ..Default::default()
+        };
+        let s = compose(&clips, &kinds, 10.0, &cfg);
+        let x: Vec<f32> = s.values.chunks(3).map(|f| f[0]).collect();
+        // No jump anywhere: the second walk starts where the first ended.
+        assert!(x.windows(2).all(|p| (p[1] - p[0]).abs() <= 1.0), "{x:?}");
+        let b_span = &s.values[s.truth[1].start as usize * 3..];
+        assert_eq!(b_span[0], 3.0);
+        // Height is not carried: the second clip keeps its own.
+        assert_eq!(b_span[1], 80.0);
+    }
+
+    #[test]
     fn idle_holds_and_drifts_between_given_poses() {
         let p = [vec![0.0f32, 0.0], vec![90.0, 5.0]];
         let poses: Vec<&[f32]> = p.iter().map(|v| v.as_slice()).collect();
-        let v = idle(&poses, &[true, false], 30.0, 20.0, 1.5, 0.0, 7);
+        let v = idle(
+            &poses,
+            &[Channel::Angle, Channel::Other],
+            30.0,
+            20.0,
+            1.5,
+            0.0,
+            7,
+        );
         assert_eq!(v.len(), 600 * 2);
         // Without noise every frame is on the segment between the two poses.
         assert!(v
             .chunks(2)
             .all(|f| (0.0..=90.0).contains(&f[0]) && (f[1] - f[0] / 18.0).abs() < 1e-3));
-        let noisy = idle(&poses, &[true, false], 30.0, 20.0, 1.5, 0.3, 7);
+        let noisy = idle(
+            &poses,
+            &[Channel::Angle, Channel::Other],
+            30.0,
+            20.0,
+            1.5,
+            0.3,
+            7,
+        );
         assert!(noisy
             .chunks(2)
             .any(|f| f[0] != 0.0 && f[0] != 90.0 && f[1] == 0.0));

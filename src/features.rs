@@ -98,6 +98,12 @@ pub struct FeatureConfig {
     /// [`Heading::FirstFrame`] the heading joint's position is made relative to
     /// the first frame, rotated with the heading). Dropped when false.
     pub positions: bool,
+    /// Make every kept position relative to the block's first frame (the clip, window
+    /// or segment being compared), so that where on the floor a motion happens does not
+    /// count, only how the body travels: how far a walk goes and how the hips bob.
+    /// Absent in older model files, which meant raw positions (hence `false` there).
+    #[serde(default)]
+    pub relative_positions: bool,
     /// Joints left out (for example joints whose channels never move, see
     /// [`constant_joints`]).
     pub exclude_joints: Vec<String>,
@@ -115,7 +121,11 @@ impl Default for FeatureConfig {
             rotation: Rotation::Quaternion,
             heading: Heading::Absolute,
             heading_joint: None,
-            positions: false,
+            // The root's travel tells a run from a walk and a turn on the spot from one
+            // on the move (clip accuracy 0.863 → 0.88 held out by style on the Bandai
+            // clips, docs/evaluation.md); relative, so the stage position does not count.
+            positions: true,
+            relative_positions: true,
             exclude_joints: Vec::new(),
             center: false,
         }
@@ -442,15 +452,27 @@ impl FeatureMap {
         out.resize(frames * f, 0.0);
         // Inverse heading and origin of the first frame, for Heading::FirstFrame.
         let mut first: Option<(Quat, [f64; 3])> = None;
+        // Each joint's first-frame position, for `relative_positions`.
+        let relative = self.config.relative_positions && self.has_positions();
+        let origin_of = |k: usize, axis: usize| -> f64 {
+            let i = self.joints[k].pos[axis];
+            if relative && i != usize::MAX && frames > 0 {
+                raw[i] as f64
+            } else {
+                0.0
+            }
+        };
         for t in 0..frames {
             let src = &raw[t * self.raw..(t + 1) * self.raw];
             let dst = &mut out[t * f..(t + 1) * f];
             for (k, jm) in self.joints.iter().enumerate() {
                 let is_heading = self.heading == Some(k);
                 let mut pos = [0.0f64; 3];
-                for (p, &i) in pos.iter_mut().zip(&jm.pos) {
+                // The heading joint's first-frame heading already makes it relative.
+                let shift = !(is_heading && self.config.heading == Heading::FirstFrame);
+                for (a, (p, &i)) in pos.iter_mut().zip(&jm.pos).enumerate() {
                     if i != usize::MAX {
-                        *p = src[i] as f64;
+                        *p = src[i] as f64 - if shift { origin_of(k, a) } else { 0.0 };
                     }
                 }
                 let mut q = if jm.quat[0] != usize::MAX {
@@ -542,9 +564,18 @@ impl FeatureMap {
     /// Whether each frame's features depend on that frame alone, so a window's features
     /// are the windowed per-frame features ([`FeatureMap::apply_frames`] frame by frame): a
     /// spotter can then map each frame once instead of once per window holding it. Not so
-    /// with `center` (the window's mean) or a first-frame heading.
+    /// with `center` (the window's mean) a first-frame heading, or relative positions.
     pub fn is_frame_local(&self) -> bool {
-        !self.config.center && self.config.heading != Heading::FirstFrame
+        !self.config.center
+            && self.config.heading != Heading::FirstFrame
+            && !(self.config.relative_positions && self.has_positions())
+    }
+
+    /// Whether any position channel is kept.
+    fn has_positions(&self) -> bool {
+        self.joints
+            .iter()
+            .any(|jm| jm.pos.iter().any(|&p| p != usize::MAX))
     }
 
     fn heading_is_noop(&self) -> bool {

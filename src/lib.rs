@@ -27,6 +27,7 @@ pub mod features;
 pub mod generate;
 pub mod model;
 mod quat;
+pub mod rescore;
 pub mod train;
 
 // Live input.

@@ -25,6 +25,9 @@ use std::path::{Path, PathBuf};
 /// for `--skeleton`, keeps the prototype's length and a default time scale). Version 3 also
 /// added [`Model::density`], the likelihood scored along the warping path; older files
 /// score the likelihood as they were trained to.
+/// The same version added [`Model::rescore`], the discriminative layer, and
+/// `features.relative_positions`; older files decide by the nearest prototype, with raw
+/// positions.
 pub const SCHEMA_VERSION: u32 = 3;
 
 /// The oldest model file format this build reads.
@@ -146,6 +149,11 @@ pub struct Model {
     /// are kept in; empty in models from before version 3.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub feature_ranges: Vec<[f32; 2]>,
+    /// The learned discriminative layer over the classes' nearest costs
+    /// ([`crate::rescore`]); `None` in models trained without it and in older files: the
+    /// nearest prototype then decides.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rescore: Option<crate::rescore::Rescorer>,
 }
 
 /// A BVH hierarchy as the model file keeps it: joints (offsets, channel layout, end
@@ -464,6 +472,10 @@ impl Model {
         }
         if let Some(rule) = &self.accept {
             rule.validate()?;
+        }
+        if let Some(r) = &self.rescore {
+            let labels: Vec<String> = self.clusters.iter().map(|c| c.label.clone()).collect();
+            r.validate(&labels)?;
         }
         if let Some(Density::StudentT { nu }) = self.density {
             if !(nu.is_finite() && nu > 0.0) {

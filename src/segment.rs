@@ -170,8 +170,12 @@ impl Segmenter {
     /// is wrong with the model.
     pub fn new(model: &Model, config: &SegmentConfig) -> Result<Self, String> {
         let mut classifier = Classifier::try_new(model)?;
+        // Speed is read frame by frame, so nothing relative to a block may stay in the map:
+        // relative positions would be zero in every one-frame block, and the root's travel,
+        // which the prototypes' speeds include, would be missing from the live speed.
         let mut fc = model.features.clone();
         fc.center = false;
+        fc.relative_positions = false;
         if fc.heading == Heading::FirstFrame {
             fc.heading = Heading::Absolute;
         }

@@ -286,9 +286,10 @@ impl Selection {
 /// BVH files (`#[command(flatten)]` it into the subcommand's arguments).
 #[derive(clap::Args, Clone, Debug, Default, PartialEq, Eq)]
 pub struct SelectionArgs {
-    /// Add a root position: `auto` (the first joint whose position channels move;
-    /// `Hips` in the Bandai data, whose `joint_Root` is still) or a joint name.
-    #[arg(long, value_name = "auto|JOINT")]
+    /// The root position to add to the rotations: `auto` (the first joint whose position
+    /// channels move; `Hips` in the Bandai data, whose `joint_Root` is still), a joint
+    /// name, or `none` (rotations only).
+    #[arg(long, value_name = "auto|none|JOINT", default_value = "auto")]
     pub root_position: Option<String>,
     /// Keep the rotations of these joints only (comma-separated; default: all joints).
     #[arg(long, value_delimiter = ',', value_name = "JOINT,...")]
@@ -300,7 +301,7 @@ impl SelectionArgs {
     pub fn selection(&self) -> Selection {
         Selection {
             root_position: match self.root_position.as_deref() {
-                None => RootPosition::None,
+                None | Some("none") => RootPosition::None,
                 Some("auto") => RootPosition::Auto,
                 Some(name) => RootPosition::Joint(name.to_string()),
             },
@@ -447,11 +448,8 @@ impl BvhData {
                 }
                 Some(i)
             }
-            RootPosition::Auto => Some(self.moving_position_joint().ok_or_else(|| {
-                err(ErrorKind::NoPosition(
-                    "a root position was asked for but no joint has position channels".into(),
-                ))
-            })?),
+            // A skeleton without position channels simply has none to add.
+            RootPosition::Auto => self.moving_position_joint(),
         };
 
         let mut cols = Vec::new();
@@ -586,6 +584,38 @@ pub fn read_str(text: &str, source: &str) -> Result<BvhData, BvhError> {
 /// rotations are unwrapped along time.
 pub fn load(path: &Path, sel: &Selection) -> Result<Motion, BvhError> {
     read(path)?.motion(sel)
+}
+
+/// [`load`] for many files, in parallel, with one root position for all of them: with
+/// [`RootPosition::Auto`] each clip picks its own moving joint, so when they disagree
+/// (a clip that stands still picks another joint) the joint most clips picked is
+/// taken and the others are read again with it. Results are in the order of `paths`.
+pub fn load_all(paths: &[std::path::PathBuf], sel: &Selection) -> Vec<Result<Motion, BvhError>> {
+    use rayon::prelude::*;
+    let mut out: Vec<Result<Motion, BvhError>> = paths.par_iter().map(|p| load(p, sel)).collect();
+    if sel.root_position != RootPosition::Auto {
+        return out;
+    }
+    let root_of = |m: &Motion| {
+        m.names
+            .iter()
+            .find(|n| n.ends_with("position"))
+            .map(|n| Motion::joint_of(n).to_string())
+    };
+    let mut counts: std::collections::BTreeMap<Option<String>, usize> = Default::default();
+    for m in out.iter().flatten() {
+        *counts.entry(root_of(m)).or_default() += 1;
+    }
+    let Some((Some(joint), _)) = counts.into_iter().max_by_key(|(_, n)| *n) else {
+        return out;
+    };
+    let fixed = sel.clone().with_position_of(&joint);
+    for (p, r) in paths.iter().zip(out.iter_mut()) {
+        if matches!(r, Ok(m) if root_of(m).as_deref() != Some(joint.as_str())) {
+            *r = load(p, &fixed);
+        }
+    }
+    out
 }
 
 /// [`load`] for BVH text in memory; `source` names it in errors and in the motion.

@@ -61,7 +61,7 @@ impl FeatureArgs {
 
     /// Whether a root position is asked for.
     pub fn positions(&self) -> bool {
-        self.selection.root_position.is_some()
+        !matches!(self.selection.root_position.as_deref(), None | Some("none"))
     }
 
     /// The feature map these options describe (other fields at their defaults).
@@ -70,7 +70,7 @@ impl FeatureArgs {
         FeatureConfig {
             rotation: self.rotation,
             heading: self.heading,
-            positions: self.positions() || d.positions,
+            positions: self.positions(),
             center: self.center || d.center,
             ..d
         }

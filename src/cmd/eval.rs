@@ -99,13 +99,12 @@ fn load_dataset(args: &Args, sel: &bvh::Selection) -> Result<Dataset> {
     if files.is_empty() {
         bail!("no .bvh files found in the given paths");
     }
-    use rayon::prelude::*;
     let loaded: Vec<(Motion, String, Option<String>)> = files
-        .par_iter()
-        .map(|f| -> Result<_> {
+        .iter()
+        .zip(bvh::load_all(&files, sel))
+        .map(|(f, m)| -> Result<_> {
             let (label, group) = labels.get(f)?;
-            let m = bvh::load(f, sel)?;
-            Ok((m, label, group))
+            Ok((m?, label, group))
         })
         .collect::<Result<_>>()?;
     let names = &loaded[0].0.names;
@@ -351,6 +350,38 @@ fn nearest_prototype(model: &Model, motions: &[&Motion]) -> Result<Decisions> {
     Ok(out)
 }
 
+/// The two probes of what a classifier should refuse, built from a clip: its first frame
+/// held for the clip's length (a performer who stands still), and its first half followed
+/// by its middle frame held (a gesture broken off halfway).
+fn probes(m: &Motion) -> [Motion; 2] {
+    let (n, c) = (m.frames(), m.curves());
+    let hold = |prefix: usize, frame: usize, tag: &str| {
+        let mut v = Vec::with_capacity(n * c);
+        v.extend_from_slice(&m.values[..prefix * c]);
+        for _ in prefix..n {
+            v.extend_from_slice(m.frame(frame));
+        }
+        Motion::new(
+            m.names.clone(),
+            m.frame_time,
+            format!("{} ({tag})", m.source),
+            v,
+        )
+    };
+    [hold(0, 0, "held pose"), hold(n / 2, n / 2, "half clip")]
+}
+
+/// How many of each probe ([`probes`]) of `motions` the classifier rejects.
+fn probes_rejected(classifier: &mut Classifier, motions: &[&Motion]) -> Result<[usize; 2]> {
+    let mut out = [0; 2];
+    for m in motions {
+        for (k, p) in probes(m).iter().enumerate() {
+            out[k] += usize::from(classifier.classify_motion(p)?.rejected);
+        }
+    }
+    Ok(out)
+}
+
 /// `--model`: classify with the model, or retrain it per held-out group with its own
 /// settings (`--hold-out-column`). Reports the open-set classifier (rejections count
 /// as errors) and the closed-set argmax next to it.
@@ -389,23 +420,38 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
     if !args.train_set.is_empty() && data.groups.is_none() {
         bail!("--train-set only applies to retraining, with --hold-out-column");
     }
-    let (open, closed, clusters, proto) = match &data.groups {
+    let (open, closed, clusters, proto, probes) = match &data.groups {
         Some(groups) => {
             let mut closed_pred = vec![None; data.motions.len()];
             let mut proto_pred = vec![None; data.motions.len()];
             let mut clusters = Vec::new();
+            let mut probes = Vec::new();
             let open =
                 eval::leave_one_group_out::<_, _, _, anyhow::Error>(&data.labels, groups, |f| {
                     let clips: Vec<Motion> =
                         f.train.iter().map(|&i| data.motions[i].clone()).collect();
                     let labels: Vec<String> =
                         f.train.iter().map(|&i| data.labels[i].clone()).collect();
-                    let m = train::fit(&clips, Some(&labels), &cfg, &|_, _| {})
+                    let mut m = train::fit(&clips, Some(&labels), &cfg, &|_, _| {})
                         .with_context(|| format!("training without {}", f.group))?;
+                    if model.rescore.is_some() {
+                        // Learned again inside the fold, from its training groups only.
+                        let inner: Vec<String> =
+                            f.train.iter().map(|&i| groups[i].clone()).collect();
+                        let layers = train::Layers {
+                            rescore: Some(Default::default()),
+                            accept: None,
+                        };
+                        train::fit_layers(&mut m, &clips, &labels, &inner, &cfg, &layers)
+                            .map_err(anyhow::Error::msg)
+                            .with_context(|| format!("learning layers without {}", f.group))?;
+                    }
                     clusters.push((f.group.clone(), m.clusters.len()));
                     let mut c = Classifier::new(&m);
                     let test: Vec<&Motion> = f.test.iter().map(|&i| &data.motions[i]).collect();
                     let (o, cl) = decide_all(&mut c, &test)?;
+                    let r = probes_rejected(&mut c, &test)?;
+                    probes.push((f.group.clone(), r, test.len()));
                     for (&i, p) in f.test.iter().zip(cl) {
                         closed_pred[i] = p;
                     }
@@ -427,12 +473,13 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
                     Ok(f.test.iter().map(|&i| closed_pred[i].clone()).collect())
                 })?;
             let proto = Confusion::from_pairs(&data.labels, &proto_pred);
-            (open, closed, clusters, proto)
+            (open, closed, clusters, proto, probes)
         }
         None => {
             let mut c = Classifier::new(&model);
             let all: Vec<&Motion> = data.motions.iter().collect();
             let (o, cl) = decide_all(&mut c, &all)?;
+            let probes = vec![("all".to_string(), probes_rejected(&mut c, &all)?, all.len())];
             let one = |p: &[Option<String>]| {
                 let pooled = Confusion::from_pairs(&data.labels, p);
                 HoldOutReport {
@@ -449,6 +496,7 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
                 one(&cl),
                 vec![("all".to_string(), model.clusters.len())],
                 proto,
+                probes,
             )
         }
     };
@@ -484,6 +532,9 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
             "folds": per_fold(&open),
             "closed_set_folds": per_fold(&closed),
             "clusters": clusters.iter().map(|(g, n)| (g.clone(), serde_json::json!(n))).collect::<serde_json::Map<_, _>>(),
+            "held_poses_rejected": probes.iter().map(|p| p.1[0]).sum::<usize>(),
+            "half_clips_rejected": probes.iter().map(|p| p.1[1]).sum::<usize>(),
+            "probes": probes.iter().map(|p| p.2).sum::<usize>(),
             "seconds": secs,
         });
         println!("{line}");
@@ -517,6 +568,13 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
             );
         }
         print!("{}", open.pooled.to_text());
+        let (n, held, half) = probes
+            .iter()
+            .fold((0, 0, 0), |a, p| (a.0 + p.2, a.1 + p.1[0], a.2 + p.1[1]));
+        println!(
+            "rejected: {held} of {n} held poses (each clip's first frame held for its length), \
+             {half} of {n} half clips (its first half, then its middle frame held)"
+        );
         println!(
             "closed set (no rejection): accuracy {:.4}",
             closed.pooled.accuracy()

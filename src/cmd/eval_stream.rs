@@ -275,7 +275,7 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
     groups.sort();
     groups.dedup();
     let cfg = super::eval::train_config(&model, training)?;
-    let angles = compose::angle_channels(&model.channels);
+    let angles = compose::channel_kinds(&model.channels);
     let fps = 1.0 / model.frame_time;
     let frame_ms = model.frame_time as f64 * 1000.0;
     let retrain = args.hold_out_column.is_some();
@@ -304,17 +304,21 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
                 }
                 let mut m = train::fit(&train, Some(&labels), &cfg, &|_, _| {})
                     .with_context(|| format!("training without {g}"))?;
-                // The acceptance rule is learned again too, from the training groups
-                // alone (inner leave-one-group-out), when the model has one.
-                if (model.accept.is_some() || stream.learn) && !stream.no_relearn {
-                    let lc = accept::LearnConfig {
-                        segment: learn_segment.clone(),
-                        ..Default::default()
-                    };
-                    m.accept = accept::learn(&train, &labels, &inner, &cfg, &lc)
-                        .map_err(anyhow::Error::msg)
-                        .with_context(|| format!("learning the acceptance rule without {g}"))?;
-                }
+                // The learned layers are learned again too, from the training groups
+                // alone (inner leave-one-group-out), when the model has them.
+                let relearn = !stream.no_relearn;
+                let layers = train::Layers {
+                    rescore: (relearn && model.rescore.is_some()).then(Default::default),
+                    accept: (relearn && (model.accept.is_some() || stream.learn)).then(|| {
+                        accept::LearnConfig {
+                            segment: learn_segment.clone(),
+                            ..Default::default()
+                        }
+                    }),
+                };
+                train::fit_layers(&mut m, &train, &labels, &inner, &cfg, &layers)
+                    .map_err(anyhow::Error::msg)
+                    .with_context(|| format!("learning the layers without {g}"))?;
                 m
             } else {
                 model.clone()

@@ -6,7 +6,6 @@ use motionwarp::bvh::{self, Selection};
 use motionwarp::model::Model;
 use motionwarp::motion::Motion;
 use motionwarp::train::{self, Priors, TrainConfig};
-use rayon::prelude::*;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
@@ -36,6 +35,11 @@ pub struct Args {
     /// alone; learning it takes a few trainings more).
     #[arg(long)]
     pub no_accept_rule: bool,
+    /// Do not learn the discriminative layer over the classes' costs (the nearest
+    /// prototype then decides; learning it takes the same held-out trainings as the
+    /// acceptance rule).
+    #[arg(long)]
+    pub no_rescore: bool,
     /// D_max: stop merging when the closest groups' average discrepancy exceeds it
     /// (default: automatic, cut before the first merge of two groups of at least two
     /// clips that lie 1.6 times farther apart than they are wide).
@@ -225,8 +229,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("no BVH files to train on");
     }
     let sel = args.features.selection();
-    let loaded: Vec<Result<Motion, bvh::BvhError>> =
-        files.par_iter().map(|f| bvh::load(f, &sel)).collect();
+    let loaded = bvh::load_all(&files, &sel);
     let mut clips = Vec::with_capacity(files.len());
     let mut bad = 0;
     for r in loaded {
@@ -319,29 +322,39 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(pb) = &bar {
         pb.finish_and_clear();
     }
-    if let (Some(labels), false) = (&labels, args.no_accept_rule) {
+    if let Some(labels) = &labels {
         let t = std::time::Instant::now();
         let groups = if groups.len() == clips.len() {
             groups
         } else {
             Vec::new()
         };
-        model.accept = motionwarp::accept::learn(
-            &clips,
-            labels,
-            &groups,
-            &cfg,
-            &motionwarp::accept::LearnConfig::default(),
-        )
-        .map_err(anyhow::Error::msg)?;
-        match &model.accept {
-            Some(r) => println!(
-                "spotting acceptance rule: learned from {} candidates ({} whole gestures) in {:.1} s",
-                r.positives + r.negatives,
-                r.positives,
-                t.elapsed().as_secs_f64()
-            ),
-            None => println!("spotting acceptance rule: nothing to learn from (no rule)"),
+        let layers = train::Layers {
+            rescore: (!args.no_rescore).then(Default::default),
+            accept: (!args.no_accept_rule).then(Default::default),
+        };
+        train::fit_layers(&mut model, &clips, labels, &groups, &cfg, &layers)
+            .map_err(anyhow::Error::msg)?;
+        if let Some(r) = &model.rescore {
+            println!(
+                "discriminative layer: {} classes from {} held-out clips (fits {:.3} of them)",
+                r.classes.len(),
+                r.examples,
+                r.fit_accuracy
+            );
+        }
+        if !args.no_accept_rule {
+            match &model.accept {
+                Some(r) => println!(
+                    "spotting acceptance rule: learned from {} candidates ({} whole gestures)",
+                    r.positives + r.negatives,
+                    r.positives
+                ),
+                None => println!("spotting acceptance rule: nothing to learn from (no rule)"),
+            }
+        }
+        if layers.rescore.is_some() || layers.accept.is_some() {
+            println!("learned layers in {:.1} s", t.elapsed().as_secs_f64());
         }
     }
     // What `generate` needs: the hierarchy, tempo range, deviations' time scale, ranges.

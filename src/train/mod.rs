@@ -88,6 +88,8 @@ mod cut;
 mod delta;
 mod error;
 mod gates;
+mod held_out;
+mod layers;
 mod models;
 mod prepare;
 #[cfg(test)]
@@ -95,6 +97,8 @@ mod tests;
 
 pub use config::{FitOptions, FitSeconds, FitStats, Priors, TrainConfig};
 pub use error::TrainError;
+pub use held_out::{held_out, HeldOut, FALLBACK_GROUPS};
+pub use layers::{fit_layers, Layers};
 
 use crate::cluster::Dendrogram;
 use crate::features::{directness_over, path_length, FeatureMap};
@@ -384,6 +388,8 @@ pub fn fit_with_trees(
         // The hierarchy is the caller's to add: training sees motions, not files.
         skeleton: None,
         feature_ranges: Vec::new(),
+        // Learned afterwards from held-out models, by `rescore::learn`.
+        rescore: None,
     };
     Ok((model, stats, trees))
 }

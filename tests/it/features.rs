@@ -121,6 +121,7 @@ fn euler_is_a_passthrough_and_positions_are_optional() {
     let fm = FeatureMap::new(
         &FeatureConfig {
             rotation: Rotation::Euler,
+            positions: false,
             ..FeatureConfig::default()
         },
         &raw,
@@ -129,6 +130,47 @@ fn euler_is_a_passthrough_and_positions_are_optional() {
     assert_eq!(fm.names(), &raw[3..]);
     let frame = [5.0, 6.0, 7.0, 400.0, -10.0, 20.0, 1.0, 2.0, 3.0];
     assert_eq!(features(&fm, &frame), frame[3..].to_vec());
+}
+
+#[test]
+fn relative_positions_start_at_zero_and_keep_the_travel() {
+    let raw = raw_names(0);
+    let cfg = FeatureConfig {
+        rotation: Rotation::Euler,
+        ..FeatureConfig::default()
+    };
+    assert!(cfg.positions && cfg.relative_positions, "the default");
+    let fm = FeatureMap::new(&cfg, &raw).unwrap();
+    assert!(!fm.is_frame_local(), "a block's first frame is its origin");
+    // Two frames: the hips move 3 units along X and bob 1 up.
+    let block = [
+        50.0, 90.0, -20.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, //
+        53.0, 91.0, -20.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0,
+    ];
+    let mut out = Vec::new();
+    fm.apply_frames(&block, 2, &mut out);
+    assert_eq!(&out[..3], &[0.0, 0.0, 0.0]);
+    assert_eq!(&out[9..12], &[3.0, 1.0, 0.0]);
+    // The same motion elsewhere on the stage gives the same features.
+    let moved: Vec<f32> = block
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| if i % 9 < 3 { v + 400.0 } else { v })
+        .collect();
+    let mut out2 = Vec::new();
+    fm.apply_frames(&moved, 2, &mut out2);
+    assert_eq!(out, out2);
+    // Rotations pass through unchanged.
+    assert_eq!(&out[3..9], &block[3..9]);
+    // Raw positions (older models) keep the stage coordinates.
+    let raw_cfg = FeatureConfig {
+        relative_positions: false,
+        ..cfg
+    };
+    let fm = FeatureMap::new(&raw_cfg, &raw).unwrap();
+    fm.apply_frames(&block, 2, &mut out);
+    assert_eq!(&out[..3], &block[..3]);
+    assert!(fm.is_frame_local());
 }
 
 #[test]

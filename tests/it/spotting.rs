@@ -78,7 +78,7 @@ fn stream(model: &Model) -> (Vec<f32>, Vec<Truth>) {
             label: "piece",
         });
     }
-    let angles = compose::angle_channels(&model.channels);
+    let angles = compose::channel_kinds(&model.channels);
     let fps = 1.0 / model.frame_time;
     let mut s = compose::compose(
         &clips,

@@ -176,3 +176,44 @@ fn save_is_atomic_and_refuses_invalid_models() {
     assert_eq!(Model::load(&p).unwrap(), good);
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
 }
+
+/// A model with the version 3 fields (a discriminative layer, relative positions) comes back
+/// from its file equal; one written before them loads with raw positions and no layer; a
+/// layer that does not fit the clusters is refused by name.
+#[test]
+fn version_3_fields_round_trip_and_older_files_load() {
+    use motionwarp::rescore::{FitConfig, Rescorer};
+    let mut m: Model = serde_json::from_str(&model_json()).unwrap();
+    let mut classes: Vec<String> = m.clusters.iter().map(|c| c.label.clone()).collect();
+    classes.sort();
+    classes.dedup();
+    let x = [0.0, 1.0, 1.0, 0.0, 0.1, 0.9, 0.8, 0.2];
+    m.rescore = Some(Rescorer::fit(
+        classes,
+        &x,
+        &[0, 1, 0, 1],
+        &FitConfig::default(),
+    ));
+    assert!(m.features.relative_positions);
+    let back = load_text(&m.to_json()).unwrap();
+    assert_eq!(back.rescore, m.rescore);
+    assert_eq!(back.features, m.features);
+
+    let mut old: serde_json::Value = serde_json::from_str(&model_json()).unwrap();
+    old["schema_version"] = serde_json::json!(2);
+    old["features"]
+        .as_object_mut()
+        .unwrap()
+        .remove("relative_positions");
+    let old = load_text(&serde_json::to_string(&old).unwrap()).unwrap();
+    assert!(
+        !old.features.relative_positions,
+        "older files meant raw positions"
+    );
+    assert!(old.rescore.is_none());
+
+    let mut bad: serde_json::Value = serde_json::from_str(&m.to_json()).unwrap();
+    bad["rescore"]["classes"] = serde_json::json!(["wave", "jump"]);
+    let e = err(&serde_json::to_string(&bad).unwrap());
+    assert!(e.contains("rescore") && e.contains("squat"), "{e}");
+}

@@ -1,0 +1,52 @@
+//! The learned layers over a trained model's clusters, learned from one shared set of
+//! held-out models ([`super::held_out`]): the discriminative layer ([`crate::rescore`])
+//! and spotting's acceptance rule ([`crate::accept`]). Training them apart would train
+//! the held-out models twice.
+
+use super::{held_out, TrainConfig};
+use crate::model::Model;
+use crate::motion::Motion;
+
+/// Which layers [`fit_layers`] learns.
+#[derive(Clone, Debug, Default)]
+pub struct Layers {
+    /// Learn the discriminative layer.
+    pub rescore: Option<crate::rescore::FitConfig>,
+    /// Learn the acceptance rule.
+    pub accept: Option<crate::accept::LearnConfig>,
+}
+
+impl Layers {
+    /// Both layers with their default settings: what `motionwarp train` learns.
+    pub fn all() -> Self {
+        Layers {
+            rescore: Some(Default::default()),
+            accept: Some(Default::default()),
+        }
+    }
+}
+
+/// Learns the asked-for `layers` of `model` (trained with `cfg` on `clips` and `labels`)
+/// and stores them in it; `groups` gives each clip's group (for example its performer
+/// style; empty or a single group: clips are dealt into groups by index). A layer with
+/// nothing to learn from is left `None`.
+pub fn fit_layers(
+    model: &mut Model,
+    clips: &[Motion],
+    labels: &[String],
+    groups: &[String],
+    cfg: &TrainConfig,
+    layers: &Layers,
+) -> Result<(), String> {
+    if layers.rescore.is_none() && layers.accept.is_none() {
+        return Ok(());
+    }
+    let folds = held_out(clips, labels, groups, cfg).map_err(|e| e.to_string())?;
+    if let Some(fc) = &layers.rescore {
+        model.rescore = crate::rescore::learn(&folds, clips, labels, fc)?;
+    }
+    if let Some(lc) = &layers.accept {
+        model.accept = crate::accept::learn_from(&folds, clips, labels, lc)?;
+    }
+    Ok(())
+}
