@@ -766,33 +766,9 @@ impl Classifier {
     /// dynamic program) exceeds the best normalised cost so far is skipped: it cannot
     /// be nearer, so pruning never changes the result.
     fn nearest(&mut self, m: usize) -> (Verdict, f32) {
-        self.bounds(m);
-        // Nearest-first makes the best-so-far tight early; ties keep the index order.
-        self.order
-            .sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        let mut best = (NO_CLUSTER, f32::INFINITY);
-        for k in 0..self.order.len() {
-            let (lb, i) = self.order[k];
-            let n = self.clusters[i].proto.frames();
-            if self.pruning && lb > best.1 {
-                // Sorted: no later cluster can be nearer either.
-                self.pruned += (self.order.len() - k) as u64;
-                break;
-            }
-            let limit = if self.pruning {
-                raw_limit(best.1, n, m)
-            } else {
-                f32::INFINITY
-            };
-            let rest: &[f32] = if self.pruning { &self.rest[i] } else { &[] };
-            match self
-                .warper
-                .cost_below_rest(&self.clusters[i].proto, &self.seq, limit, rest)
-            {
-                Some(cost) => nearer(&mut best, i, cost, n, m, f32::INFINITY),
-                None => self.pruned += 1,
-            }
-        }
+        let mut best = [(NO_CLUSTER, f32::INFINITY)];
+        self.nearest_in(m, None, &mut best);
+        let best = best[0];
         (
             Verdict {
                 cluster: best.0,
@@ -803,26 +779,32 @@ impl Classifier {
         )
     }
 
-    /// The class the discriminative layer picks from every class's nearest normalised
-    /// cost, its nearest cluster and that cost. Each class's nearest is exact: a cluster
-    /// is skipped only when its bound exceeds its own class's best so far.
-    fn rescored(&mut self, m: usize) -> (Verdict, f32) {
+    /// The nearest (cluster, normalised cost) of the candidate in `best`: one slot for all
+    /// clusters, or with `class_of` one slot per class (cluster `i` competes in slot
+    /// `class_of[i]`). Clusters are visited nearest bound first, and one is skipped when
+    /// its bound or abandoned dynamic program exceeds its slot's best so far, so each
+    /// slot's answer is exact.
+    fn nearest_in(&mut self, m: usize, class_of: Option<&[usize]>, best: &mut [(usize, f32)]) {
         self.bounds(m);
+        // Nearest-first makes the best-so-far tight early; ties keep the index order.
         self.order
             .sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        let r = Arc::clone(self.rescore.as_ref().expect("rescoring needs a layer"));
-        self.class_best.fill((NO_CLUSTER, f32::INFINITY));
+        best.fill((NO_CLUSTER, f32::INFINITY));
         for k in 0..self.order.len() {
             let (lb, i) = self.order[k];
-            let class = r.class_of[i];
-            let best = self.class_best[class];
+            let slot = class_of.map_or(0, |c| c[i]);
             let n = self.clusters[i].proto.frames();
-            if self.pruning && lb > best.1 {
+            if self.pruning && lb > best[slot].1 {
+                if class_of.is_none() {
+                    // Sorted: no later cluster can be nearer either.
+                    self.pruned += (self.order.len() - k) as u64;
+                    break;
+                }
                 self.pruned += 1;
                 continue;
             }
             let limit = if self.pruning {
-                raw_limit(best.1, n, m)
+                raw_limit(best[slot].1, n, m)
             } else {
                 f32::INFINITY
             };
@@ -831,10 +813,20 @@ impl Classifier {
                 .warper
                 .cost_below_rest(&self.clusters[i].proto, &self.seq, limit, rest)
             {
-                Some(cost) => nearer(&mut self.class_best[class], i, cost, n, m, f32::INFINITY),
+                Some(cost) => nearer(&mut best[slot], i, cost, n, m, f32::INFINITY),
                 None => self.pruned += 1,
             }
         }
+    }
+
+    /// The class the discriminative layer picks from every class's nearest normalised
+    /// cost, its nearest cluster and that cost. Each class's nearest is exact: a cluster
+    /// is skipped only when its bound exceeds its own class's best so far.
+    fn rescored(&mut self, m: usize) -> (Verdict, f32) {
+        let r = Arc::clone(self.rescore.as_ref().expect("rescoring needs a layer"));
+        let mut class_best = std::mem::take(&mut self.class_best);
+        self.nearest_in(m, Some(&r.class_of), &mut class_best);
+        self.class_best = class_best;
         // A class without a finite cost counts as far as the farthest class that has one.
         let far = self
             .class_best
