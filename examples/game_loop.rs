@@ -1,17 +1,21 @@
-//! A game embedding the recogniser: one `Recognizer` per tracked player, fed one frame per tick
-//! from the game loop, triggering on gestures. No sockets, no threads, no allocation per frame.
+//! A game embedding the spotter: one `Spotter` per tracked player, fed one frame per tick from
+//! the game loop, triggering on gestures. No sockets, no threads, no allocation per frame.
 //!
 //! ```text
-//! cargo run --release --example game_loop [-- [models/default.json] [--budget CELLS]]
+//! cargo run --release --example game_loop [-- [models/default.json] [--windows] [--budget CELLS]]
 //! ```
 //!
-//! Without a model file argument it trains a small model on synthetic gestures first (a few
-//! seconds), so it runs on a fresh clone. `--budget` caps the recogniser's work per tick
-//! (`RecognizerConfig::budget`, in cells): what a game with a fixed frame budget sets. The "player" is a generated take of gestures with rest
-//! between them, standing in for the engine's skeleton pose each tick.
+//! It spots as `motionwarp serve` does by default: whole movements cut at rests, accepted by
+//! the model's learned rule. `--windows` spots with sliding windows instead (gestures back to
+//! back without rest), and `--budget` then caps their work per tick
+//! (`RecognizerConfig::budget`, in cells): what a game with a fixed frame budget sets. Without
+//! a model file argument it trains a small model on synthetic gestures first (a few seconds),
+//! so it runs on a fresh clone. The "player" is a generated take of gestures with rest between
+//! them, standing in for the engine's skeleton pose each tick.
 
 use motionwarp::model::Model;
-use motionwarp::recognizer::{Recognizer, RecognizerConfig};
+use motionwarp::recognizer::RecognizerConfig;
+use motionwarp::spotter::{Spotter, Spotting};
 use motionwarp::stream::Feed;
 use motionwarp::synth::{self, StreamConfig, SynthConfig};
 use motionwarp::train::{self, TrainConfig};
@@ -28,6 +32,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         None => None,
     };
+    let windows = match args.iter().position(|a| a == "--windows") {
+        Some(i) => {
+            args.remove(i);
+            true
+        }
+        None => false,
+    };
+    if budget.is_some() && !windows {
+        return Err("--budget caps the work of sliding windows: add --windows".into());
+    }
     let model = match args.first() {
         Some(path) => Model::load(path)?,
         None => {
@@ -43,11 +57,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
 
     // Construction allocates (ring, classifier scratch); `push` never does.
-    let config = RecognizerConfig {
-        budget,
-        ..RecognizerConfig::default()
+    let how = if windows {
+        Spotting::Windows(RecognizerConfig {
+            budget,
+            ..RecognizerConfig::default()
+        })
+    } else {
+        Spotting::default()
     };
-    let mut player = Recognizer::new(&model, &config)?;
+    let mut player = Spotter::new(&model, &how)?;
     // A second player would be `player.another()`: same model data, its own state.
     // The game's skeleton may name and order its channels differently: map by name once.
     let pose_source = synth::skeleton();
@@ -98,15 +116,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     tick_us.sort_by(f64::total_cmp);
     let q = |p: f64| tick_us[((p * tick_us.len() as f64) as usize).min(tick_us.len() - 1)];
+    let how = match player.windows() {
+        Some(r) => format!(
+            "a round of {} candidate windows every {} ticks; {} rounds dropped for the budget",
+            r.lengths().len(),
+            r.timing().hop,
+            r.dropped_rounds()
+        ),
+        None => format!(
+            "segments cut at rests: {} movements classified, each in the tick that ended it",
+            player.rounds().0
+        ),
+    };
     println!(
-        "recogniser cost per tick: p50 {:.1} µs, p99 {:.0} µs, max {:.0} µs \
-         (a round of {} candidate windows runs every {} ticks; {} rounds dropped for the budget)",
+        "spotter cost per tick: p50 {:.1} µs, p99 {:.0} µs, max {:.0} µs ({how})",
         q(0.5),
         q(0.99),
         tick_us[tick_us.len() - 1],
-        player.lengths().len(),
-        player.timing().hop,
-        player.dropped_rounds()
     );
     Ok(())
 }

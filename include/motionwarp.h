@@ -11,23 +11,38 @@
 #include <stddef.h>
 #include <stdint.h>
 
+// `mw_config::spotting`: whole movements cut at rests and accepted by the model's learned
+// rule, what `motionwarp serve` does by default (and `mw_open`).
+#define MW_SPOTTING_SEGMENTS 0
+
+// `mw_config::spotting`: sliding windows (`serve --spotting windows`): gestures may follow
+// each other without rest, and the work per push can be capped (`mw_config::budget`).
+#define MW_SPOTTING_WINDOWS 1
+
 // A recogniser for one performer (opaque to C). Open one per tracked player.
 typedef struct mw_recognizer mw_recognizer;
 
 // Recogniser settings for `mw_open_with`. Zero in a field means the default `serve` uses
 // (`mw_config c = {0};` is exactly `mw_open`).
 typedef struct {
-  // At most about this much classification work per `mw_push`, in cells (one element
-  // cost of one curve in a dynamic program, ≈ 0.33 ns on one AVX2 core); searches that do
-  // not fit go on at the next push, and rounds are dropped when the budget cannot keep up
-  // (`mw_dropped_rounds`). 0: no budget (a round's windows spread over one hop).
+  // Windows only: at most about this much classification work per `mw_push`, in cells
+  // (one element cost of one curve in a dynamic program, ≈ 0.33 ns on one AVX2 core);
+  // searches that do not fit go on at the next push, and rounds are dropped when the
+  // budget cannot keep up (`mw_dropped_rounds`). 0: no budget (a round's windows spread
+  // over one hop).
   uint64_t budget;
-  // Frames between classification rounds; 0: 0.1 s worth.
+  // Windows only: frames between classification rounds; 0: 0.1 s worth.
   uint32_t hop;
-  // Frames without a better window before a gesture is emitted; 0: 0.2 s worth.
+  // Windows only: frames without a better window before a gesture is emitted; 0: 0.2 s
+  // worth.
   uint32_t settle;
-  // Longest wait in frames from first finding a gesture to emitting it; 0: 0.6 s worth.
+  // Windows only: longest wait in frames from first finding a gesture to emitting it;
+  // 0: 0.6 s worth.
   uint32_t max_delay;
+  // How the stream is cut: `MW_SPOTTING_SEGMENTS` (0, the default: whole movements
+  // between rests; a segment is classified whole in the push that ends it) or
+  // `MW_SPOTTING_WINDOWS`.
+  uint32_t spotting;
 } mw_config;
 
 // One spotted gesture, filled by `mw_push` and `mw_flush`.
@@ -50,8 +65,9 @@ extern "C" {
 #endif // __cplusplus
 
 // Loads a model file (from `motionwarp train`) and opens a recogniser with the defaults
-// `motionwarp serve` uses. NULL on error; `mw_last_error()` says why. Allocates; call it
-// before the game loop, once per tracked player.
+// `motionwarp serve` uses (whole movements cut at rests, `MW_SPOTTING_SEGMENTS`). NULL on
+// error; `mw_last_error()` says why. Allocates; call it before the game loop, once per
+// tracked player.
 //
 // # Safety
 // `model_path` is NULL or a NUL-terminated string.
@@ -125,7 +141,7 @@ int mw_flush(mw_recognizer *r, mw_event *out);
 double mw_frame_time(const mw_recognizer *r);
 
 // Classification rounds dropped so far because `mw_config::budget` could not keep up (0
-// without a budget, or when `r` is NULL).
+// without a budget, with segments, or when `r` is NULL).
 //
 // # Safety
 // `r` is NULL or a live pointer from `mw_open`.

@@ -37,6 +37,7 @@ pub mod recognizer;
 pub mod retime;
 pub mod score;
 pub mod segment;
+pub mod spotter;
 pub mod stream;
 
 // The fuzz targets' entry points (fuzz/, and their bounded runs in `cargo test`).

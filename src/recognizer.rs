@@ -24,7 +24,6 @@
 //! that shares the model's read-only data.
 
 use crate::classify::{Cells, Classifier};
-#[cfg(doc)]
 use crate::features::FeatureMap;
 use crate::model::Model;
 use crate::stream::FrameRing;
@@ -97,21 +96,71 @@ pub struct ModelClassifier {
     classifier: Classifier,
     frames: Vec<usize>,
     windows: u64,
-    /// The recogniser keeps features, mapped once per frame ([`FeatureMap::is_frame_local`]).
-    local: bool,
+    /// What the recogniser keeps of each frame.
+    keep: Keep,
     mapped: Vec<f32>,
+    /// A window of kept features with its positions made relative to its first frame.
+    window: Vec<f32>,
+}
+
+/// What a [`ModelClassifier`] has the recogniser keep of each frame.
+enum Keep {
+    /// The raw channels: every window is mapped whole.
+    Raw,
+    /// Features, mapped once per frame by the model's map ([`FeatureMap::is_frame_local`]).
+    Features,
+    /// Features mapped once per frame by the model's map with absolute positions; a
+    /// window's position columns (`columns`) are then made relative to its first frame,
+    /// which is what the model's map with `relative_positions` gives the whole window.
+    RelativeAt {
+        map: FeatureMap,
+        columns: Vec<usize>,
+    },
 }
 
 impl ModelClassifier {
-    /// Wraps a classifier for `model`, or says what is wrong with the model.
+    /// Wraps a classifier for `model`, or says what is wrong with the model. Frames are
+    /// mapped to features once each when the model's features allow it: always, except
+    /// with `center` or a first-frame heading (relative positions are made relative per
+    /// window, from per-frame features).
     pub fn new(model: &Model) -> Result<Self, String> {
+        let mut c = ModelClassifier::whole_windows(model)?;
+        let map = c.classifier.feature_map();
+        if map.is_frame_local() {
+            c.keep = Keep::Features;
+        } else if map.config().relative_positions {
+            let mut fc = map.config().clone();
+            fc.relative_positions = false;
+            let absolute = FeatureMap::new(&fc, &model.channels).map_err(|e| e.to_string())?;
+            if absolute.is_frame_local() && absolute.names() == map.names() {
+                let columns = absolute
+                    .names()
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, n)| n.ends_with("position"))
+                    .map(|(k, _)| k)
+                    .collect();
+                c.keep = Keep::RelativeAt {
+                    map: absolute,
+                    columns,
+                };
+            }
+        }
+        Ok(c)
+    }
+
+    /// Wraps a classifier for `model` that maps every window whole from raw frames, whatever
+    /// its features: the reference the per-frame mapping of [`ModelClassifier::new`] is
+    /// checked against (same events, same score bits), and the baseline of its cost.
+    pub fn whole_windows(model: &Model) -> Result<Self, String> {
         let classifier = Classifier::try_new(model)?;
         Ok(ModelClassifier {
-            local: classifier.feature_map().is_frame_local(),
             classifier,
             frames: model.clusters.iter().map(|g| g.frames).collect(),
             windows: 0,
+            keep: Keep::Raw,
             mapped: Vec::with_capacity(model.curves()),
+            window: Vec::new(),
         })
     }
 
@@ -122,8 +171,16 @@ impl ModelClassifier {
             classifier: self.classifier.share(),
             frames: self.frames.clone(),
             windows: 0,
-            local: self.local,
+            keep: match &self.keep {
+                Keep::Raw => Keep::Raw,
+                Keep::Features => Keep::Features,
+                Keep::RelativeAt { map, columns } => Keep::RelativeAt {
+                    map: map.clone(),
+                    columns: columns.clone(),
+                },
+            },
             mapped: Vec::with_capacity(self.mapped.capacity()),
+            window: Vec::with_capacity(self.window.capacity()),
         }
     }
 
@@ -140,6 +197,33 @@ impl ModelClassifier {
     /// Windows classified so far (the recogniser's warm-up included).
     pub fn windows(&self) -> u64 {
         self.windows
+    }
+
+    /// Whether the recogniser keeps features mapped once per frame (else raw frames, each
+    /// window mapped whole).
+    pub fn maps_frames(&self) -> bool {
+        !matches!(self.keep, Keep::Raw)
+    }
+
+    /// The features the classifier compares for a window of `frames` kept frames (see
+    /// [`WindowClassifier::map_frame`]): the window itself, or with relative positions a
+    /// copy whose position columns are relative to its first frame. Equal, bit for bit, to
+    /// the model's map of the raw window (f32 subtraction rounds the exact difference once,
+    /// as the map's f64 difference rounded to f32 does). Allocates nothing once a window
+    /// of this length was made (the recogniser's warm-up makes the longest).
+    pub fn window_features<'a>(&'a mut self, kept: &'a [f32], frames: usize) -> &'a [f32] {
+        let Keep::RelativeAt { columns, .. } = &self.keep else {
+            return kept;
+        };
+        let c = self.classifier.curves();
+        self.window.clear();
+        self.window.extend_from_slice(&kept[..frames * c]);
+        for (t, row) in self.window.chunks_exact_mut(c).enumerate().take(frames) {
+            for &k in columns {
+                row[k] = kept[t * c + k] - kept[k];
+            }
+        }
+        &self.window
     }
 }
 
@@ -171,21 +255,19 @@ impl WindowClassifier for ModelClassifier {
         self.classifier.accepted_above(raw, frames, floor)
     }
     fn frame_width(&self) -> usize {
-        if self.local {
-            self.classifier.curves()
-        } else {
-            self.channels()
+        match self.keep {
+            Keep::Raw => self.channels(),
+            _ => self.classifier.curves(),
         }
     }
     fn map_frame(&mut self, raw: &[f32], out: &mut [f32]) {
-        if self.local {
-            self.classifier
-                .feature_map()
-                .apply_frames(raw, 1, &mut self.mapped);
-            out.copy_from_slice(&self.mapped);
-        } else {
-            out.copy_from_slice(raw);
-        }
+        let map = match &self.keep {
+            Keep::Raw => return out.copy_from_slice(raw),
+            Keep::Features => self.classifier.feature_map(),
+            Keep::RelativeAt { map, .. } => map,
+        };
+        map.apply_frames(raw, 1, &mut self.mapped);
+        out.copy_from_slice(&self.mapped);
     }
     fn begin_window(
         &mut self,
@@ -194,10 +276,18 @@ impl WindowClassifier for ModelClassifier {
         floor: f32,
     ) -> Poll<Option<(usize, f32)>> {
         self.windows += 1;
-        if self.local {
-            self.classifier.begin_above_features(window, frames, floor)
-        } else {
-            self.classifier.begin_above(window, frames, floor)
+        match self.keep {
+            Keep::Raw => self.classifier.begin_above(window, frames, floor),
+            Keep::Features => self.classifier.begin_above_features(window, frames, floor),
+            Keep::RelativeAt { .. } => {
+                // The relative copy lives in `self.window`; taken out for the call so the
+                // classifier can be borrowed beside it (no allocation: a move).
+                self.window_features(window, frames);
+                let w = std::mem::take(&mut self.window);
+                let r = self.classifier.begin_above_features(&w, frames, floor);
+                self.window = w;
+                r
+            }
         }
     }
     fn resume_window(&mut self, budget: &mut Cells) -> Poll<Option<(usize, f32)>> {

@@ -1,10 +1,11 @@
-//! What an `mw_recognizer *` points to: the recogniser `serve` runs for one performer, with the
+//! What an `mw_recognizer *` points to: the spotter `serve` runs for one performer, with the
 //! same feed in front of it (channel mapping by name, duplicate/late/restart handling), in
 //! safe Rust. `lib.rs` only turns C arguments into these calls.
 
 use crate::error::Failure;
 use mw::model::Model;
-use mw::recognizer::{Event, ModelClassifier, Recognizer, RecognizerConfig};
+use mw::recognizer::Event;
+use mw::spotter::{Spotter, Spotting};
 use mw::stream::{DropReason, Feed};
 use std::collections::VecDeque;
 use std::ffi::CString;
@@ -17,7 +18,7 @@ const QUEUE: usize = 16;
 /// A recogniser for one performer (opaque to C). Open one per tracked player.
 #[allow(non_camel_case_types)]
 pub struct mw_recognizer {
-    rec: Recognizer<ModelClassifier>,
+    rec: Spotter,
     feed: Feed,
     /// The sender's channel order, once declared (kept to rebuild the feed after a take).
     declared: Option<Vec<String>>,
@@ -31,11 +32,11 @@ pub struct mw_recognizer {
 }
 
 impl mw_recognizer {
-    /// Loads the model at `path` and builds its recogniser; the model's own errors (missing
+    /// Loads the model at `path` and builds its spotter; the model's own errors (missing
     /// file, bad JSON, failed validation) name the file.
-    pub(crate) fn open(path: &Path, config: &RecognizerConfig) -> Result<Self, Failure> {
+    pub(crate) fn open(path: &Path, how: &Spotting) -> Result<Self, Failure> {
         let model = Model::load(path).map_err(|e| Failure::Message(format!("mw_open: {e}")))?;
-        let rec = Recognizer::new(&model, config)
+        let rec = Spotter::new(&model, how)
             .map_err(|e| Failure::Message(format!("mw_open: {}: {e}", path.display())))?;
         let names = model
             .channels
@@ -69,7 +70,8 @@ impl mw_recognizer {
         self.frame_time
     }
 
-    /// Rounds skipped because a budget could not keep up (see `RecognizerConfig::budget`).
+    /// Rounds skipped because a budget could not keep up (see `RecognizerConfig::budget`;
+    /// 0 with segments).
     pub(crate) fn dropped_rounds(&self) -> u64 {
         self.rec.dropped_rounds()
     }

@@ -2,9 +2,10 @@
 //! `include/motionwarp.h` (generated from this crate by cbindgen and checked in; a test fails
 //! when they differ).
 //!
-//! Behind it is the recogniser `motionwarp serve` runs for each performer
-//! (`Recognizer::new(&model, &RecognizerConfig::default())`), with the same feed in front:
-//! the same events for the same frames. Every entry point catches panics and reports failures
+//! Behind it is the spotter `motionwarp serve` runs for each performer
+//! (`motionwarp::spotter::Spotter` with `serve`'s default spotting, whole movements cut at
+//! rests; sliding windows with `mw_config::spotting`), with the same feed in front: the same
+//! events for the same frames. Every entry point catches panics and reports failures
 //! as -1 or NULL with a thread-local message (`mw_last_error`); `mw_push` allocates nothing.
 
 mod error;
@@ -16,8 +17,16 @@ pub use handle::mw_recognizer;
 
 use error::{guard, Failure};
 use mw::recognizer::RecognizerConfig;
+use mw::spotter::Spotting;
 use std::ffi::{c_char, c_int, CStr};
 use std::path::PathBuf;
+
+/// `mw_config::spotting`: whole movements cut at rests and accepted by the model's learned
+/// rule, what `motionwarp serve` does by default (and `mw_open`).
+pub const MW_SPOTTING_SEGMENTS: u32 = 0;
+/// `mw_config::spotting`: sliding windows (`serve --spotting windows`): gestures may follow
+/// each other without rest, and the work per push can be capped (`mw_config::budget`).
+pub const MW_SPOTTING_WINDOWS: u32 = 1;
 
 /// Recogniser settings for `mw_open_with`. Zero in a field means the default `serve` uses
 /// (`mw_config c = {0};` is exactly `mw_open`).
@@ -25,28 +34,52 @@ use std::path::PathBuf;
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default)]
 pub struct mw_config {
-    /// At most about this much classification work per `mw_push`, in cells (one element
-    /// cost of one curve in a dynamic program, ≈ 0.33 ns on one AVX2 core); searches that do
-    /// not fit go on at the next push, and rounds are dropped when the budget cannot keep up
-    /// (`mw_dropped_rounds`). 0: no budget (a round's windows spread over one hop).
+    /// Windows only: at most about this much classification work per `mw_push`, in cells
+    /// (one element cost of one curve in a dynamic program, ≈ 0.33 ns on one AVX2 core);
+    /// searches that do not fit go on at the next push, and rounds are dropped when the
+    /// budget cannot keep up (`mw_dropped_rounds`). 0: no budget (a round's windows spread
+    /// over one hop).
     pub budget: u64,
-    /// Frames between classification rounds; 0: 0.1 s worth.
+    /// Windows only: frames between classification rounds; 0: 0.1 s worth.
     pub hop: u32,
-    /// Frames without a better window before a gesture is emitted; 0: 0.2 s worth.
+    /// Windows only: frames without a better window before a gesture is emitted; 0: 0.2 s
+    /// worth.
     pub settle: u32,
-    /// Longest wait in frames from first finding a gesture to emitting it; 0: 0.6 s worth.
+    /// Windows only: longest wait in frames from first finding a gesture to emitting it;
+    /// 0: 0.6 s worth.
     pub max_delay: u32,
+    /// How the stream is cut: `MW_SPOTTING_SEGMENTS` (0, the default: whole movements
+    /// between rests; a segment is classified whole in the push that ends it) or
+    /// `MW_SPOTTING_WINDOWS`.
+    pub spotting: u32,
 }
 
 impl mw_config {
-    fn recognizer(&self) -> RecognizerConfig {
+    /// The spotting these settings select, or why they are contradictory.
+    fn spotting(&self) -> Result<Spotting, Failure> {
         let frames = |v: u32| (v > 0).then_some(v as usize);
-        RecognizerConfig {
-            budget: (self.budget > 0).then_some(self.budget),
-            hop: frames(self.hop),
-            settle: frames(self.settle),
-            max_delay: frames(self.max_delay),
-            ..RecognizerConfig::default()
+        match self.spotting {
+            MW_SPOTTING_WINDOWS => Ok(Spotting::Windows(RecognizerConfig {
+                budget: (self.budget > 0).then_some(self.budget),
+                hop: frames(self.hop),
+                settle: frames(self.settle),
+                max_delay: frames(self.max_delay),
+                ..RecognizerConfig::default()
+            })),
+            MW_SPOTTING_SEGMENTS => {
+                if self.budget > 0 || self.hop > 0 || self.settle > 0 || self.max_delay > 0 {
+                    return Err(Failure::Message(
+                        "mw_open: budget, hop, settle and max_delay are settings of sliding \
+                         windows; set spotting = MW_SPOTTING_WINDOWS (1) to use them"
+                            .into(),
+                    ));
+                }
+                Ok(Spotting::default())
+            }
+            other => Err(Failure::Message(format!(
+                "mw_open: spotting is {other}; expected MW_SPOTTING_SEGMENTS (0) or \
+                 MW_SPOTTING_WINDOWS (1)"
+            ))),
         }
     }
 }
@@ -84,8 +117,9 @@ unsafe fn with_handle<T>(
 }
 
 /// Loads a model file (from `motionwarp train`) and opens a recogniser with the defaults
-/// `motionwarp serve` uses. NULL on error; `mw_last_error()` says why. Allocates; call it
-/// before the game loop, once per tracked player.
+/// `motionwarp serve` uses (whole movements cut at rests, `MW_SPOTTING_SEGMENTS`). NULL on
+/// error; `mw_last_error()` says why. Allocates; call it before the game loop, once per
+/// tracked player.
 ///
 /// # Safety
 /// `model_path` is NULL or a NUL-terminated string.
@@ -110,7 +144,7 @@ pub unsafe extern "C" fn mw_open_with(
         }
         let path = path_of(unsafe { CStr::from_ptr(model_path) })?;
         let config = unsafe { config.as_ref() }.copied().unwrap_or_default();
-        let h = mw_recognizer::open(&path, &config.recognizer())?;
+        let h = mw_recognizer::open(&path, &config.spotting()?)?;
         Ok(Box::into_raw(Box::new(h)))
     })
 }
@@ -283,7 +317,7 @@ pub unsafe extern "C" fn mw_frame_time(r: *const mw_recognizer) -> f64 {
 }
 
 /// Classification rounds dropped so far because `mw_config::budget` could not keep up (0
-/// without a budget, or when `r` is NULL).
+/// without a budget, with segments, or when `r` is NULL).
 ///
 /// # Safety
 /// `r` is NULL or a live pointer from `mw_open`.

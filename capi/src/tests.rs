@@ -2,8 +2,8 @@
 //! allocation in `mw_push`, a panic contained.
 
 use super::*;
+use mw::daemon::{make_spotter, Spotting};
 use mw::model::Model;
-use mw::recognizer::Recognizer;
 use mw::stream::Feed;
 use mw::synth::{self, StreamConfig};
 use std::ffi::CString;
@@ -203,8 +203,17 @@ fn a_panic_inside_a_call_poisons_only_that_handle() {
 }
 
 /// A synthetic take in the sender's own channel order, and what `serve`'s per-performer loop
-/// (`daemon::worker`: feed, restart → flush + reset, `push_indexed`) emits for `indices`.
+/// (`daemon::worker`: feed, restart → flush + reset, `push_indexed`) emits for `indices`
+/// with its default spotting.
 fn take_and_serve_events(indices: &[i64]) -> (Vec<String>, Vec<Vec<f32>>, Vec<Seen>) {
+    take_and_spotted_events(indices, &Spotting::default())
+}
+
+/// [`take_and_serve_events`] with the spotting `how` (`serve --spotting …`).
+fn take_and_spotted_events(
+    indices: &[i64],
+    how: &Spotting,
+) -> (Vec<String>, Vec<Vec<f32>>, Vec<Seen>) {
     let model = Model::load(MODEL).unwrap();
     let (take, _) = synth::stream_data(&StreamConfig {
         gestures: 12,
@@ -219,7 +228,7 @@ fn take_and_serve_events(indices: &[i64]) -> (Vec<String>, Vec<Vec<f32>>, Vec<Se
 
     let mut feed = Feed::new(&model.channels);
     feed.skeleton(&names);
-    let mut rec = Recognizer::new(&model, &RecognizerConfig::default()).unwrap();
+    let mut rec = make_spotter(&model, how).unwrap();
     let mut events = Vec::new();
     for (f, &i) in frames.iter().zip(indices) {
         if let Ok(a) = feed.frame(Some(i), f) {
@@ -261,34 +270,99 @@ fn pushes_give_exactly_the_events_serve_gives() {
 
     unsafe {
         let r = open();
-        let cs: Vec<CString> = names.iter().map(|s| c(s)).collect();
-        let ptrs: Vec<*const c_char> = cs.iter().map(|s| s.as_ptr()).collect();
-        assert_eq!(mw_set_channels(r, ptrs.as_ptr(), ptrs.len()), 0);
-        let mut got = Vec::new();
-        let mut ev = blank();
-        for (f, &i) in frames.iter().zip(&idx) {
-            match mw_push(r, f.as_ptr(), f.len(), i, &mut ev) {
-                1 => got.push(seen_c(&ev)),
-                0 => {}
-                e => panic!("mw_push {e}: {}", last_error()),
-            }
-        }
-        while mw_flush(r, &mut ev) == 1 {
-            got.push(seen_c(&ev));
-        }
-        assert_eq!(got, want);
-
+        assert_eq!(push_take(r, &names, &frames, &idx), want);
         // After the flush the take starts afresh: the same frames give the same events again.
-        let mut again = Vec::new();
-        for (f, &i) in frames.iter().zip(&idx) {
-            if mw_push(r, f.as_ptr(), f.len(), i, &mut ev) == 1 {
-                again.push(seen_c(&ev));
-            }
+        assert_eq!(push_take(r, &names, &frames, &idx), want);
+        mw_close(r);
+    }
+}
+
+/// Declares `names` on `r`, pushes every frame with its index, flushes: the events.
+unsafe fn push_take(
+    r: *mut mw_recognizer,
+    names: &[String],
+    frames: &[Vec<f32>],
+    idx: &[i64],
+) -> Vec<Seen> {
+    let cs: Vec<CString> = names.iter().map(|s| c(s)).collect();
+    let ptrs: Vec<*const c_char> = cs.iter().map(|s| s.as_ptr()).collect();
+    assert_eq!(unsafe { mw_set_channels(r, ptrs.as_ptr(), ptrs.len()) }, 0);
+    let mut got = Vec::new();
+    let mut ev = blank();
+    for (f, &i) in frames.iter().zip(idx) {
+        match unsafe { mw_push(r, f.as_ptr(), f.len(), i, &mut ev) } {
+            1 => got.push(seen_c(&ev)),
+            0 => {}
+            e => panic!("mw_push {e}: {}", last_error()),
         }
-        while mw_flush(r, &mut ev) == 1 {
-            again.push(seen_c(&ev));
-        }
-        assert_eq!(again, want);
+    }
+    while unsafe { mw_flush(r, &mut ev) } == 1 {
+        got.push(seen_c(&ev));
+    }
+    got
+}
+
+#[test]
+fn the_default_is_serves_default_and_windows_are_selectable() {
+    let idx: Vec<i64> = (0..1200).collect();
+    let (names, frames, segments) = take_and_serve_events(&idx);
+    let windows_how = Spotting::Windows(RecognizerConfig::default());
+    let (_, _, windows) = take_and_spotted_events(&idx, &windows_how);
+    // The two ways differ on this take, so matching one is not matching the other.
+    assert!(segments.len() >= 4, "{segments:?}");
+    assert_ne!(
+        segments, windows,
+        "the take does not tell the two spottings apart"
+    );
+    unsafe {
+        let r = open();
+        assert_eq!(push_take(r, &names, &frames, &idx), segments, "mw_open");
+        mw_close(r);
+        let zero = mw_config::default();
+        let r = mw_open_with(c(MODEL).as_ptr(), &zero);
+        assert!(!r.is_null(), "{}", last_error());
+        assert_eq!(push_take(r, &names, &frames, &idx), segments, "{{0}}");
+        mw_close(r);
+        let w = mw_config {
+            spotting: MW_SPOTTING_WINDOWS,
+            ..mw_config::default()
+        };
+        let r = mw_open_with(c(MODEL).as_ptr(), &w);
+        assert!(!r.is_null(), "{}", last_error());
+        assert_eq!(push_take(r, &names, &frames, &idx), windows, "windows");
+        mw_close(r);
+    }
+}
+
+#[test]
+fn window_settings_without_windows_or_an_unknown_spotting_are_refused() {
+    let model = c(MODEL);
+    unsafe {
+        let budget = mw_config {
+            budget: 100_000,
+            ..mw_config::default()
+        };
+        fails(
+            mw_open_with(model.as_ptr(), &budget),
+            std::ptr::null_mut(),
+            "set spotting = MW_SPOTTING_WINDOWS",
+        );
+        let odd = mw_config {
+            spotting: 7,
+            ..mw_config::default()
+        };
+        fails(
+            mw_open_with(model.as_ptr(), &odd),
+            std::ptr::null_mut(),
+            "spotting is 7",
+        );
+        let windows = mw_config {
+            budget: 100_000,
+            spotting: MW_SPOTTING_WINDOWS,
+            ..mw_config::default()
+        };
+        let r = mw_open_with(model.as_ptr(), &windows);
+        assert!(!r.is_null(), "{}", last_error());
         mw_close(r);
     }
 }
@@ -345,21 +419,7 @@ fn a_take_sent_as_quaternions_gives_the_events_of_its_euler_form() {
         .collect();
     unsafe {
         let r = open();
-        let cs: Vec<CString> = qnames.iter().map(|s| c(s)).collect();
-        let ptrs: Vec<*const c_char> = cs.iter().map(|s| s.as_ptr()).collect();
-        assert_eq!(mw_set_channels(r, ptrs.as_ptr(), ptrs.len()), 0);
-        let mut got = Vec::new();
-        let mut ev = blank();
-        for (f, &i) in qframes.iter().zip(&idx) {
-            match mw_push(r, f.as_ptr(), f.len(), i, &mut ev) {
-                1 => got.push(seen_c(&ev)),
-                0 => {}
-                e => panic!("mw_push {e}: {}", last_error()),
-            }
-        }
-        while mw_flush(r, &mut ev) == 1 {
-            got.push(seen_c(&ev));
-        }
+        let got = push_take(r, &qnames, &qframes, &idx);
         mw_close(r);
         // The same gestures over the same frames; scores equal up to f32 rounding of the
         // quaternions sent.

@@ -3,8 +3,8 @@
 //! synthetic take (`motionwarp synth --stream`) exactly as `serve`'s per-performer loop does.
 //! Without a C compiler or python3 the test says so and skips that part.
 
+use mw::daemon::{make_spotter, Spotting};
 use mw::model::Model;
-use mw::recognizer::{Recognizer, RecognizerConfig};
 use mw::stream::Feed;
 use mw::synth::{self, StreamConfig};
 use std::path::{Path, PathBuf};
@@ -29,7 +29,8 @@ fn lib_dir() -> PathBuf {
     dir
 }
 
-/// What `motionwarp replay` + `serve` make of the take: the BVH read as `replay` reads it,
+/// What `motionwarp replay` + `serve` (its default spotting) make of the take: the BVH read
+/// as `replay` reads it,
 /// its skeleton declared, every frame pushed with its frame number, restarts flushed, and
 /// the end of the take flushed, as `daemon::worker` does.
 fn serve_events(model: &Path, take: &Path) -> Vec<Line> {
@@ -38,7 +39,7 @@ fn serve_events(model: &Path, take: &Path) -> Vec<Line> {
     let w = d.skeleton.channel_count();
     let mut feed = Feed::new(&model.channels);
     feed.skeleton(&d.skeleton.channel_names());
-    let mut rec = Recognizer::new(&model, &RecognizerConfig::default()).unwrap();
+    let mut rec = make_spotter(&model, &Spotting::default()).unwrap();
     let mut out = Vec::new();
     let mut keep = |e: mw::recognizer::Event| {
         out.push((

@@ -38,6 +38,9 @@ fn the_checked_in_header_is_the_generated_one() {
         "int mw_push(mw_recognizer *r, const float *frame, size_t n, int64_t index, mw_event *out);",
         "int mw_flush(mw_recognizer *r, mw_event *out);",
         "void mw_close(mw_recognizer *r);",
+        "#define MW_SPOTTING_SEGMENTS 0",
+        "#define MW_SPOTTING_WINDOWS 1",
+        "uint32_t spotting;",
     ] {
         assert!(generated.contains(name), "the header lacks {name:?}");
     }

@@ -1,8 +1,16 @@
-//! `motionwarp bench stream`: N synthetic performers through the real spotting path
-//! ([`motionwarp::stream::Feed`] → [`Recognizer`] → [`motionwarp::classify::Classifier`]),
-//! in-process, no sockets.
+//! `motionwarp bench stream`: N performers through the real spotting path
+//! ([`motionwarp::stream::Feed`] → [`Spotter`] → [`motionwarp::classify::Classifier`]),
+//! in-process, no sockets. The spotter is the default one (whole movements cut at rests,
+//! what `serve` runs), or sliding windows with `--spotting windows`.
 //!
-//! The model has `classes × prototypes-per-class` clusters, built one of two ways:
+//! With `--model FILE` the performers spot with that model: synthetic takes (the model must
+//! take the synthetic skeleton's channels), or with `--clips DIR --labels CSV` streams
+//! composed from those clips with 1.5 s rests ([`motionwarp::compose`]). A model keeps its
+//! own frame rate: performers sending at another `--fps` are resampled to it one frame at a
+//! time ([`StreamRetimer`]), as `serve --input-fps` does, and the resampling is timed with
+//! the push.
+//!
+//! Otherwise the model has `classes × prototypes-per-class` clusters, built one of two ways:
 //!
 //! - **distinct** (the default): [`train::fit`] on `classes` genuinely different synthetic
 //!   classes ([`synth::distinct_classes`]: the 7 gestures, then gestures of the arms and of the
@@ -18,15 +26,24 @@
 //! generated at the frame rate that makes them that long).
 
 use super::cpu::thread_cpu_ns;
+use super::spot_args::SpottingArg;
 use anyhow::{bail, Context};
-use motionwarp::bvh::Selection;
+use motionwarp::bvh::{self, Selection};
+use motionwarp::compose::{self, ComposeConfig};
 use motionwarp::model::Model;
+use motionwarp::motion::Motion;
 use motionwarp::recognizer::score::{score, Spotted, Truth};
-use motionwarp::recognizer::{Event, Recognizer, RecognizerConfig};
+use motionwarp::recognizer::{Event, RecognizerConfig};
+use motionwarp::retime::{self, StreamRetimer};
+use motionwarp::segment::SegmentConfig;
+use motionwarp::spotter::{Spotter, Spotting};
 use motionwarp::stream::Feed;
 use motionwarp::synth::{self, StreamConfig, SynthConfig, TruthSpan};
 use motionwarp::train::{self, TrainConfig};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
 use std::collections::BTreeMap;
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// Nominal length of a synthetic gesture, seconds.
@@ -67,16 +84,37 @@ pub struct StreamArgs {
     /// Worker threads (performers split between them).
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
-    /// Classification work per push, in cells (`RecognizerConfig::budget`); default: none.
+    /// How each performer's stream is cut: `segments` (whole movements between rests, what
+    /// `serve` does by default) or `windows` (sliding windows).
+    #[arg(long, value_enum, default_value = "segments")]
+    pub spotting: SpottingArg,
+    /// Windows: classification work per push, in cells (`RecognizerConfig::budget`);
+    /// default: none.
     #[arg(long)]
     pub budget: Option<u64>,
-    /// Seconds between classification rounds (`RecognizerConfig::hop`; default 0.1).
+    /// Windows: seconds between classification rounds (`RecognizerConfig::hop`; default 0.1).
     #[arg(long)]
     pub hop_seconds: Option<f32>,
-    /// Give every performer's recogniser its own copy of the model (`Recognizer::new` each)
-    /// instead of sharing one (`Recognizer::another`): for measuring what sharing buys.
+    /// Give every performer's spotter its own copy of the model (`Spotter::new` each)
+    /// instead of sharing one (`Spotter::another`): for measuring what sharing buys.
     #[arg(long)]
     pub unshared: bool,
+    /// Spot with this model file instead of a synthetic one (kept at its own frame rate;
+    /// performers at another --fps are resampled to it as `serve --input-fps` does).
+    /// --classes, --prototypes-per-class, --copies and --gesture-seconds do not apply.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// With --model: the performers play streams composed from the BVH clips under this
+    /// folder (1.5 s rests between clips, each performer its own order) instead of
+    /// synthetic takes. Needs --labels.
+    #[arg(long, requires = "model", requires = "labels")]
+    pub clips: Option<PathBuf>,
+    /// With --clips: the labels CSV (`file` column and --label-column).
+    #[arg(long, requires = "clips")]
+    pub labels: Option<PathBuf>,
+    /// With --clips: the column of --labels holding each clip's label.
+    #[arg(long, default_value = "label")]
+    pub label_column: String,
     /// Seed of the synthetic data.
     #[arg(long, default_value_t = 3)]
     pub seed: u64,
@@ -200,7 +238,9 @@ fn distinct_model(
 
 struct Lane {
     feed: Feed,
-    rec: Recognizer<motionwarp::recognizer::ModelClassifier>,
+    rec: Spotter,
+    /// The sender's rate to the model's, when they differ (`serve --input-fps`).
+    retime: Option<StreamRetimer>,
     stream: usize,
     offset: usize,
     rounds: u64,
@@ -245,7 +285,18 @@ fn drive(lanes: &mut [Lane], streams: &[Take], frames: usize) -> Samples {
             let frame = &take.values[f * take.width..(f + 1) * take.width];
             let (t0, c0) = (Instant::now(), thread_cpu_ns());
             let ev = match l.feed.frame(Some(t as i64), frame) {
-                Ok(a) => l.rec.push_indexed(a.values, a.index),
+                Ok(a) => match &mut l.retime {
+                    None => l.rec.push_indexed(a.values, a.index),
+                    Some(r) => {
+                        r.push(a.values, a.index);
+                        while let Some((f, k)) = r.pop() {
+                            if let Some(e) = l.rec.push_indexed(f, k) {
+                                l.events.push(sender_numbering(r, e));
+                            }
+                        }
+                        None
+                    }
+                },
                 Err(_) => None,
             };
             let c1 = thread_cpu_ns();
@@ -253,14 +304,16 @@ fn drive(lanes: &mut [Lane], streams: &[Take], frames: usize) -> Samples {
             s.frame_ns.push(ns);
             s.frame_cpu_ns
                 .push(c1.saturating_sub(c0).min(u32::MAX as u64) as u32);
-            if l.rec.rounds() != l.rounds {
-                l.rounds = l.rec.rounds();
-                // A round may be spread over the pushes of a hop: its own clock sums the parts.
-                let round = l.rec.last_round_us().saturating_mul(1000);
+            let (rounds, us) = l.rec.rounds();
+            if rounds != l.rounds {
+                l.rounds = rounds;
+                // A round may be spread over the pushes of a hop: its own clock sums the
+                // parts. A segment is one classification.
+                let round = us.saturating_mul(1000);
                 s.round_ns.push(round);
-                s.windows += l.rec.last_round_windows() as u64;
-                let w = l.rec.last_round_windows().max(1);
-                s.window_ns.push(round / w);
+                let w = l.rec.windows().map_or(1, |r| r.last_round_windows());
+                s.windows += w as u64;
+                s.window_ns.push(round / w.max(1));
             }
             if let Some(e) = ev {
                 l.events.push(e);
@@ -268,6 +321,14 @@ fn drive(lanes: &mut [Lane], streams: &[Take], frames: usize) -> Samples {
         }
     }
     s
+}
+
+/// An event of a resampled stream in the sender's numbering, as `serve` reports it.
+fn sender_numbering(r: &StreamRetimer, mut e: Event) -> Event {
+    e.start_frame = r.to_sender(e.start_frame);
+    e.end_frame = r.to_sender(e.end_frame);
+    e.emitted_frame = r.to_sender(e.emitted_frame);
+    e
 }
 
 fn quantile_us(v: &mut [u32], q: f64) -> f64 {
@@ -315,18 +376,19 @@ fn lane_truth(l: &Lane, take: &Take, frames: usize, tail: usize) -> (Vec<Truth>,
 
 /// Event precision and recall of every lane against its take's truth (labels must match and
 /// overlap at least half the gesture, as `motionwarp demo` scores). Recall counts only the
-/// gestures wholly inside the run that end at least two hops before it (by then a round
-/// has classified the windows ending at the gesture's end, and the final flush emits what
-/// is pending); an event on another gesture is still a correct one for precision.
+/// gestures wholly inside the run that end at least `tail` frames before it (two hops of
+/// windows, by when a round has classified the windows ending at the gesture's end, or 1 s
+/// for segments, by when the rest has closed the movement; the final flush emits what is
+/// pending); an event on another gesture is still a correct one for precision.
 fn spotting_score(
     lanes: &[Lane],
     streams: &[Take],
     frames: usize,
+    tail: usize,
     gesture: &[String],
 ) -> (usize, usize, f64, f64) {
     let (mut tp_all, mut tp_whole, mut events, mut whole_n) = (0, 0, 0, 0);
     for l in lanes {
-        let tail = 2 * l.rec.timing().hop;
         let (whole, cut) = lane_truth(l, &streams[l.stream], frames, tail);
         let spotted: Vec<Spotted> = l
             .events
@@ -351,6 +413,148 @@ fn spotting_score(
     )
 }
 
+/// The model file's spotting streams: synthetic takes in the synthetic skeleton, or clips
+/// composed with rests (`--clips`), at the model's rate, and the skeleton they declare.
+fn file_streams(a: &StreamArgs, model: &Model) -> anyhow::Result<(Vec<Take>, Vec<String>)> {
+    let Some(dir) = &a.clips else {
+        let names = synth::skeleton().channel_names();
+        let mut feed = Feed::new(&model.channels);
+        let missing = feed.skeleton(&names).newly_missing.unwrap_or_default();
+        if !missing.is_empty() {
+            bail!(
+                "the model takes {} channels the synthetic skeleton lacks ({}…): give its \
+                 clips with --clips DIR --labels CSV",
+                missing.len(),
+                missing[0]
+            );
+        }
+        let seconds = model.clusters.iter().map(|g| g.frames).sum::<usize>() as f32
+            * model.frame_time
+            / model.clusters.len() as f32;
+        let takes = (0..a.performers.min(8))
+            .map(|i| {
+                let (d, spans) = synth::stream_data(&StreamConfig {
+                    gestures: ((a.seconds / seconds.max(0.5)) as usize / 2).max(2),
+                    seed: a.seed + 100 + i as u64,
+                    fps: 1.0 / model.frame_time,
+                    ..StreamConfig::default()
+                });
+                let width = d.skeleton.channel_count();
+                Take {
+                    values: d.values,
+                    width,
+                    spans,
+                }
+            })
+            .collect();
+        return Ok((takes, names));
+    };
+    let labels_csv = a.labels.as_ref().context("--clips needs --labels")?;
+    let labels = super::labels::Labels::read(labels_csv, &a.label_column, None)?;
+    let files = bvh::find_files(std::slice::from_ref(dir))?;
+    if files.is_empty() {
+        bail!("{}: no .bvh files", dir.display());
+    }
+    let mut clips = Vec::with_capacity(files.len());
+    for f in &files {
+        let (label, _) = labels.get(f)?;
+        let data = bvh::read(f)?;
+        if retime::rates_differ(data.frame_time as f32, model.frame_time) {
+            bail!(
+                "{}: {} s per frame, the model {} s: the clips must be at the model's rate",
+                f.display(),
+                data.frame_time,
+                model.frame_time
+            );
+        }
+        let names = data.skeleton.channel_names();
+        let index = model
+            .channels
+            .iter()
+            .map(|c| {
+                names.iter().position(|n| n == c).with_context(|| {
+                    format!(
+                        "{}: has no channel `{c}`, which the model needs",
+                        f.display()
+                    )
+                })
+            })
+            .collect::<anyhow::Result<Vec<usize>>>()?;
+        let values: Vec<f32> = data
+            .values
+            .chunks_exact(names.len())
+            .flat_map(|fr| index.iter().map(move |&i| fr[i]))
+            .collect();
+        clips.push((values, label));
+    }
+    let kinds = compose::channel_kinds(&model.channels);
+    let fps = 1.0 / model.frame_time;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(a.seed);
+    let takes = (0..a.performers.min(8))
+        .map(|i| {
+            let mut order: Vec<usize> = (0..clips.len()).collect();
+            order.shuffle(&mut rng);
+            // About as many clips as fill the run (they repeat when it is longer).
+            let mut playing = Vec::new();
+            let mut frames = 0.0;
+            for &k in order.iter().cycle() {
+                if frames > a.seconds * fps {
+                    break;
+                }
+                frames += (clips[k].0.len() / kinds.len()) as f32 + 1.5 * fps;
+                playing.push(compose::Clip {
+                    values: &clips[k].0,
+                    label: &clips[k].1,
+                });
+            }
+            let c = compose::compose(
+                &playing,
+                &kinds,
+                fps,
+                &ComposeConfig {
+                    seed: a.seed + i as u64,
+                    ..ComposeConfig::default()
+                },
+            );
+            Take {
+                values: c.values,
+                width: kinds.len(),
+                spans: c
+                    .truth
+                    .into_iter()
+                    .map(|t| TruthSpan {
+                        label: t.label,
+                        start_frame: t.start as usize,
+                        end_frame: t.end as usize + 1,
+                    })
+                    .collect(),
+            }
+        })
+        .collect();
+    Ok((takes, model.channels.clone()))
+}
+
+/// `take` (at `from` seconds per frame) as a sender at `to` seconds per frame sends it: every
+/// channel resampled ([`retime::resample`]), the truth spans moved to the new frames.
+fn resend(take: Take, names: &[String], from: f32, to: f32) -> Take {
+    let m = Motion::new(names.to_vec(), from, "bench".into(), take.values);
+    let r = retime::resample(&m, to);
+    let at = |f: usize| ((f as f64 * from as f64 / to as f64).round() as usize).min(r.frames());
+    Take {
+        width: take.width,
+        spans: take
+            .spans
+            .into_iter()
+            .map(|s| TruthSpan {
+                start_frame: at(s.start_frame),
+                end_frame: at(s.end_frame),
+                label: s.label,
+            })
+            .collect(),
+        values: r.values,
+    }
+}
+
 /// Runs `motionwarp bench stream`.
 pub fn run(a: StreamArgs) -> anyhow::Result<()> {
     if a.performers == 0 || a.classes == 0 || a.prototypes_per_class == 0 {
@@ -359,56 +563,52 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
     if !(a.fps > 0.0 && a.seconds > 0.0 && a.gesture_seconds > 0.0) {
         bail!("--fps, --seconds and --gesture-seconds must be positive");
     }
-    let synth_fps = a.fps * a.gesture_seconds / SYNTH_SECONDS;
-    // The classes the streams perform: the model's with the distinct model, the 7 gestures
-    // the copies were trained on otherwise.
-    let (bm, performed) = if a.copies {
-        (copies_model(&a, synth_fps)?, Vec::new())
-    } else {
-        let names = synth::distinct_classes(a.classes).with_context(|| {
-            format!(
-                "--classes {}: the synthetic generator has {} distinct classes ({} gestures \
-                 and {} composites of them); ask for at most that many, or add --copies to \
-                 repeat a smaller model's clusters",
-                a.classes,
-                synth::DISTINCT_CLASSES,
-                synth::CLASSES.len(),
-                synth::COMPOSITES.len()
-            )
-        })?;
-        (distinct_model(&a, synth_fps, &names)?, names)
+    let (bm, streams, declared, kind) = match &a.model {
+        Some(path) => {
+            let model = Model::load(path)?;
+            let (streams, declared) = file_streams(&a, &model)?;
+            let from = model.frame_time;
+            let streams = if retime::rates_differ(1.0 / a.fps, from) {
+                streams
+                    .into_iter()
+                    .map(|t| resend(t, &declared, from, 1.0 / a.fps))
+                    .collect()
+            } else {
+                streams
+            };
+            let bm = BenchModel {
+                trained: model.clusters.len(),
+                gesture: model.clusters.iter().map(|g| g.label.clone()).collect(),
+                model,
+            };
+            (bm, streams, declared, "file")
+        }
+        None => {
+            let (bm, streams) = synthetic(&a)?;
+            let kind = if a.copies { "copies" } else { "distinct" };
+            (bm, streams, synth::skeleton().channel_names(), kind)
+        }
     };
     let model = &bm.model;
-    let class_count = performed.len().max(synth::CLASSES.len());
     let frames = (a.seconds * a.fps).round() as usize;
-    // A few distinct takes, shared by the performers at different offsets. Each performs
-    // every class at least once, and about as many gestures as fit in the run.
-    let streams: Vec<Take> = (0..a.performers.min(8))
-        .map(|i| {
-            let (d, spans) = synth::stream_data(&StreamConfig {
-                gestures: ((a.seconds / a.gesture_seconds) as usize / 2)
-                    .max(2)
-                    .max(if a.copies { 0 } else { class_count }),
-                seed: a.seed + 100 + i as u64,
-                fps: synth_fps,
-                classes: performed.clone(),
-                ..StreamConfig::default()
-            });
-            let width = d.skeleton.channel_count();
-            Take {
-                values: d.values,
-                width,
-                spans,
+    let how = match a.spotting {
+        SpottingArg::Windows => Spotting::Windows(RecognizerConfig {
+            budget: a.budget,
+            hop: a
+                .hop_seconds
+                .map(|s| ((s / model.frame_time).round() as usize).max(1)),
+            ..RecognizerConfig::default()
+        }),
+        SpottingArg::Segments => {
+            if a.budget.is_some() || a.hop_seconds.is_some() {
+                bail!("--budget and --hop-seconds are settings of --spotting windows");
             }
-        })
-        .collect();
-    let declared = synth::skeleton().channel_names();
-    let cfg = RecognizerConfig {
-        budget: a.budget,
-        hop: a.hop_seconds.map(|s| ((s * a.fps).round() as usize).max(1)),
-        ..RecognizerConfig::default()
+            Spotting::Segments(SegmentConfig::default())
+        }
     };
-    let template = Recognizer::new(model, &cfg).map_err(anyhow::Error::msg)?;
+    let input = 1.0 / a.fps;
+    let resampled = retime::rates_differ(input, model.frame_time);
+    let template = Spotter::new(model, &how).map_err(anyhow::Error::msg)?;
     let mut lanes: Vec<Lane> = (0..a.performers)
         .map(|p| {
             let mut feed = Feed::new(&model.channels);
@@ -416,10 +616,12 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
             Ok(Lane {
                 feed,
                 rec: if a.unshared {
-                    Recognizer::new(model, &cfg).map_err(anyhow::Error::msg)?
+                    Spotter::new(model, &how).map_err(anyhow::Error::msg)?
                 } else {
                     template.another()
                 },
+                retime: resampled
+                    .then(|| StreamRetimer::new(&model.channels, input, model.frame_time)),
                 stream: p % streams.len(),
                 offset: p * 37,
                 rounds: 0,
@@ -427,7 +629,8 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
             })
         })
         .collect::<anyhow::Result<_>>()?;
-    let lengths = lanes[0].rec.lengths().to_vec();
+    let windows = template.windows();
+    let lengths = windows.map(|r| r.lengths().to_vec());
     let threads = a.threads.clamp(1, a.performers);
     let chunk = a.performers.div_ceil(threads);
     let t0 = Instant::now();
@@ -454,49 +657,72 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
     }
     // Untimed from here: what the last candidates still pending become, and the scoring.
     for l in &mut lanes {
-        if let Some(e) = l.rec.flush() {
+        while let Some(e) = l.rec.flush() {
+            let e = match &l.retime {
+                Some(r) => sender_numbering(r, e),
+                None => e,
+            };
             l.events.push(e);
         }
     }
+    // Sender frames per model frame.
+    let ratio = model.frame_time as f64 / input as f64;
+    let tail = match windows {
+        Some(r) => (2.0 * r.timing().hop as f64 * ratio).ceil() as usize,
+        None => a.fps.ceil() as usize,
+    };
     let (events, gestures, precision, recall) =
-        spotting_score(&lanes, &streams, frames, &bm.gesture);
+        spotting_score(&lanes, &streams, frames, tail, &bm.gesture);
     let total = (frames * a.performers) as f64;
     // Cluster evaluations the lower bounds and early abandoning skipped, as a fraction
     // of all window × cluster pairs classified (the construction's warm-up included).
-    let pruned: u64 = lanes
-        .iter()
-        .map(|l| l.rec.classifier().inner().pruned())
-        .sum();
-    let classified: u64 = lanes.iter().map(|l| l.rec.classifier().windows()).sum();
-    let pairs = classified * model.clusters.len() as u64;
-    let pruned_fraction = pruned as f64 / pairs.max(1) as f64;
+    let pruned_fraction = windows.map(|_| {
+        let of = lanes
+            .iter()
+            .filter_map(|l| l.rec.windows())
+            .map(|r| r.classifier());
+        let (pruned, classified) = of.fold((0, 0), |(p, c), m| {
+            (p + m.inner().pruned(), c + m.windows())
+        });
+        pruned as f64 / (classified * model.clusters.len() as u64).max(1) as f64
+    });
     let fps_done = total / wall;
     let rt = fps_done / (a.performers as f64 * a.fps as f64);
+    // CPU time of every push over the stream's duration: below 1 per thread, one core
+    // keeps up with the performers whatever else the machine runs.
+    let cpu_s = all.frame_cpu_ns.iter().map(|&n| n as f64).sum::<f64>() * 1e-9;
+    let cpu_load = cpu_s / (frames as f64 * input as f64) / threads as f64;
     let proto_mean =
         model.clusters.iter().map(|g| g.frames).sum::<usize>() as f64 / model.clusters.len() as f64;
     let labels: std::collections::BTreeSet<&str> =
         model.clusters.iter().map(|g| g.label.as_str()).collect();
-    let timing = lanes[0].rec.timing();
+    let hop = windows.map(|r| r.timing().hop);
     let out = serde_json::json!({
-        "model": if a.copies { "copies" } else { "distinct" },
+        "model": kind,
+        "model_file": a.model.as_ref().map(|p| p.display().to_string()),
+        "spotting": how.name(),
         "frames_per_s": fps_done,
         "realtime_factor": rt,
+        "cpu_load": cpu_load,
         "window_p50_us": quantile_us(&mut all.round_ns.clone(), 0.5),
         "window_p99_us": quantile_us(&mut all.round_ns.clone(), 0.99),
         "candidate_p50_us": quantile_us(&mut all.window_ns, 0.5),
         "candidate_p99_us": quantile_us(&mut all.window_ns, 0.99),
         "frame_p50_us": quantile_us(&mut all.frame_ns, 0.5),
         "frame_p99_us": quantile_us(&mut all.frame_ns, 0.99),
-        "frame_cpu_p50_us": quantile_us(&mut all.frame_cpu_ns, 0.5),
-        "frame_cpu_p99_us": quantile_us(&mut all.frame_cpu_ns, 0.99),
+        "frame_cpu_p50_us": quantile_us(&mut all.frame_cpu_ns.clone(), 0.5),
+        "frame_cpu_p99_us": quantile_us(&mut all.frame_cpu_ns.clone(), 0.99),
+        "frame_cpu_max_us": quantile_us(&mut all.frame_cpu_ns, 1.0),
         "performers": a.performers,
         "fps": a.fps,
+        "model_fps": 1.0 / model.frame_time,
+        "resampled": resampled,
         "classes": labels.len(),
         "clusters": model.clusters.len(),
         "trained_clusters": bm.trained,
         "prototype_frames_mean": proto_mean,
         "candidate_lengths": lengths,
-        "hop": timing.hop,
+        "hop": hop,
         "rounds": all.round_ns.len(),
         "windows": all.windows,
         "pruned_fraction": pruned_fraction,
@@ -514,23 +740,34 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
     if a.json {
         println!("{out}");
     } else {
+        let cut = match (&lengths, hop) {
+            (Some(l), Some(h)) => format!("{} candidate lengths every {h} frames", l.len()),
+            _ => "segments cut at rests".to_string(),
+        };
         println!(
-            "{} performers × {} fps, {} model: {} clusters of {} classes (prototypes ≈ {:.0} \
-             frames), {} candidate lengths every {} frames: {:.0} frames/s on {} thread(s) = \
-             {:.2}× real time; per round (all windows ending at one frame) p50 {:.0} µs, p99 \
-             {:.0} µs; per frame p99 {:.0} µs; {} events for {} whole gestures: precision \
-             {:.2}, recall {:.2}",
+            "{} performers × {} fps{}, {} model: {} clusters of {} classes (prototypes ≈ {:.0} \
+             frames), {cut}: {:.0} frames/s on {} thread(s) = {:.2}× real time, CPU {:.2} of \
+             the stream's time per thread; per classification (a round of windows, or a \
+             segment) p50 {:.0} µs, p99 {:.0} µs; per frame p99 {:.0} µs; {} events for {} \
+             whole gestures: precision {:.2}, recall {:.2}",
             a.performers,
             a.fps,
-            out["model"].as_str().unwrap_or(""),
+            if resampled {
+                format!(
+                    " (resampled to the model's {:.0} fps)",
+                    1.0 / model.frame_time
+                )
+            } else {
+                String::new()
+            },
+            kind,
             model.clusters.len(),
             labels.len(),
             proto_mean,
-            lengths.len(),
-            timing.hop,
             fps_done,
             threads,
             rt,
+            cpu_load,
             out["window_p50_us"].as_f64().unwrap_or(0.0),
             out["window_p99_us"].as_f64().unwrap_or(0.0),
             out["frame_p99_us"].as_f64().unwrap_or(0.0),
@@ -541,4 +778,50 @@ pub fn run(a: StreamArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The synthetic model the options ask for and the performers' takes of its classes.
+fn synthetic(a: &StreamArgs) -> anyhow::Result<(BenchModel, Vec<Take>)> {
+    let synth_fps = a.fps * a.gesture_seconds / SYNTH_SECONDS;
+    // The classes the streams perform: the model's with the distinct model, the 7 gestures
+    // the copies were trained on otherwise.
+    let (bm, performed) = if a.copies {
+        (copies_model(a, synth_fps)?, Vec::new())
+    } else {
+        let names = synth::distinct_classes(a.classes).with_context(|| {
+            format!(
+                "--classes {}: the synthetic generator has {} distinct classes ({} gestures \
+                 and {} composites of them); ask for at most that many, or add --copies to \
+                 repeat a smaller model's clusters",
+                a.classes,
+                synth::DISTINCT_CLASSES,
+                synth::CLASSES.len(),
+                synth::COMPOSITES.len()
+            )
+        })?;
+        (distinct_model(a, synth_fps, &names)?, names)
+    };
+    let class_count = performed.len().max(synth::CLASSES.len());
+    // A few distinct takes, shared by the performers at different offsets. Each performs
+    // every class at least once, and about as many gestures as fit in the run.
+    let streams: Vec<Take> = (0..a.performers.min(8))
+        .map(|i| {
+            let (d, spans) = synth::stream_data(&StreamConfig {
+                gestures: ((a.seconds / a.gesture_seconds) as usize / 2)
+                    .max(2)
+                    .max(if a.copies { 0 } else { class_count }),
+                seed: a.seed + 100 + i as u64,
+                fps: synth_fps,
+                classes: performed.clone(),
+                ..StreamConfig::default()
+            });
+            let width = d.skeleton.channel_count();
+            Take {
+                values: d.values,
+                width,
+                spans,
+            }
+        })
+        .collect();
+    Ok((bm, streams))
 }

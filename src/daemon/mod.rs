@@ -86,24 +86,24 @@ impl Spotter for crate::segment::Segmenter {
     }
 }
 
-/// How the daemon cuts each performer's stream into candidates.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Spotting {
-    /// Sliding windows ([`Recognizer`]): gestures may follow each other without rest.
-    Windows(crate::recognizer::RecognizerConfig),
-    /// Whole movements between rests ([`crate::segment::Segmenter`]).
-    Segments(crate::segment::SegmentConfig),
-}
-
-impl Default for Spotting {
-    /// Whole movements, cut at rests (a quick test for sharp stops, a steady one under
-    /// sensor noise) and accepted by the model's learned rule: on held-out styles of real
-    /// capture it beats sliding windows with rests of 1.5 s and of 0.3 s alike
-    /// (`docs/spotting.md`). What `serve`, `demo` and `eval --stream` use unless told.
-    fn default() -> Self {
-        Spotting::Segments(crate::segment::SegmentConfig::default())
+impl Spotter for crate::spotter::Spotter {
+    fn push_indexed(&mut self, frame: &[f32], index: i64) -> Option<Event> {
+        crate::spotter::Spotter::push_indexed(self, frame, index)
+    }
+    fn flush(&mut self) -> Option<Event> {
+        crate::spotter::Spotter::flush(self)
+    }
+    fn reset(&mut self) {
+        crate::spotter::Spotter::reset(self)
+    }
+    fn rounds(&self) -> (u64, u32) {
+        crate::spotter::Spotter::rounds(self)
     }
 }
+
+/// How the daemon cuts each performer's stream into candidates: the embeddable spotter's
+/// [`crate::spotter::Spotting`], whose default the daemon shares.
+pub use crate::spotter::Spotting;
 
 /// One spotter for one performer on `model`, cut as `how` says (what the daemon gives each
 /// performer; offline measurement uses it too).
@@ -111,31 +111,21 @@ pub fn make_spotter(
     model: &crate::model::Model,
     how: &Spotting,
 ) -> Result<Box<dyn Spotter>, String> {
-    Ok(match how {
-        Spotting::Windows(c) => Box::new(Recognizer::new(model, c)?),
-        Spotting::Segments(c) => Box::new(crate::segment::Segmenter::new(model, c)?),
-    })
+    Ok(Box::new(crate::spotter::Spotter::new(model, how)?))
 }
 
 /// Makes one spotter per performer from a template built once at load: every performer
 /// shares the template's copy of the model's prototypes, bounds' tables and thresholds
-/// ([`Recognizer::another`], [`crate::segment::Segmenter::another`]), so a join only
-/// allocates the performer's own buffers, and many performers do not each fill the cache
-/// with their own copy.
+/// ([`crate::spotter::Spotter::another`]), so a join only allocates the performer's own
+/// buffers, and many performers do not each fill the cache with their own copy.
 fn spotter_factory(
     model: &crate::model::Model,
     how: &Spotting,
 ) -> Result<Box<dyn Fn() -> Box<dyn Spotter> + Send + Sync>, String> {
-    Ok(match how {
-        Spotting::Windows(c) => {
-            let template = Recognizer::new(model, c)?;
-            Box::new(move || Box::new(template.another()) as Box<dyn Spotter>)
-        }
-        Spotting::Segments(c) => {
-            let template = crate::segment::Segmenter::new(model, c)?;
-            Box::new(move || Box::new(template.another()) as Box<dyn Spotter>)
-        }
-    })
+    let template = crate::spotter::Spotter::new(model, how)?;
+    Ok(Box::new(move || {
+        Box::new(template.another()) as Box<dyn Spotter>
+    }))
 }
 
 /// A loaded model as the daemon sees it.

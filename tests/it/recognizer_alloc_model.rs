@@ -115,3 +115,64 @@ fn segmenter_push_allocates_nothing_after_construction() {
         );
     }
 }
+
+/// The embeddable spotter with the default spotting and with windows, on a model trained
+/// with the defaults on clips with the root's position (relative positions: windows keep
+/// per-frame features and make each window's positions relative in a buffer of their own):
+/// no push allocates after construction, for the template nor for another performer.
+#[test]
+fn spotter_push_allocates_nothing_with_either_spotting() {
+    use motionwarp::bvh::Selection;
+    use motionwarp::recognizer::RecognizerConfig;
+    use motionwarp::spotter::{Spotter, Spotting};
+    let takes = synth::takes(&SynthConfig {
+        per_class: 4,
+        seed: 6,
+        ..SynthConfig::default()
+    });
+    let sel = Selection::rotations().with_root_position();
+    let clips: Vec<_> = takes.iter().map(|t| t.data.motion(&sel).unwrap()).collect();
+    let labels: Vec<String> = takes.iter().map(|t| t.label.clone()).collect();
+    let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
+    assert!(model.features.relative_positions);
+    let (take, _) = synth::stream_data(&StreamConfig {
+        gestures: 6,
+        seed: 4,
+        fps: 1.0 / model.frame_time,
+        ..StreamConfig::default()
+    });
+    let w = take.skeleton.channel_count();
+    for how in [
+        Spotting::default(),
+        Spotting::Windows(RecognizerConfig::default()),
+    ] {
+        let template = Spotter::new(&model, &how).unwrap();
+        let another = template.another();
+        for (who, mut spot) in [("template", template), ("another", another)] {
+            let mut feed = Feed::new(&model.channels);
+            feed.skeleton(&synth::skeleton().channel_names());
+            let mut events = Vec::with_capacity(64);
+            let before = allocs();
+            arm(true);
+            for t in 0..take.frames {
+                if let Ok(f) = feed.frame(Some(t as i64), &take.values[t * w..(t + 1) * w]) {
+                    events.extend(spot.push_indexed(f.values, f.index));
+                }
+            }
+            while let Some(e) = spot.flush() {
+                events.push(e);
+            }
+            arm(false);
+            let name = how.name();
+            assert_eq!(
+                allocs() - before,
+                0,
+                "{name}, {who}: allocations on the push path"
+            );
+            assert!(
+                spot.rounds().0 >= 4 && !events.is_empty(),
+                "{name}, {who}: {events:?}"
+            );
+        }
+    }
+}

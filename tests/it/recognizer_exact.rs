@@ -216,3 +216,108 @@ fn another_performer_spots_like_a_fresh_recogniser() {
     assert!(fresh.len() >= 3, "{fresh:?}");
     assert_eq!(key(&shared), key(&fresh));
 }
+
+/// A model trained with the defaults on clips with root positions has positions relative to
+/// a block's first frame, which no per-frame map gives. The recogniser still maps each frame
+/// once and makes each window's positions relative to its first frame: the window's features
+/// equal the model's map of the raw window bit for bit, and the events equal those of
+/// mapping every window whole.
+#[test]
+fn windows_of_relative_positions_are_mapped_per_frame_and_exactly() {
+    use motionwarp::bvh::Selection;
+    use motionwarp::recognizer::ModelClassifier;
+    // The clips with the root's position, as `train --root-position auto` reads files.
+    let takes = synth::takes(&SynthConfig {
+        per_class: 4,
+        seed: 11,
+        ..SynthConfig::default()
+    });
+    let sel = Selection::rotations().with_root_position();
+    let clips: Vec<_> = takes.iter().map(|t| t.data.motion(&sel).unwrap()).collect();
+    let labels: Vec<String> = takes.iter().map(|t| t.label.clone()).collect();
+    let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
+    let map = Classifier::new(&model).feature_map().clone();
+    assert!(
+        model.features.relative_positions && !map.is_frame_local(),
+        "the default model must have relative positions"
+    );
+    let positions = map
+        .names()
+        .iter()
+        .filter(|n| n.ends_with("position"))
+        .count();
+    assert!(positions >= 3, "{:?}", map.names());
+
+    let mut clf = ModelClassifier::new(&model).unwrap();
+    assert!(clf.maps_frames(), "windows fall back to mapping whole");
+    let (take, _) = synth::stream_data(&StreamConfig {
+        gestures: 3,
+        seed: 8,
+        fps: 1.0 / model.frame_time,
+        ..StreamConfig::default()
+    });
+    let mut feed = Feed::new(&model.channels);
+    feed.skeleton(&synth::skeleton().channel_names());
+    let w = take.skeleton.channel_count();
+    let curves = map.names().len();
+    let (mut raw, mut kept) = (Vec::new(), Vec::new());
+    let mut one = vec![0.0; curves];
+    for t in 0..take.frames {
+        let f = feed.frame(Some(t as i64), &take.values[t * w..(t + 1) * w]);
+        let f = f.expect("a frame of the declared width");
+        raw.extend_from_slice(f.values);
+        clf.map_frame(f.values, &mut one);
+        kept.extend_from_slice(&one);
+    }
+    let ch = model.channels.len();
+    let frames = raw.len() / ch;
+    let mut whole = Vec::new();
+    let mut checked = 0;
+    for len in [20, 37, 64] {
+        for start in (0..frames.saturating_sub(len)).step_by(29) {
+            map.apply_frames(&raw[start * ch..(start + len) * ch], len, &mut whole);
+            let got = clf.window_features(&kept[start * curves..(start + len) * curves], len);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(got), bits(&whole), "window {start}+{len}");
+            checked += 1;
+        }
+    }
+    assert!(checked > 20, "{checked} windows");
+    // The root travelled in this take: the windows' positions were really shifted.
+    let first_x = |start: usize| {
+        kept[start * curves
+            + map
+                .names()
+                .iter()
+                .position(|n| n.ends_with("position"))
+                .unwrap()]
+    };
+    assert!(
+        (0..frames).any(|t| first_x(t) != first_x(0)),
+        "the root never moved"
+    );
+
+    let cfg = RecognizerConfig::default();
+    for seed in [5, 6] {
+        let per_frame = run(
+            Recognizer::with_classifier(
+                ModelClassifier::new(&model).unwrap(),
+                model.frame_time,
+                &cfg,
+            ),
+            &model,
+            seed,
+        );
+        let reference = run(
+            Recognizer::with_classifier(
+                ModelClassifier::whole_windows(&model).unwrap(),
+                model.frame_time,
+                &cfg,
+            ),
+            &model,
+            seed,
+        );
+        assert!(per_frame.len() >= 3, "seed {seed}: {per_frame:?}");
+        assert_eq!(key(&per_frame), key(&reference), "seed {seed}");
+    }
+}
