@@ -27,8 +27,9 @@ use std::path::{Path, PathBuf};
 /// score the likelihood as they were trained to.
 /// The same version added [`Model::rescore`], the discriminative layer, and
 /// `features.relative_positions`; older files decide by the nearest prototype, with raw
-/// positions.
-pub const SCHEMA_VERSION: u32 = 3;
+/// positions. Version 4 added [`Model::learned_weights`], which joint weights were learned;
+/// older files load without it (their weights were all given).
+pub const SCHEMA_VERSION: u32 = 4;
 
 /// The oldest model file format this build reads.
 pub const OLDEST_SCHEMA_VERSION: u32 = 1;
@@ -154,6 +155,12 @@ pub struct Model {
     /// nearest prototype then decides.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rescore: Option<crate::rescore::Rescorer>,
+    /// Which joint weights `w_l` were learned from the training clips
+    /// ([`crate::train::joint_weights`]) rather than given; the weights in use are
+    /// [`Model::weights`]. `None` in models trained without learning them and in files
+    /// before version 4.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub learned_weights: Option<crate::train::LearnedWeights>,
 }
 
 /// A BVH hierarchy as the model file keeps it: joints (offsets, channel layout, end
@@ -476,6 +483,9 @@ impl Model {
         if let Some(r) = &self.rescore {
             let labels: Vec<String> = self.clusters.iter().map(|c| c.label.clone()).collect();
             r.validate(&labels)?;
+        }
+        if let Some(w) = &self.learned_weights {
+            w.validate()?;
         }
         if let Some(Density::StudentT { nu }) = self.density {
             if !(nu.is_finite() && nu > 0.0) {

@@ -420,6 +420,8 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
     if !args.train_set.is_empty() && data.groups.is_none() {
         bail!("--train-set only applies to retraining, with --hold-out-column");
     }
+    // Each fold's learned joint weights (models trained with them).
+    let mut weights: Vec<(String, train::LearnedWeights)> = Vec::new();
     let (open, closed, clusters, proto, probes) = match &data.groups {
         Some(groups) => {
             let mut closed_pred = vec![None; data.motions.len()];
@@ -432,12 +434,27 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
                         f.train.iter().map(|&i| data.motions[i].clone()).collect();
                     let labels: Vec<String> =
                         f.train.iter().map(|&i| data.labels[i].clone()).collect();
+                    let inner: Vec<String> = f.train.iter().map(|&i| groups[i].clone()).collect();
+                    let mut cfg = cfg.clone();
+                    if let Some(lw) = &model.learned_weights {
+                        // Learned again inside the fold, from its training groups only.
+                        cfg.joint_weights = lw.fixed.clone();
+                        let wc = train::WeightConfig {
+                            l2: lw.l2,
+                            ..Default::default()
+                        };
+                        let l = train::joint_weights::learn(&clips, &labels, &inner, &cfg, &wc)
+                            .map_err(anyhow::Error::msg)
+                            .with_context(|| {
+                                format!("learning joint weights without {}", f.group)
+                            })?;
+                        cfg.joint_weights = l.all();
+                        weights.push((f.group.clone(), l));
+                    }
                     let mut m = train::fit(&clips, Some(&labels), &cfg, &|_, _| {})
                         .with_context(|| format!("training without {}", f.group))?;
                     if model.rescore.is_some() {
                         // Learned again inside the fold, from its training groups only.
-                        let inner: Vec<String> =
-                            f.train.iter().map(|&i| groups[i].clone()).collect();
                         let layers = train::Layers {
                             rescore: Some(Default::default()),
                             accept: None,
@@ -535,6 +552,7 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
             "held_poses_rejected": probes.iter().map(|p| p.1[0]).sum::<usize>(),
             "half_clips_rejected": probes.iter().map(|p| p.1[1]).sum::<usize>(),
             "probes": probes.iter().map(|p| p.2).sum::<usize>(),
+            "learned_weights": weights.iter().map(|(g, w)| (g.clone(), serde_json::json!(w))).collect::<serde_json::Map<_, _>>(),
             "seconds": secs,
         });
         println!("{line}");
@@ -579,6 +597,21 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
             "closed set (no rejection): accuracy {:.4}",
             closed.pooled.accuracy()
         );
+        for (g, w) in &weights {
+            let changed: Vec<String> = w
+                .joints
+                .iter()
+                .filter(|(_, &v)| v != 1.0)
+                .map(|(j, v)| format!("{j}={v}"))
+                .collect();
+            println!(
+                "joint weights without {g}: {} ({} of {} held-out clips nearest their class, {} uniform)",
+                if changed.is_empty() { "all 1".to_string() } else { changed.join(" ") },
+                w.nearest_after,
+                w.examples,
+                w.nearest_before
+            );
+        }
     }
     Ok(())
 }

@@ -59,6 +59,14 @@ pub struct Args {
     /// likelihood exponent.
     #[arg(long = "joint-weight", value_parser = parse_weight)]
     pub joint_weights: Vec<(String, f32)>,
+    /// Learn the weight of every joint not given with `--joint-weight` from the training
+    /// clips (needs `--labels`): models trained with each group held out, and the weights
+    /// that put the held-out clips nearest their own class (the paper's w_l).
+    #[arg(long)]
+    pub learn_joint_weights: bool,
+    /// The penalty on Σ (w − 1)² of `--learn-joint-weights`.
+    #[arg(long, default_value_t = train::WeightConfig::default().l2)]
+    pub joint_weight_l2: f32,
     /// Cluster priors.
     #[arg(long, value_enum, default_value_t = Priors::Uniform)]
     pub priors: Priors,
@@ -312,6 +320,40 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             pb.set_position(done as u64);
         }
     };
+    // Each clip's group for the held-out trainings (none: dealt by index).
+    let groups = if groups.len() == clips.len() {
+        groups
+    } else {
+        Vec::new()
+    };
+    let learned = match &labels {
+        Some(l) if args.learn_joint_weights => {
+            let t = std::time::Instant::now();
+            let wc = train::WeightConfig {
+                l2: args.joint_weight_l2,
+                ..Default::default()
+            };
+            let lw = train::joint_weights::learn(&clips, l, &groups, &cfg, &wc)
+                .map_err(anyhow::Error::msg)?;
+            println!(
+                "joint weights: learned from {} held-out clips ({} nearest their class, {} with uniform weights) in {:.1} s: {}",
+                lw.examples,
+                lw.nearest_after,
+                lw.nearest_before,
+                t.elapsed().as_secs_f64(),
+                lw.joints
+                    .iter()
+                    .filter(|(_, &w)| w != 1.0)
+                    .map(|(j, w)| format!("{j}={w}"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            );
+            cfg.joint_weights = lw.all();
+            Some(lw)
+        }
+        None if args.learn_joint_weights => bail!("--learn-joint-weights needs --labels"),
+        _ => None,
+    };
     let (mut model, _, trees) = train::fit_with_trees(
         &clips,
         labels.as_deref(),
@@ -322,13 +364,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(pb) = &bar {
         pb.finish_and_clear();
     }
+    model.learned_weights = learned;
     if let Some(labels) = &labels {
         let t = std::time::Instant::now();
-        let groups = if groups.len() == clips.len() {
-            groups
-        } else {
-            Vec::new()
-        };
         let layers = train::Layers {
             rescore: (!args.no_rescore).then(Default::default),
             accept: (!args.no_accept_rule).then(Default::default),

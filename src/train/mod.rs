@@ -79,6 +79,8 @@
 //! - `prepare.rs`: clips → checked feature sequences (step 1);
 //! - `delta.rs`: the δ matrix (step 2); `cut.rs`: clustering and the cut (step 3);
 //! - `models.rs`: prototypes, Gaussians and leave-one-out scores (step 4);
+//! - `held_out.rs`: models with one group held out, what the learned parts learn from;
+//!   `layers.rs`: the layers learned from them; `joint_weights.rs`: the learned `w_l`;
 //! - `gates.rs`: the rejection gates (step 6): cross-style floors, energy, directness,
 //!   and the singleton fallbacks;
 //! - `tests.rs`: the pruned search and the warp's symmetry.
@@ -89,6 +91,7 @@ mod delta;
 mod error;
 mod gates;
 mod held_out;
+pub mod joint_weights;
 mod layers;
 mod models;
 mod prepare;
@@ -98,6 +101,7 @@ mod tests;
 pub use config::{FitOptions, FitSeconds, FitStats, Priors, TrainConfig};
 pub use error::TrainError;
 pub use held_out::{held_out, HeldOut, FALLBACK_GROUPS};
+pub use joint_weights::{LearnedWeights, WeightConfig};
 pub use layers::{fit_layers, Layers};
 
 use crate::cluster::Dendrogram;
@@ -390,6 +394,8 @@ pub fn fit_with_trees(
         feature_ranges: Vec::new(),
         // Learned afterwards from held-out models, by `rescore::learn`.
         rescore: None,
+        // Learned before, by `joint_weights::learn`; the caller records them.
+        learned_weights: None,
     };
     Ok((model, stats, trees))
 }

@@ -17,6 +17,7 @@ mod features;
 mod fuzz_stable;
 mod generate;
 mod inspect;
+mod joint_weights;
 mod performer_cost;
 mod plot;
 mod recognizer_alloc;
