@@ -38,6 +38,10 @@ pub struct TrainConfig {
     /// For the automatic `D_max`: the separation (mutual over inner average δ) at
     /// which two groups count as distinct (see [`crate::cluster::Dendrogram::auto_dmax`]).
     pub auto_dmax_ratio: f32,
+    /// Prototypes per cluster: above 1, each cluster is split around this many medoids
+    /// (k-medoids on δ, parts of at least two clips), and each part is a cluster of its
+    /// own, so a class is covered by more prototypes (1: the paper's one medoid).
+    pub medoids: usize,
     /// Priors.
     pub priors: Priors,
     /// How the classifier scores candidates.
@@ -96,6 +100,7 @@ impl Default for TrainConfig {
             joint_weights: BTreeMap::new(),
             dmax: None,
             auto_dmax_ratio: 1.6,
+            medoids: 1,
             priors: Priors::Uniform,
             scoring: Scoring::Cost,
             variance_floor: 1e-3,

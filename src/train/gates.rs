@@ -37,7 +37,11 @@ pub(super) fn cross_cluster_gates(
             by_label.entry(l.clone()).or_default().push(i);
         }
     }
-    let groups: Vec<Vec<usize>> = by_label.into_values().filter(|g| g.len() > 1).collect();
+    // Labels with clusters of more than one family (cluster of the cut).
+    let groups: Vec<Vec<usize>> = by_label
+        .into_values()
+        .filter(|g| g.iter().any(|&k| built[k].family != built[g[0]].family))
+        .collect();
     // (group, clip, cluster holding it)
     let mut jobs: Vec<(usize, usize, usize)> = Vec::new();
     for (g, cl) in groups.iter().enumerate() {
@@ -61,23 +65,33 @@ pub(super) fn cross_cluster_gates(
             |(w, protos), &(g, x, own)| {
                 let (c, lx) = local[x];
                 protos.clear();
-                protos.extend(groups[g].iter().filter(|&&k| k != own).map(|&k| {
-                    let p = shared[k].proto;
-                    debug_assert_eq!(local[p].0, c, "a label's clusters share one δ");
-                    Candidate {
-                        key: k,
-                        seq: &seqs[p],
-                        hint: cuts[c].delta.get(lx, local[p].1),
-                    }
-                }));
+                // Parts of the clip's own cluster of the cut are its style, not others.
+                let family = shared[own].family;
+                protos.extend(
+                    groups[g]
+                        .iter()
+                        .filter(|&&k| shared[k].family != family)
+                        .map(|&k| {
+                            let p = shared[k].proto;
+                            debug_assert_eq!(local[p].0, c, "a label's clusters share one δ");
+                            Candidate {
+                                key: k,
+                                seq: &seqs[p],
+                                hint: cuts[c].delta.get(lx, local[p].1),
+                            }
+                        }),
+                );
                 nearest_prototype(w, protos, &seqs[x], opts.prune)
             },
         )
         .collect();
     let mut floor = vec![0.0f32; groups.len()];
     let (mut candidates, mut abandoned) = (0u64, 0u64);
-    for (&(g, x, _), &((c, k), a)) in jobs.iter().zip(&nearest) {
-        candidates += groups[g].len() as u64 - 1;
+    for (&(g, x, own), &((c, k), a)) in jobs.iter().zip(&nearest) {
+        candidates += groups[g]
+            .iter()
+            .filter(|&&k| built[k].family != built[own].family)
+            .count() as u64;
         abandoned += a;
         floor[g] = floor[g].max(c);
         let (e, d) = motion[x];

@@ -370,6 +370,7 @@ pub fn fit_with_trees(
             dmax: infos,
             settings: serde_json::json!({
                 "auto_dmax_ratio": cfg.auto_dmax_ratio,
+                "medoids": cfg.medoids,
                 "priors": cfg.priors,
                 "variance_floor": cfg.variance_floor,
                 "variance_floor_rel": cfg.variance_floor_rel,

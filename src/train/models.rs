@@ -11,6 +11,9 @@ use rayon::prelude::*;
 /// A generic model under construction.
 pub(super) struct Built {
     pub(super) label: Option<String>,
+    /// (clustered group, cluster of its `D_max` cut): clusters split from one cluster of
+    /// the cut share it.
+    pub(super) family: (usize, usize),
     pub(super) proto: usize,
     pub(super) members: Vec<usize>,
     pub(super) frames: usize,
@@ -114,6 +117,7 @@ pub(super) fn build_generic_models(
                 };
                 Built {
                     label: cut.label.clone(),
+                    family: (g, cut.parents[k]),
                     proto,
                     members,
                     frames: n,
