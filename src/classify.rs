@@ -279,6 +279,9 @@ pub struct Classifier {
     pruned: u64,
     /// (lower bound, cluster) of the current candidate, visited nearest first.
     order: Vec<(f32, usize)>,
+    /// (envelope radius, cluster): the order [`Classifier::bounds`] bounds them in, so the
+    /// envelope builds each radius's table once and keeps one at a time.
+    by_radius: Vec<(usize, usize)>,
     /// The bounded search in progress ([`Classifier::begin_above`]).
     job: Option<Job>,
     /// Per cluster, its normalised cost (or bound) in the last bounded search: the next
@@ -499,6 +502,7 @@ impl Classifier {
             pruning: true,
             pruned: 0,
             order: Vec::with_capacity(k),
+            by_radius: Vec::with_capacity(k),
             job: None,
             hint: vec![0.0; k],
             visit: Vec::with_capacity(k),
@@ -857,10 +861,23 @@ impl Classifier {
     fn bounds(&mut self, m: usize) {
         let (measure, band) = (self.warper.config().measure, self.warper.config().band);
         self.order.clear();
+        self.by_radius.clear();
         if self.pruning {
             self.envelope.reset(&self.seq);
+            // Prototypes of many lengths need many radii: grouped by radius, each table is
+            // built once and one is kept at a time (a performer's envelope memory is one
+            // table, not one per radius). The order of `order` is restored by sorting.
+            for (i, c) in self.clusters.iter().enumerate() {
+                let r = self.envelope.row_radius(c.proto.frames(), band);
+                self.by_radius.push((r, i));
+            }
+            self.by_radius.sort_unstable();
+        } else {
+            self.by_radius
+                .extend((0..self.clusters.len()).map(|i| (0, i)));
         }
-        for i in 0..self.clusters.len() {
+        for k in 0..self.by_radius.len() {
+            let i = self.by_radius[k].1;
             let n = self.clusters[i].proto.frames();
             let lb = if self.pruning {
                 let (proto, layout) = (&self.clusters[i].proto, self.warper.layout());
@@ -1449,6 +1466,68 @@ mod tests {
         }
         let (_, _, _, gate_rejected, _) = compare_bounded(&skewed, &windows, ch);
         assert!(gate_rejected > 5, "{gate_rejected}");
+    }
+
+    /// Deciding builds one envelope table per distinct radius its prototypes need (they are
+    /// bounded in the order of their radius, one table kept at a time), where the index
+    /// order would build one per change of radius; the decision is that of no pruning.
+    #[test]
+    fn bounds_build_each_radius_once() {
+        let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
+            per_class: 3,
+            seed: 11,
+            ..SynthConfig::default()
+        })
+        .into_iter()
+        .unzip();
+        let mut model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {})
+            .expect("training");
+        // Prototypes shortened by factors 1, 2, 3, 4 in turn (every f-th frame): the covering
+        // radius grows with the candidate's length over the prototype's, so the radii the
+        // index order meets change at almost every cluster.
+        for (j, g) in model.clusters.iter_mut().enumerate() {
+            let f = 1 + j % 4;
+            let c = g.prototype.len() / g.frames;
+            let n = g.frames / f;
+            let shorten = |v: &[f32]| -> Vec<f32> {
+                (0..n)
+                    .flat_map(|t| v[t * f * c..(t * f + 1) * c].to_vec())
+                    .collect()
+            };
+            g.prototype = shorten(&g.prototype);
+            g.mean = shorten(&g.mean);
+            g.variance = shorten(&g.variance);
+            g.frames = n;
+        }
+        let mut c = Classifier::new(&model);
+        c.set_rescoring(false);
+        let mut plain = Classifier::new(&model);
+        plain.set_rescoring(false);
+        plain.set_pruning(false);
+        let ch = model.channels.len();
+        let band = model.warp.band;
+        for clip in clips.iter().take(6) {
+            let raw = c.raw_of(clip).expect("synthetic channels");
+            let before = c.envelope.tables_built();
+            let v = c.decide(&raw, clip.frames());
+            let built = c.envelope.tables_built() - before;
+            let radii: Vec<usize> = c
+                .clusters
+                .iter()
+                .map(|k| c.envelope.row_radius(k.proto.frames(), band))
+                .collect();
+            let mut distinct = radii.clone();
+            distinct.sort_unstable();
+            distinct.dedup();
+            let changes = 1 + radii.windows(2).filter(|w| w[0] != w[1]).count();
+            assert!(changes > distinct.len(), "{radii:?}: the test cannot fail");
+            assert_eq!(built as usize, distinct.len(), "{radii:?}");
+            let w = plain.decide(&raw, raw.len() / ch);
+            assert_eq!(
+                (v.cluster, v.score.to_bits()),
+                (w.cluster, w.score.to_bits())
+            );
+        }
     }
 
     /// Checks the bounded search against [`Classifier::decide`] on every window (at

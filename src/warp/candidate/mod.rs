@@ -51,9 +51,12 @@ use crate::measure::Measure;
 use geometry::{covering, covering_into, Geometry};
 use sliding::envelope;
 
-/// Radii kept at once; a model's prototypes of very different lengths may need more,
-/// which then evict the oldest.
-const SLOTS: usize = 8;
+/// Tables kept at once: one for the row bound and one for the block bound. A table is
+/// `4 × m × curves` values (1 MiB for a 700-frame candidate of 91 curves), and a daemon keeps
+/// one envelope per performer, so a caller that needs several radii for one candidate
+/// visits its prototypes in the order of their radius ([`CandidateEnvelope::row_radius`])
+/// and builds each table once, or covers them all with one ([`CandidateEnvelope::cover`]).
+const SLOTS: usize = 2;
 
 /// Band geometries kept: a recogniser needs (window lengths × prototypes) of them, 600 for
 /// 60 prototypes; more than this (offline runs over clips of many lengths) starts over.
@@ -73,10 +76,13 @@ pub struct CandidateEnvelope {
     /// Per slot: value min, value max, derivative min, derivative max, each
     /// `m × curves` time-major.
     /// `SLOTS` tables side by side, each `4 × m × curves`: one buffer, grown only when
-    /// a longer candidate arrives, so nothing allocates after the longest.
+    /// a longer candidate arrives, so nothing allocates after the longest. Slot 0 takes
+    /// the row bound's radius, slot 1 the block bound's (either uses the other's table
+    /// when its radius is there): the pages of the block slot are never touched by a
+    /// caller that bounds rows only.
     tables: Vec<f32>,
-    /// The slot to overwrite next when all are taken.
-    victim: usize,
+    /// Tables built since [`CandidateEnvelope::new`] (for tests of the visiting order).
+    tables_built: u64,
     /// The least radius of a table for the current candidate ([`CandidateEnvelope::cover`]),
     /// for rows and for blocks of rows.
     floor: usize,
@@ -132,7 +138,7 @@ impl CandidateEnvelope {
             curves: 0,
             radii: like(&self.radii),
             tables: like(&self.tables),
-            victim: 0,
+            tables_built: 0,
             floor: 0,
             block_floor: 0,
             g: like(&self.g),
@@ -191,7 +197,6 @@ impl CandidateEnvelope {
         }
         self.radii.fill(usize::MAX);
         self.one = None;
-        self.victim = 0;
         self.floor = 0;
         self.block_floor = 0;
     }
@@ -207,6 +212,19 @@ impl CandidateEnvelope {
         self.floor = self.floor.max(r);
         self.block_floor = self.block_floor.max(block_r);
     }
+    /// The radius of the table the row bound of a prototype of `n` frames with band
+    /// radius `radius` reads for the current candidate: a caller bounding many prototypes
+    /// visits them in this order so that each table is built once (two slots only).
+    pub fn row_radius(&mut self, n: usize, radius: usize) -> usize {
+        self.geometry(n, radius).r.max(self.floor)
+    }
+
+    /// How many envelope tables this envelope has built (each `5 × m × curves` cells of
+    /// work): the cost a visiting order should keep low.
+    pub fn tables_built(&self) -> u64 {
+        self.tables_built
+    }
+
     /// Where prototypes of `n` frames meet the current candidate (kept in `geometry`).
     fn geometry(&mut self, n: usize, radius: usize) -> &Geometry {
         let m = self.m;
@@ -289,21 +307,16 @@ impl CandidateEnvelope {
         2 * (self.summed * self.curves) as u64 + self.built
     }
 
-    /// The slot holding B's table of radius `r`, built when missing.
-    fn slot<M: Measure>(&mut self, b: &Sequence, r: usize) -> usize {
+    /// The slot holding B's table of radius `r`, built when missing: into slot 1 for
+    /// the block bound (`blocks`), else slot 0.
+    fn slot<M: Measure>(&mut self, b: &Sequence, r: usize, blocks: bool) -> usize {
         if let Some(s) = self.radii.iter().position(|&x| x == r) {
             return s;
         }
-        let s = match self.radii.iter().position(|&x| x == usize::MAX) {
-            Some(s) => s,
-            None => {
-                let s = self.victim;
-                self.victim = (s + 1) % SLOTS;
-                s
-            }
-        };
+        let s = usize::from(blocks);
         let (m, c) = (self.m, self.curves);
         self.built += 5 * (m * c) as u64;
+        self.tables_built += 1;
         let (uv, ud) = uses::<M>();
         let tab = &mut self.tables[s * 4 * m * c..(s + 1) * 4 * m * c];
         let (v, d) = tab.split_at_mut(2 * m * c);

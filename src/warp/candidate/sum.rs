@@ -26,7 +26,7 @@ pub(super) fn summed<M: Measure>(
     order: &[u32],
 ) -> f64 {
     env.built = 0;
-    let s = env.slot::<M>(b, r);
+    let s = env.slot::<M>(b, r, blocks);
     let (m, c) = (env.m, env.curves);
     // Where `geometry()` made or found it (fields, not a method: `env`'s buffers are
     // borrowed mutably below while `g` is).
