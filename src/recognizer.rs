@@ -724,6 +724,17 @@ impl<C: WindowClassifier> Recognizer<C> {
         out
     }
 
+    /// Whether [`Recognizer::flush`] has work: a search in progress or queued, a last round
+    /// to run on the newest frame, or an event held back.
+    pub fn pending(&self) -> bool {
+        self.newest.is_some_and(|now| {
+            self.job.is_some()
+                || self.queued.is_some()
+                || self.last_round_end != Some(now)
+                || self.pending.is_some()
+        })
+    }
+
     /// Ends the stream (shutdown, end of a take): runs a last round on the windows ending at
     /// the newest frame if it was not a round's, and emits what is pending. Call it until it
     /// returns `None` — the last round can emit one event and leave another pending.

@@ -368,6 +368,11 @@ impl Segmenter {
         out
     }
 
+    /// Whether a movement is open: what [`Segmenter::flush`] would classify.
+    pub fn pending(&self) -> bool {
+        self.newest.is_some() && self.open.is_some()
+    }
+
     /// Ends the stream: classifies the open segment, if any.
     pub fn flush(&mut self) -> Option<Event> {
         let now = self.newest?;

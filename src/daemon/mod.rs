@@ -54,6 +54,11 @@ pub trait Spotter: Send {
     fn reset(&mut self);
     /// Classification rounds run so far and the duration of the last one in µs.
     fn rounds(&self) -> (u64, u32);
+    /// Whether [`Spotter::flush`] has anything to decide (a stop flushes only those, and
+    /// counts the ones it had no time for). `true` unless the spotter knows better.
+    fn pending(&self) -> bool {
+        true
+    }
 }
 
 impl<C: WindowClassifier + Send> Spotter for Recognizer<C> {
@@ -69,6 +74,9 @@ impl<C: WindowClassifier + Send> Spotter for Recognizer<C> {
     fn rounds(&self) -> (u64, u32) {
         (Recognizer::rounds(self), self.last_round_us())
     }
+    fn pending(&self) -> bool {
+        Recognizer::pending(self)
+    }
 }
 
 impl Spotter for crate::segment::Segmenter {
@@ -83,6 +91,9 @@ impl Spotter for crate::segment::Segmenter {
     }
     fn rounds(&self) -> (u64, u32) {
         crate::segment::Segmenter::rounds(self)
+    }
+    fn pending(&self) -> bool {
+        crate::segment::Segmenter::pending(self)
     }
 }
 
@@ -246,6 +257,12 @@ pub struct ServeConfig {
     /// How long after a stop the workers still classify frames queued before it; the rest
     /// are dropped (`at_stop`) so a stop under any load takes about this long.
     pub stop_grace: Duration,
+    /// How long after a stop the pending gestures may still be decided: each worker decides
+    /// its performers' one after another on a thread of its own and stops waiting at this
+    /// deadline; what was not decided by then is dropped (`pending_at_stop`, logged). A
+    /// pending segment of the real Bandai model takes 0.2–0.5 s to classify, so deciding
+    /// every one of a dozen performers would hold a stop for seconds.
+    pub stop_budget: Duration,
     /// Frames per second performers send at unless their `/mocap/rate` says otherwise
     /// (`None`: the model's rate); other rates are resampled to the model's.
     pub input_fps: Option<f32>,
@@ -274,6 +291,7 @@ impl ServeConfig {
             flush_after: Duration::from_millis(400),
             allow: Vec::new(),
             stop_grace: Duration::from_millis(300),
+            stop_budget: Duration::from_millis(750),
             input_fps: None,
         }
     }
@@ -303,6 +321,8 @@ struct Shared {
     input_fps: Option<f32>,
     /// Set once at a stop: frames met after it are dropped unclassified.
     stop_at: OnceLock<Instant>,
+    /// Set with `stop_at`: pending gestures not decided by then are dropped.
+    stop_deadline: OnceLock<Instant>,
 }
 
 /// A running daemon.
@@ -427,6 +447,7 @@ pub fn spawn(cfg: ServeConfig) -> anyhow::Result<Handle> {
         flush_after: cfg.flush_after,
         input_fps: cfg.input_fps,
         stop_at: OnceLock::new(),
+        stop_deadline: OnceLock::new(),
     });
     let (ev_tx, ev_rx) = bounded::<EventRecord>(4096);
     let mut threads = Vec::new();
@@ -465,6 +486,7 @@ pub fn spawn(cfg: ServeConfig) -> anyhow::Result<Handle> {
         allow: cfg.allow.clone(),
         shared: shared.clone(),
         stop_grace: cfg.stop_grace,
+        stop_budget: cfg.stop_budget,
         work: work_txs,
         stats: rstats,
         model: cfg.model.clone(),
@@ -513,6 +535,7 @@ struct Receiver_ {
     allow: Vec<Cidr>,
     shared: Arc<Shared>,
     stop_grace: Duration,
+    stop_budget: Duration,
     work: Vec<Sender<Work>>,
     stats: Arc<Stats>,
     model: PathBuf,
@@ -578,7 +601,11 @@ impl Receiver_ {
         }
         // Datagrams already queued in the socket were sent before the stop: take them, but
         // not the ones a flood keeps adding.
-        let _ = self.shared.stop_at.set(Instant::now() + self.stop_grace);
+        let now = Instant::now();
+        let _ = self.shared.stop_at.set(now + self.stop_grace);
+        if let Some(deadline) = now.checked_add(self.stop_budget) {
+            let _ = self.shared.stop_deadline.set(deadline);
+        }
         // Through the std socket: tokio's try_recv_from answers WouldBlock until its reactor
         // has seen the socket readable, so datagrams that came since the last poll would be
         // left behind.
@@ -824,10 +851,80 @@ impl<'a> Worker<'a> {
                 self.sweep(swept);
             }
         }
-        let names: Vec<Arc<str>> = self.performers.keys().cloned().collect();
-        for name in names {
-            self.flush(&name);
+        match self.shared.stop_deadline.get() {
+            Some(&deadline) => {
+                self.flush_until(deadline);
+            }
+            // Offline (replay into the engine): everything is decided, however long it takes.
+            None => {
+                let names: Vec<Arc<str>> = self.performers.keys().cloned().collect();
+                for name in names {
+                    self.flush(&name);
+                }
+            }
         }
+    }
+
+    /// At a stop: decides the pending gestures one performer after another on a thread of
+    /// its own, and emits what it decides until `deadline`; then stops waiting, leaving
+    /// that thread to finish the classification it is in (the process exits, or it ends
+    /// alone), and counts the performers whose gesture it did not decide in time
+    /// (`pending_at_stop`, one log line). Returns that count.
+    fn flush_until(&mut self, deadline: Instant) -> u64 {
+        let pending: Vec<(Arc<str>, Performer)> = self
+            .performers
+            .drain()
+            .filter(|(_, p)| p.spotter.pending())
+            .collect();
+        let total = pending.len() as u64;
+        if total == 0 {
+            return 0;
+        }
+        // One message per performer, with all its events: a performer is decided or not.
+        let (tx, rx) = crossbeam_channel::unbounded::<(Arc<str>, Vec<Event>)>();
+        let late = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let stop = late.clone();
+        let spawned = std::thread::Builder::new()
+            .name("mw-stop-flush".into())
+            .spawn(move || {
+                for (name, mut p) in pending {
+                    if stop.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    let mut events = Vec::new();
+                    while let Some(e) = p.spotter.flush() {
+                        events.push(p.sender(e));
+                    }
+                    if tx.send((name, events)).is_err() {
+                        return;
+                    }
+                }
+            });
+        if let Err(e) = spawned {
+            warn!("stop: cannot start a thread to decide the pending gestures ({e}); dropped");
+            self.stats.pending_dropped.add(total);
+            return total;
+        }
+        let mut done = 0;
+        while done < total {
+            let Ok((name, events)) = rx.recv_deadline(deadline) else {
+                break;
+            };
+            for e in events {
+                self.emit(&name, e);
+            }
+            done += 1;
+        }
+        late.store(true, Ordering::Relaxed);
+        let dropped = total - done;
+        if dropped > 0 {
+            self.stats.pending_dropped.add(dropped);
+            warn!(
+                "stop: {dropped} of {total} pending gestures dropped undecided, past the stop \
+                 budget (pending_at_stop)"
+            );
+        }
+        dropped
     }
 
     /// Hands one event to the writer; a full writer queue drops it (counted), it never waits.
@@ -1189,6 +1286,7 @@ pub fn run_datagrams_events(
         flush_after: Duration::from_millis(400),
         input_fps,
         stop_at: OnceLock::new(),
+        stop_deadline: OnceLock::new(),
     });
     let (tx, rx) = bounded::<Work>(64);
     let (ev_tx, ev_rx) = bounded::<EventRecord>(1024);
@@ -1197,6 +1295,7 @@ pub fn run_datagrams_events(
         allow: Vec::new(),
         shared: shared.clone(),
         stop_grace: Duration::ZERO,
+        stop_budget: Duration::MAX,
         work: vec![tx],
         stats: stats.clone(),
         model: PathBuf::new(),

@@ -14,6 +14,11 @@ impl Counter {
         self.0.fetch_add(1, Ordering::Relaxed)
     }
 
+    /// Adds `n`.
+    pub fn add(&self, n: u64) {
+        self.0.fetch_add(n, Ordering::Relaxed);
+    }
+
     /// The current value.
     pub fn get(&self) -> u64 {
         self.0.load(Ordering::Relaxed)
@@ -129,6 +134,8 @@ pub struct Stats {
     pub events_dropped: Counter,
     /// Frames still queued when a stop's grace time ran out, dropped unclassified.
     pub stop_dropped: Counter,
+    /// Pending gestures left undecided because a stop's budget ran out.
+    pub pending_dropped: Counter,
     /// Successful model reloads.
     pub reloads: Counter,
     /// Refused model reloads.
@@ -193,6 +200,7 @@ impl Stats {
                 performers_refused: self.performers_refused.get(),
                 events: self.events_dropped.get(),
                 at_stop: self.stop_dropped.get(),
+                pending_at_stop: self.pending_dropped.get(),
             },
             evicted: self.evicted.get(),
             silence_flushes: self.silence_flushes.get(),
@@ -237,6 +245,8 @@ pub struct Dropped {
     pub events: u64,
     /// Frames left unclassified when a stop's grace time ran out.
     pub at_stop: u64,
+    /// Pending gestures left undecided when a stop's budget ran out.
+    pub pending_at_stop: u64,
 }
 
 /// The counters at one moment.
@@ -281,7 +291,7 @@ impl StatsSnapshot {
              silence_flushes={} write_errors={} \
              dropped: malformed={} too_deep={} unknown_address={} bad_arguments={} \
              name_too_long={} no_skeleton={} wrong_width={} late={} duplicate={} overload={} \
-             not_allowed={} performers_refused={} events={} at_stop={} \
+             not_allowed={} performers_refused={} events={} at_stop={} pending_at_stop={} \
              rounds={} round_p50_us={} round_p99_us={}",
             self.packets,
             self.frames,
@@ -305,6 +315,7 @@ impl StatsSnapshot {
             d.performers_refused,
             d.events,
             d.at_stop,
+            d.pending_at_stop,
             self.rounds,
             self.round_p50_us,
             self.round_p99_us

@@ -321,6 +321,93 @@ fn stop_under_a_flood_drops_what_is_left_counted_and_flushes_the_pending() {
     assert_eq!(last.len(), 1, "the pending gesture is decided at the stop");
 }
 
+/// A spotter whose pending gesture takes `cost` to decide, as a long segment of a real model
+/// does (0.2–0.5 s with the Bandai model).
+struct SlowFlush {
+    cost: Duration,
+    first: Option<i64>,
+    last: i64,
+}
+
+impl Spotter for SlowFlush {
+    fn push_indexed(&mut self, _: &[f32], index: i64) -> Option<Event> {
+        self.first.get_or_insert(index);
+        self.last = index;
+        None
+    }
+    fn flush(&mut self) -> Option<Event> {
+        let first = self.first.take()?;
+        std::thread::sleep(self.cost);
+        Some(event("pending", first, self.last))
+    }
+    fn reset(&mut self) {
+        self.first = None;
+    }
+    fn rounds(&self) -> (u64, u32) {
+        (0, 0)
+    }
+    fn pending(&self) -> bool {
+        self.first.is_some()
+    }
+}
+
+/// `performers` performers with a pending gesture each, decided at a
+/// stop with `budget`; returns the final counters and the events written.
+fn stop_with_pending(
+    performers: usize,
+    cost: Duration,
+    budget: Duration,
+) -> (StatsSnapshot, usize) {
+    let (mut cfg, rx) = probe_config(false);
+    cfg.loader = Arc::new(move |_: &Path| {
+        Ok(Engine {
+            channels: vec!["J.Xrotation".into()],
+            frame_time: 1.0 / 30.0,
+            make: Box::new(move || {
+                Box::new(SlowFlush {
+                    cost,
+                    first: None,
+                    last: 0,
+                }) as Box<dyn Spotter>
+            }),
+            description: "slow flush".into(),
+        })
+    });
+    cfg.workers = 1;
+    cfg.stop_budget = budget;
+    // No silence flush before the stop.
+    cfg.flush_after = Duration::from_secs(600);
+    let h = spawn(cfg).unwrap();
+    let s = sender();
+    for i in 0..performers {
+        for t in 0..3 {
+            s.send_to(&frame(&format!("p{i}"), t), h.local_addr())
+                .unwrap();
+        }
+    }
+    wait_for(h.stats(), |s| s.frames_taken == 3 * performers as u64);
+    let snap = h.shutdown();
+    (snap, rx.try_iter().count())
+}
+
+#[test]
+fn a_stop_decides_pending_gestures_within_its_budget_and_counts_the_rest() {
+    // Ten gestures of 0.2 s each cannot all be decided in 0.5 s: the stop drops the rest,
+    // counted, instead of taking 2 s.
+    let (snap, decided) =
+        stop_with_pending(10, Duration::from_millis(200), Duration::from_millis(500));
+    println!("{decided} decided, {snap:?}");
+    assert!(snap.dropped.pending_at_stop > 0, "{snap:?}");
+    assert_eq!(
+        decided as u64 + snap.dropped.pending_at_stop,
+        10,
+        "{snap:?}"
+    );
+    // With time enough, every pending gesture is decided and nothing is dropped.
+    let (snap, decided) = stop_with_pending(3, Duration::from_millis(50), Duration::from_secs(30));
+    assert_eq!((decided, snap.dropped.pending_at_stop), (3, 0), "{snap:?}");
+}
+
 #[test]
 fn a_flooding_performer_cannot_starve_another() {
     let (mut cfg, rx) = probe_config(true);
