@@ -39,6 +39,7 @@ pub mod score;
 pub mod segment;
 pub mod spotter;
 pub mod stream;
+pub mod units;
 
 // The fuzz targets' entry points (fuzz/, and their bounded runs in `cargo test`).
 #[doc(hidden)]

@@ -27,8 +27,10 @@ use std::path::{Path, PathBuf};
 /// score the likelihood as they were trained to.
 /// The same version added [`Model::rescore`], the discriminative layer, and
 /// `features.relative_positions`; older files decide by the nearest prototype, with raw
-/// positions. Version 4 added [`Model::learned_weights`], which joint weights were learned;
-/// older files load without it (their weights were all given).
+/// positions. Version 4 added [`Model::learned_weights`], which joint weights were learned
+/// (older files load without it: their weights were all given), and
+/// [`Model::position_unit`], the training clips' position unit (older files take input
+/// positions as they come).
 pub const SCHEMA_VERSION: u32 = 4;
 
 /// The oldest model file format this build reads.
@@ -161,6 +163,12 @@ pub struct Model {
     /// before version 4.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub learned_weights: Option<crate::train::LearnedWeights>,
+    /// What 1.0 of a position channel meant in the training clips (`train --position-unit`;
+    /// BVH has no unit header). `None` in files before version 4 and in models trained
+    /// from motions without one: input positions are then taken as they come, and
+    /// `serve --position-unit` asks for a retrained model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position_unit: Option<crate::units::PositionUnit>,
 }
 
 /// A BVH hierarchy as the model file keeps it: joints (offsets, channel layout, end

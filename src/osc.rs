@@ -6,6 +6,8 @@
 //! - `/mocap/frame` — string performer, int32 frame index, then one float32 per channel;
 //! - `/mocap/rate` — string performer, float32 frames per second: the rate the performer's
 //!   frames come at, when it is not the model's (they are resampled to the model's);
+//! - `/mocap/scale` — string performer, float32 factor: what the performer's position
+//!   channels are multiplied by to be in the model's unit (metres into a centimetre model: 100);
 //! - `/wek/inputs` — floats only, as Wekinator bridges send (performer [`WEK_PERFORMER`]);
 //! - bundles (nested) of these.
 //!
@@ -27,6 +29,8 @@ pub const FRAME: &str = "/mocap/frame";
 pub const RATE: &str = "/mocap/rate";
 /// Highest frame rate `/mocap/rate` accepts (frames per second).
 pub const MAX_RATE: f32 = 10_000.0;
+/// Address of a performer's position scale.
+pub const SCALE: &str = "/mocap/scale";
 /// Address Wekinator bridges send their input vectors to.
 pub const WEK_INPUTS: &str = "/wek/inputs";
 /// Address of a label event sent by the daemon.
@@ -73,6 +77,13 @@ pub enum Input {
         /// Frames per second, positive and at most [`MAX_RATE`].
         fps: f32,
     },
+    /// `/mocap/scale`: the factor the performer's position channels are multiplied by.
+    Scale {
+        /// Who is moving.
+        performer: String,
+        /// The factor, finite and within [`crate::units::MAX_POSITION_SCALE`] either way.
+        scale: f32,
+    },
 }
 
 impl Input {
@@ -81,7 +92,8 @@ impl Input {
         match self {
             Input::Skeleton { performer, .. }
             | Input::Frame { performer, .. }
-            | Input::Rate { performer, .. } => performer,
+            | Input::Rate { performer, .. }
+            | Input::Scale { performer, .. } => performer,
         }
     }
 }
@@ -262,22 +274,19 @@ fn message(m: OscMessage, size: usize) -> Result<Input, PacketError> {
         }
         RATE => {
             let performer = performer_arg(m.args.first()).map_err(&bad)?;
-            let fps = match m.args.get(1..).unwrap_or(&[]) {
-                [a] => numbers(std::slice::from_ref(a)).map_err(&bad)?[0],
-                [] => return Err(bad("missing frames per second (float32)".into())),
-                more => {
-                    return Err(bad(format!(
-                    "{} arguments after the performer, expected one (float32 frames per second)",
-                    more.len()
-                )))
-                }
-            };
+            let fps = one_float(&m.args, "frames per second").map_err(&bad)?;
             if !(fps > 0.0 && fps <= MAX_RATE) {
                 return Err(bad(format!(
                     "frame rate {fps} is not between 0 and {MAX_RATE} frames per second"
                 )));
             }
             Ok(Input::Rate { performer, fps })
+        }
+        SCALE => {
+            let performer = performer_arg(m.args.first()).map_err(&bad)?;
+            let scale = one_float(&m.args, "position scale").map_err(&bad)?;
+            let scale = crate::units::check_scale(scale).map_err(|e| bad(e.to_string()))?;
+            Ok(Input::Scale { performer, scale })
         }
         WEK_INPUTS => {
             let values = numbers(&m.args).map_err(&bad)?;
@@ -439,6 +448,19 @@ fn encode_message(addr: &str, args: Vec<OscType>) -> Vec<u8> {
     .expect("OSC messages of strings, ints and floats always encode")
 }
 
+/// The one float32 after the performer of `/mocap/rate` and `/mocap/scale` (`what` names it
+/// in the message).
+fn one_float(args: &[OscType], what: &str) -> Result<f32, String> {
+    match args.get(1..).unwrap_or(&[]) {
+        [a] => Ok(numbers(std::slice::from_ref(a))?[0]),
+        [] => Err(format!("missing {what} (float32)")),
+        more => Err(format!(
+            "{} arguments after the performer, expected one (float32 {what})",
+            more.len()
+        )),
+    }
+}
+
 /// Encodes `/mocap/skeleton`.
 pub fn encode_skeleton(performer: &str, channels: &[String]) -> Vec<u8> {
     let mut args = Vec::with_capacity(channels.len() + 1);
@@ -452,6 +474,17 @@ pub fn encode_rate(performer: &str, fps: f32) -> Vec<u8> {
     encode_message(
         RATE,
         vec![OscType::String(performer.to_string()), OscType::Float(fps)],
+    )
+}
+
+/// Encodes `/mocap/scale`.
+pub fn encode_scale(performer: &str, scale: f32) -> Vec<u8> {
+    encode_message(
+        SCALE,
+        vec![
+            OscType::String(performer.to_string()),
+            OscType::Float(scale),
+        ],
     )
 }
 
@@ -643,6 +676,31 @@ mod tests {
             assert_eq!(e.reason(), "bad_arguments");
             assert!(e.to_string().contains(why), "{e}");
             assert!(e.to_string().contains(RATE), "{e}");
+        }
+    }
+
+    #[test]
+    fn scale_round_trips_and_bad_scales_are_named() {
+        assert_eq!(
+            decode(&encode_scale("ana", 100.0)),
+            vec![Ok(Input::Scale {
+                performer: "ana".into(),
+                scale: 100.0
+            })]
+        );
+        for (args, why) in [
+            (vec![], "missing position scale"),
+            (vec![OscType::Float(0.0)], "position scale 0"),
+            (vec![OscType::Float(-100.0)], "position scale -100"),
+            (vec![OscType::Float(f32::INFINITY)], "finite"),
+            (vec![OscType::Float(1e9)], "position scale 1000000000"),
+        ] {
+            let mut a = vec![OscType::String("ana".into())];
+            a.extend(args);
+            let e = decode(&encode_message(SCALE, a))[0].clone().unwrap_err();
+            assert_eq!(e.reason(), "bad_arguments");
+            assert!(e.to_string().contains(why), "{e}");
+            assert!(e.to_string().contains(SCALE), "{e}");
         }
     }
 

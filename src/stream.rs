@@ -372,6 +372,10 @@ pub struct Feed {
     last_index: Option<i64>,
     next_auto: i64,
     out: Vec<f32>,
+    /// The model's position channels, which [`Feed::set_position_scale`] scales.
+    positions: Vec<usize>,
+    /// What the sender's positions are multiplied by (1: the model's unit).
+    scale: f32,
 }
 
 /// A frame accepted by [`Feed::frame`].
@@ -397,7 +401,21 @@ impl Feed {
             last_index: None,
             next_auto: 0,
             out: vec![0.0; wanted.len()],
+            positions: crate::units::position_channels(wanted),
+            scale: 1.0,
         }
+    }
+
+    /// Multiplies the sender's position channels by `scale` from the next frame on (a bridge
+    /// sending metres into a centimetre model: 100); rotations are left alone. The caller
+    /// checks the scale ([`crate::units::check_scale`]).
+    pub fn set_position_scale(&mut self, scale: f32) {
+        self.scale = scale;
+    }
+
+    /// What the sender's positions are multiplied by.
+    pub fn position_scale(&self) -> f32 {
+        self.scale
     }
 
     /// The model channels this feed produces.
@@ -473,6 +491,8 @@ impl Feed {
         } else {
             mapping.apply(values, &mut self.out);
         }
+        let width = self.out.len();
+        crate::units::scale_positions(&mut self.out, width, &self.positions, self.scale);
         self.last_index = Some(index);
         self.next_auto = index.saturating_add(1);
         Ok(Accepted {
@@ -587,6 +607,19 @@ mod tests {
         assert!(!gap.restarted && gap.index == 15);
         let r = f.frame(Some(15 - RESTART_JUMP - 1), &[0.0, 6.0]).unwrap();
         assert!(r.restarted);
+    }
+
+    #[test]
+    fn positions_are_scaled_and_rotations_are_not() {
+        let mut f = Feed::new(&s(&["R.Xposition", "R.Zrotation", "R.Yposition"]));
+        f.set_position_scale(100.0);
+        f.skeleton(&s(&["R.Yposition", "R.Zrotation", "R.Xposition"]));
+        let a = f.frame(Some(0), &[0.5, 30.0, -1.25]).unwrap();
+        assert_eq!(a.values, &[-125.0, 30.0, 50.0]);
+        // Frames of the model's width without a skeleton are scaled too.
+        let mut g = Feed::new(&s(&["R.Xposition", "R.Zrotation"]));
+        g.set_position_scale(0.1);
+        assert_eq!(g.frame(None, &[10.0, 10.0]).unwrap().values, &[1.0, 10.0]);
     }
 
     #[test]

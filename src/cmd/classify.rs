@@ -25,12 +25,16 @@ pub struct Args {
     /// Clips at another rate than the model's.
     #[command(flatten)]
     pub resample: super::rate::ResampleArgs,
+    /// Clips whose positions are in another unit than the model's.
+    #[command(flatten)]
+    pub units: super::rate::UnitArgs,
 }
 
 /// Classifies every file; a bad file is reported and skipped, and the exit status is
 /// non-zero at the end.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let model = Model::load(&args.model)?;
+    let scale = args.units.scale(&model)?;
     let mut clf = Classifier::new(&model);
     clf.set_open_set(!args.closed_set);
     let files = collect_bvh(&args.files)?;
@@ -45,6 +49,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     .apply_one(m, model.frame_time, "the model's rate")
             })
             .map(|m| super::rate::to_channels(m, &model.channels))
+            .map(|m| super::rate::UnitArgs::apply(m, scale))
             .and_then(|m| clf.classify_motion(&m).map_err(anyhow::Error::from));
         let d = match result {
             Ok(d) => d,

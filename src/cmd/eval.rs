@@ -77,6 +77,9 @@ pub struct Args {
     /// Clips at another rate than the model's (or the first clip's).
     #[command(flatten)]
     pub resample: super::rate::ResampleArgs,
+    /// With `--model`: clips whose positions are in another unit than the model's.
+    #[command(flatten)]
+    pub units: super::rate::UnitArgs,
     /// Spotting on composed streams (`--stream` and its options).
     #[command(flatten)]
     pub streams: super::eval_stream::StreamArgs,
@@ -150,6 +153,12 @@ fn downsample(m: &Motion, k: usize) -> Motion {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if args.model.is_none() || args.streams.stream {
+        anyhow::ensure!(
+            args.units.position_scale.is_none() && args.units.position_unit.is_none(),
+            "--position-scale and --position-unit need --model and clips (not --stream): without a model there is no unit to scale to"
+        );
+    }
     if args.streams.stream {
         return super::eval_stream::run(&args, &args.streams, &args.train_set);
     }
@@ -400,6 +409,7 @@ pub(super) fn selection_of(model: &Model) -> bvh::Selection {
 fn run_model(args: &Args, path: &Path) -> Result<()> {
     let start = Instant::now();
     let model = Model::load(path)?;
+    let scale = args.units.scale(&model)?;
     let sel = selection_of(&model);
     let mut data = load_dataset(args, &sel)?;
     args.resample
@@ -407,6 +417,7 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
     data.motions = std::mem::take(&mut data.motions)
         .into_iter()
         .map(|m| super::rate::to_channels(m, &model.channels))
+        .map(|m| super::rate::UnitArgs::apply(m, scale))
         .collect();
     if args.downsample > 1 {
         data.motions = data

@@ -1,8 +1,11 @@
-//! Clips at another frame rate than the model's: the `--no-resample` flag `classify`, `eval`
-//! and `train` share, and the resampling with its note on stderr.
+//! Input as capture sends it: clips at another frame rate than the model's (the
+//! `--no-resample` flag `classify`, `eval` and `train` share, and the resampling with its note
+//! on stderr), and positions in another unit (`--position-scale`, `--position-unit`).
 
+use motionwarp::model::Model;
 use motionwarp::motion::Motion;
 use motionwarp::retime;
+use motionwarp::units::{self, PositionUnit};
 
 /// Resampling of clips whose frame time is not the model's (or the first training clip's).
 #[derive(clap::Args, Clone, Copy, Debug, Default)]
@@ -87,5 +90,59 @@ pub fn fps(frame_time: f32) -> String {
         format!("{:.0} fps", f)
     } else {
         format!("{:.2} fps", f)
+    }
+}
+
+/// Input positions in another unit than the model's: the flags `serve`, `classify` and `eval`
+/// share.
+#[derive(clap::Args, Clone, Copy, Debug, Default)]
+pub struct UnitArgs {
+    /// Multiply every incoming position channel (`*position`) by X before anything else
+    /// (metres into a centimetre model: 100). Default 1.
+    #[arg(long, value_name = "X", conflicts_with = "position_unit")]
+    pub position_scale: Option<f32>,
+    /// The unit incoming positions are in, `mm`, `cm`, `m` or `in`; they are scaled to the
+    /// model's (`train --position-unit`, recorded in the model file). Default: the model's.
+    #[arg(long, value_name = "UNIT", value_parser = unit)]
+    pub position_unit: Option<PositionUnit>,
+}
+
+/// A unit name as `--position-unit` takes it (any case).
+fn unit(s: &str) -> Result<PositionUnit, String> {
+    <PositionUnit as clap::ValueEnum>::from_str(s, true)
+        .map_err(|_| format!("`{s}` is not a unit: use mm, cm, m or in"))
+}
+
+impl UnitArgs {
+    /// The factor positions are multiplied by for `model` (1 without either flag).
+    pub fn scale(&self, model: &Model) -> anyhow::Result<f32> {
+        let s = match (self.position_scale, self.position_unit) {
+            (Some(s), _) => s,
+            (None, Some(u)) => {
+                let Some(to) = model.position_unit else {
+                    anyhow::bail!(
+                        "--position-unit {u}: the model file does not say its position unit (it predates schema 4, or was trained without one); retrain it with `train --position-unit`, or give --position-scale"
+                    );
+                };
+                u.scale_to(to)
+            }
+            (None, None) => 1.0,
+        };
+        units::check_scale(s).map_err(|e| anyhow::anyhow!("--position-scale: {e}"))
+    }
+
+    /// [`UnitArgs::scale`] when `--position-unit` is not given (no model needed).
+    pub fn scale_without_model(&self) -> anyhow::Result<f32> {
+        debug_assert!(self.position_unit.is_none());
+        let s = self.position_scale.unwrap_or(1.0);
+        units::check_scale(s).map_err(|e| anyhow::anyhow!("--position-scale: {e}"))
+    }
+
+    /// `m` with its position channels multiplied by `scale`.
+    pub fn apply(mut m: Motion, scale: f32) -> Motion {
+        let at = units::position_channels(&m.names);
+        let curves = m.curves();
+        units::scale_positions(&mut m.values, curves, &at, scale);
+        m
     }
 }

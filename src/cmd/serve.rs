@@ -49,6 +49,9 @@ pub struct Args {
     /// `/mocap/rate` overrides it.
     #[arg(long, value_name = "F")]
     pub input_fps: Option<f32>,
+    /// Position units of the performers (a performer's `/mocap/scale` overrides them).
+    #[command(flatten)]
+    pub units: super::rate::UnitArgs,
     /// How each performer's stream is cut (shared with `demo` and `eval --stream`).
     #[command(flatten)]
     pub spot: super::spot_args::SpotArgs,
@@ -131,6 +134,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     cfg.idle_timeout = Duration::from_secs_f64(args.idle_timeout);
     cfg.allow = args.allow.clone();
     cfg.input_fps = args.input_fps;
+    cfg.position_scale = match args.units.position_unit {
+        // Only the unit needs the model's: read it once here (a reload keeps the scale).
+        Some(_) => args
+            .units
+            .scale(&motionwarp::model::Model::load(&args.model)?)?,
+        None => args.units.scale_without_model()?,
+    };
     cfg.stats_every =
         (args.stats_interval > 0.0).then(|| Duration::from_secs_f64(args.stats_interval));
 

@@ -106,6 +106,10 @@ pub struct Args {
     /// Clips at another rate than the first clip's.
     #[command(flatten)]
     pub resample: super::rate::ResampleArgs,
+    /// What 1.0 of the clips' position channels means (BVH has no unit header), recorded in
+    /// the model so `serve --position-unit` can scale a bridge's positions to it.
+    #[arg(long, value_name = "UNIT", default_value = "cm")]
+    pub position_unit: motionwarp::units::PositionUnit,
 }
 
 fn parse_weight(s: &str) -> Result<(String, f32), String> {
@@ -397,6 +401,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     // What `generate` needs: the hierarchy, tempo range, deviations' time scale, ranges.
     model.skeleton = Some(super::generate::skeleton_spec(&files)?);
+    model.position_unit = Some(args.position_unit);
     motionwarp::generate::describe(&mut model, &clips).map_err(anyhow::Error::msg)?;
     model.training.created = utc_now();
     model.training.files = files.iter().map(|f| f.display().to_string()).collect();

@@ -266,6 +266,9 @@ pub struct ServeConfig {
     /// Frames per second performers send at unless their `/mocap/rate` says otherwise
     /// (`None`: the model's rate); other rates are resampled to the model's.
     pub input_fps: Option<f32>,
+    /// What performers' position channels are multiplied by unless their `/mocap/scale` says
+    /// otherwise (1: they send the model's unit).
+    pub position_scale: f32,
 }
 
 /// A full performer table evicts a performer silent at least this long to make room.
@@ -293,6 +296,7 @@ impl ServeConfig {
             stop_grace: Duration::from_millis(300),
             stop_budget: Duration::from_millis(750),
             input_fps: None,
+            position_scale: 1.0,
         }
     }
 }
@@ -307,6 +311,7 @@ enum Work {
     /// A frame, with its performer's count of frames queued (decremented when taken).
     Frame(Arc<str>, Option<i64>, Vec<f32>, Arc<AtomicUsize>),
     Rate(Arc<str>, f32),
+    Scale(Arc<str>, f32),
     Engine(Arc<Engine>),
     Shutdown,
 }
@@ -319,6 +324,8 @@ struct Shared {
     flush_after: Duration,
     /// The rate performers send at until they say (`ServeConfig::input_fps`).
     input_fps: Option<f32>,
+    /// The position scale performers get until they say (`ServeConfig::position_scale`).
+    position_scale: f32,
     /// Set once at a stop: frames met after it are dropped unclassified.
     stop_at: OnceLock<Instant>,
     /// Set with `stop_at`: pending gestures not decided by then are dropped.
@@ -446,6 +453,7 @@ pub fn spawn(cfg: ServeConfig) -> anyhow::Result<Handle> {
         idle_timeout: cfg.idle_timeout,
         flush_after: cfg.flush_after,
         input_fps: cfg.input_fps,
+        position_scale: cfg.position_scale,
         stop_at: OnceLock::new(),
         stop_deadline: OnceLock::new(),
     });
@@ -691,6 +699,7 @@ impl Receiver_ {
             let msg = match input {
                 osc::Input::Skeleton { channels, .. } => Work::Skeleton(name.name, channels),
                 osc::Input::Rate { fps, .. } => Work::Rate(name.name, fps),
+                osc::Input::Scale { scale, .. } => Work::Scale(name.name, scale),
                 osc::Input::Frame { index, values, .. } => {
                     self.stats.frames.inc();
                     // Fair share: a performer with a quarter of the queue waiting gets no more.
@@ -734,9 +743,11 @@ struct Performer {
 }
 
 impl Performer {
-    fn new(engine: &Engine, fps: Option<f32>) -> Self {
+    fn new(engine: &Engine, fps: Option<f32>, position_scale: f32) -> Self {
+        let mut feed = Feed::new(&engine.channels);
+        feed.set_position_scale(position_scale);
         Performer {
-            feed: Feed::new(&engine.channels),
+            feed,
             spotter: (engine.make)(),
             declared: None,
             rounds: 0,
@@ -1042,7 +1053,11 @@ impl<'a> Worker<'a> {
         self.stats.performers.inc();
         self.performers.insert(
             name.clone(),
-            Performer::new(&self.engine, self.shared.input_fps),
+            Performer::new(
+                &self.engine,
+                self.shared.input_fps,
+                self.shared.position_scale,
+            ),
         );
         true
     }
@@ -1170,6 +1185,29 @@ impl<'a> Worker<'a> {
                     self.emit(&name, e);
                 }
             }
+            Work::Scale(name, scale) => {
+                if !self.performers.contains_key(&name)
+                    && !self.admit(&name, &format!("position scale {scale}"))
+                {
+                    return;
+                }
+                let Some(p) = self.performers.get_mut(&name) else {
+                    return;
+                };
+                p.seen = Instant::now();
+                if p.feed.position_scale() == scale {
+                    return;
+                }
+                // Positions jump at a unit change: the movement in progress is decided before
+                // it, and windows do not span it.
+                let mut out = Vec::new();
+                p.restart(&mut out);
+                p.feed.set_position_scale(scale);
+                info!("performer {}: positions scaled by {scale}", shown(&name));
+                for e in out {
+                    self.emit(&name, e);
+                }
+            }
             Work::Engine(new) => {
                 self.engine = new;
                 let names: Vec<Arc<str>> = self.performers.keys().cloned().collect();
@@ -1179,7 +1217,7 @@ impl<'a> Worker<'a> {
                         continue;
                     };
                     let declared = p.declared.take();
-                    *p = Performer::new(&self.engine, p.fps);
+                    *p = Performer::new(&self.engine, p.fps, p.feed.position_scale());
                     if let Some(d) = declared {
                         let _ = p.feed.skeleton(&d);
                         p.declared = Some(d);
@@ -1278,6 +1316,18 @@ pub fn run_datagrams_events(
     datagrams: &[&[u8]],
     input_fps: Option<f32>,
 ) -> (StatsSnapshot, Vec<EventRecord>) {
+    run_datagrams_scaled(engine, datagrams, input_fps, 1.0)
+}
+
+/// [`run_datagrams_events`] with performers' positions multiplied by `position_scale` unless
+/// they say (as `serve --position-scale`).
+#[doc(hidden)]
+pub fn run_datagrams_scaled(
+    engine: &Arc<Engine>,
+    datagrams: &[&[u8]],
+    input_fps: Option<f32>,
+    position_scale: f32,
+) -> (StatsSnapshot, Vec<EventRecord>) {
     let stats = Arc::new(Stats::default());
     let shared = Arc::new(Shared {
         max_performers: 4,
@@ -1285,6 +1335,7 @@ pub fn run_datagrams_events(
         idle_timeout: Duration::from_secs(30),
         flush_after: Duration::from_millis(400),
         input_fps,
+        position_scale,
         stop_at: OnceLock::new(),
         stop_deadline: OnceLock::new(),
     });

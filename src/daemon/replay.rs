@@ -246,9 +246,9 @@ mod tests {
         let order: Vec<(String, Option<i64>)> = got
             .iter()
             .map(|i| match i {
-                osc::Input::Skeleton { performer, .. } | osc::Input::Rate { performer, .. } => {
-                    (performer.clone(), None)
-                }
+                osc::Input::Skeleton { performer, .. }
+                | osc::Input::Rate { performer, .. }
+                | osc::Input::Scale { performer, .. } => (performer.clone(), None),
                 osc::Input::Frame {
                     performer, index, ..
                 } => (performer.clone(), *index),

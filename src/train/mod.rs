@@ -397,6 +397,8 @@ pub fn fit_with_trees(
         rescore: None,
         // Learned before, by `joint_weights::learn`; the caller records them.
         learned_weights: None,
+        // The clips' unit is the caller's to say (BVH has none).
+        position_unit: None,
     };
     Ok((model, stats, trees))
 }

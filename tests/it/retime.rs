@@ -149,6 +149,163 @@ fn a_stream_sent_as_quaternions_gives_the_events_of_its_euler_form() {
     assert_eq!(a, b);
 }
 
+/// `m` with its position channels multiplied by `k` (a bridge sending another unit).
+fn in_unit(m: &motionwarp::motion::Motion, k: f32) -> motionwarp::motion::Motion {
+    let at = motionwarp::units::position_channels(&m.names);
+    assert!(!at.is_empty(), "the stream has positions");
+    let mut out = m.clone();
+    motionwarp::units::scale_positions(&mut out.values, m.curves(), &at, k);
+    out
+}
+
+fn spot_scaled(engine: &Arc<daemon::Engine>, d: &[Vec<u8>], position_scale: f32) -> Vec<Spotted> {
+    let refs: Vec<&[u8]> = d.iter().map(Vec::as_slice).collect();
+    let (_, events) = daemon::run_datagrams_scaled(engine, &refs, None, position_scale);
+    events.iter().map(|r| Spotted::from(&r.event)).collect()
+}
+
+/// A model `train` writes from the clips in `clips` (with the root's travel, the default).
+fn train_cli(clips: &Path, model: &Path) -> std::path::PathBuf {
+    let out = Command::new(BIN)
+        .arg("train")
+        .arg(clips)
+        .arg("--labels")
+        .arg(clips.join("labels.csv"))
+        .args(["--label-column", "label", "--out"])
+        .arg(model)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    model.to_path_buf()
+}
+
+/// Spots `cm` sent in a unit `k` times smaller (positions multiplied by `k`): told, as the
+/// daemon's default and by the performer's message, and untold.
+fn spot_in_unit(
+    engine: &Arc<daemon::Engine>,
+    cm: &motionwarp::motion::Motion,
+    k: f32,
+) -> [Vec<Spotted>; 3] {
+    let sent = in_unit(cm, k);
+    let told = spot_scaled(engine, &datagrams("ana", &sent, None), 1.0 / k);
+    let mut own = datagrams("ana", &sent, None);
+    own.insert(1, osc::encode_scale("ana", 1.0 / k));
+    let by_message = spot_scaled(engine, &own, 1.0);
+    let untold = spot_scaled(engine, &datagrams("ana", &sent, None), 1.0);
+    [told, by_message, untold]
+}
+
+#[test]
+fn a_stream_in_another_unit_told_its_scale_gives_the_events_of_the_centimetre_stream() {
+    let dir = tempfile::tempdir().unwrap();
+    let clips = dir.path().join("clips");
+    let cfg = SynthConfig {
+        per_class: 6,
+        seed: 11,
+        ..SynthConfig::default()
+    };
+    synth::write_dataset(&clips, &cfg).unwrap();
+    let model = train_cli(&clips, &dir.path().join("model.json"));
+    let channels = motionwarp::model::Model::load(&model).unwrap().channels;
+    assert!(channels.iter().any(|c| motionwarp::units::is_position(c)));
+    let engine = Arc::new((daemon::spotting_loader(Spotting::default()))(&model).unwrap());
+    let (data, spans) = synth::stream_data(&StreamConfig {
+        gestures: 12,
+        seed: 5,
+        ..StreamConfig::default()
+    });
+    let cm = data.full_motion();
+    let want = spot_scaled(&engine, &datagrams("ana", &cm, None), 1.0);
+    let s = score(&want, &truth(&spans, 1), 0.5);
+    assert!(f1(&s) >= 0.9, "{s:?}");
+    // Metres (`serve --position-scale 100`) and millimetres (0.1).
+    for k in [0.01, 10.0] {
+        let [told, by_message, untold] = spot_in_unit(&engine, &cm, k);
+        // Scaling back is not always the same float: events may move only as much as a
+        // rounding of the positions could move them.
+        assert_eq!(want.len(), told.len(), "{k}: {want:?}\n{told:?}");
+        for (a, b) in want.iter().zip(&told) {
+            assert_eq!(a.label, b.label, "{k}");
+            assert!(
+                (a.start - b.start).abs() <= 1 && (a.end - b.end).abs() <= 1,
+                "{k}"
+            );
+        }
+        assert_eq!(told, by_message, "{k}");
+        let wrong = score(&untold, &truth(&spans, 1), 0.5);
+        eprintln!("{k}: untold {wrong:?}");
+        if k > 1.0 {
+            // Untold, a squat's dip of the hips is ten times too deep: its events change.
+            assert_ne!(untold, want, "{k}");
+        }
+    }
+}
+
+#[test]
+fn position_unit_flags_need_a_model_that_says_its_unit() {
+    let dir = tempfile::tempdir().unwrap();
+    let clips = dir.path().join("clips");
+    let cfg = SynthConfig {
+        per_class: 3,
+        seed: 4,
+        ..SynthConfig::default()
+    };
+    let files = synth::write_dataset(&clips, &cfg).unwrap();
+    let model = train_cli(&clips, &dir.path().join("m.json"));
+    let m = motionwarp::model::Model::load(&model).unwrap();
+    assert_eq!(m.position_unit, Some(motionwarp::units::PositionUnit::Cm));
+    // A clip written in metres is labelled as its centimetre original when told its unit.
+    let bvh = files
+        .iter()
+        .find(|f| f.extension().is_some_and(|e| e == "bvh"))
+        .unwrap();
+    let d = motionwarp::bvh::read(bvh).unwrap();
+    let metres = dir.path().join("metres.bvh");
+    motionwarp::bvh::write_file(&metres, &d.skeleton, &in_unit(&d.full_motion(), 0.01)).unwrap();
+    let classify = |model: &Path, file: &Path, extra: &[&str]| {
+        Command::new(BIN)
+            .args(["classify", "--json", "--model"])
+            .arg(model)
+            .args(extra)
+            .arg(file)
+            .output()
+            .unwrap()
+    };
+    let label = |o: &std::process::Output| -> serde_json::Value {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let l = String::from_utf8_lossy(&o.stdout);
+        serde_json::from_str::<serde_json::Value>(l.lines().next().unwrap()).unwrap()["score"]
+            .clone()
+    };
+    let original = label(&classify(&model, bvh, &[]));
+    let told = label(&classify(&model, &metres, &["--position-unit", "m"]));
+    let scaled = label(&classify(&model, &metres, &["--position-scale", "100"]));
+    let untold = label(&classify(&model, &metres, &[]));
+    let near = |a: &serde_json::Value, b: &serde_json::Value| {
+        (a.as_f64().unwrap() - b.as_f64().unwrap()).abs() < 1e-3
+    };
+    assert!(
+        near(&original, &told) && near(&told, &scaled),
+        "{original} {told} {scaled}"
+    );
+    assert_ne!(untold, original);
+    // A model without the unit cannot scale by unit, and says what to do.
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
+    v.as_object_mut().unwrap().remove("position_unit");
+    let old = dir.path().join("old.json");
+    std::fs::write(&old, v.to_string()).unwrap();
+    let e = classify(&old, &metres, &["--position-unit", "m"]);
+    let msg = String::from_utf8_lossy(&e.stderr);
+    assert!(!e.status.success() && msg.contains("retrain"), "{msg}");
+    let bad = classify(&model, &metres, &["--position-scale", "-1"]);
+    assert!(!bad.status.success());
+}
+
 #[test]
 fn classify_resamples_a_120_fps_clip_and_no_resample_refuses_it_naming_it_once() {
     let dir = tempfile::tempdir().unwrap();

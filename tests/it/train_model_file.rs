@@ -50,7 +50,11 @@ fn bad_version() {
     let j = serde_json::to_string(&v).unwrap();
     let e = err(&j);
     assert!(
-        e.contains("schema_version 99") && e.contains("versions 1 to 4"),
+        e.contains("schema_version 99")
+            && e.contains(&format!(
+                "versions 1 to {}",
+                motionwarp::model::SCHEMA_VERSION
+            )),
         "{e}"
     );
 }
