@@ -391,8 +391,8 @@ impl Classifier {
             .iter()
             .map(|g| {
                 let w_total = (g.frames as f64 * w_frame).max(f64::MIN_POSITIVE);
-                let norm: f64 = g
-                    .variance
+                let variance = g.scoring_variance(curves);
+                let norm: f64 = variance
                     .chunks(curves)
                     .flat_map(|f| f.iter().zip(&model.weights))
                     .map(|(&v, &w)| w as f64 * -0.5 * (2.0 * std::f64::consts::PI * v as f64).ln())
@@ -416,11 +416,10 @@ impl Classifier {
                     far_rows: far,
                     proto,
                     mean: g.mean.clone(),
-                    inv_var: g.variance.iter().map(|&v| 1.0 / v).collect(),
+                    inv_var: variance.iter().map(|&v| 1.0 / v).collect(),
                     density: model.density,
                     log_norm: match model.density {
-                        Some(d) => g
-                            .variance
+                        Some(d) => variance
                             .iter()
                             .map(|&v| d.log_norm(v as f64) as f32)
                             .collect(),

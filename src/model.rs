@@ -30,7 +30,8 @@ use std::path::{Path, PathBuf};
 /// positions. Version 4 added [`Model::learned_weights`], which joint weights were learned
 /// (older files load without it: their weights were all given), and
 /// [`Model::position_unit`], the training clips' position unit (older files take input
-/// positions as they come).
+/// positions as they come), and [`GenericModel::score_variance`], the likelihood's own
+/// (tied, cross-style floored) variances (older files score with `variance`).
 pub const SCHEMA_VERSION: u32 = 4;
 
 /// The oldest model file format this build reads.
@@ -291,8 +292,16 @@ pub struct GenericModel {
     pub prototype: Vec<f32>,
     /// Per-parameter mean of the members warped onto the prototype.
     pub mean: Vec<f32>,
-    /// Per-parameter unbiased variance (floored).
+    /// Per-parameter unbiased variance of the members (floored): how the cluster's takes
+    /// vary, what `generate` draws from.
     pub variance: Vec<f32>,
+    /// The variances the likelihood scores with, when they are not `variance`: one per
+    /// feature curve (tied variances, floored by the cross-style spread) or one per
+    /// parameter (cross-floored only); empty (files before version 4, or neither
+    /// setting): `variance`. Kept apart because a few takes of one style vary far less
+    /// than a style never seen does, while generation must vary as the takes did.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub score_variance: Vec<f32>,
     /// Cost gate `τ_i`: a candidate is considered only when its normalised warp cost
     /// onto the prototype is at most this.
     pub cost_gate: f32,
@@ -327,6 +336,29 @@ pub struct GenericModel {
     /// before version 3 and for clusters of one member.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub deviation_time: Option<f32>,
+}
+
+impl GenericModel {
+    /// The per-parameter variances the likelihood scores with ([`GenericModel::score_variance`]
+    /// spread over the frames, or `variance`), for a model of `curves` feature curves.
+    pub fn scoring_variance(&self, curves: usize) -> Vec<f32> {
+        Self::expand_score_variance(&self.score_variance, &self.variance, curves)
+    }
+
+    /// [`GenericModel::scoring_variance`] from the two fields.
+    pub(crate) fn expand_score_variance(
+        score: &[f32],
+        variance: &[f32],
+        curves: usize,
+    ) -> Vec<f32> {
+        if score.is_empty() {
+            variance.to_vec()
+        } else if score.len() == curves && variance.len() != curves {
+            (0..variance.len()).map(|q| score[q % curves]).collect()
+        } else {
+            score.to_vec()
+        }
+    }
 }
 
 fn no_energy_gate() -> [f32; 2] {
@@ -604,6 +636,24 @@ impl Model {
                     g.variance[k]
                 ));
             }
+            let sv = &g.score_variance;
+            if !sv.is_empty() {
+                if sv.len() != c && sv.len() != want {
+                    return Err(format!(
+                        "{} has {} values, expected one per curve ({c}) or frames × curves ({want})",
+                        at("score_variance"),
+                        sv.len()
+                    ));
+                }
+                check_finite(&at("score_variance"), sv)?;
+                if let Some(k) = sv.iter().position(|&v| v <= 0.0) {
+                    return Err(format!(
+                        "{}[{k}] is {} (must be > 0)",
+                        at("score_variance"),
+                        sv[k]
+                    ));
+                }
+            }
             if !(g.prior.is_finite() && g.prior > 0.0 && g.prior <= 1.0) {
                 return Err(format!(
                     "{} is {} (must be in (0, 1])",
@@ -750,6 +800,62 @@ mod tests {
         let mut m = base.clone();
         m.density = Some(Density::StudentT { nu: 0.0 });
         assert!(m.validate().unwrap_err().contains("nu"));
+    }
+
+    #[test]
+    fn score_variance_is_optional_round_trips_spreads_and_is_validated() {
+        let base = load("valid-one-cluster.json").unwrap();
+        let g = &base.clusters[0];
+        assert!(
+            g.score_variance.is_empty(),
+            "files before version 4 have none"
+        );
+        assert!(!serde_json::to_string(&base)
+            .unwrap()
+            .contains("score_variance"));
+        let c = base.curves();
+        assert_eq!(g.scoring_variance(c), g.variance, "without one: `variance`");
+        let mut m = base.clone();
+        m.clusters[0].score_variance = (0..c).map(|k| 1.0 + k as f32).collect();
+        let back =
+            Model::from_json(&serde_json::to_string(&m).unwrap(), Path::new("m.json")).unwrap();
+        assert_eq!(
+            back.clusters[0].score_variance,
+            m.clusters[0].score_variance
+        );
+        // One per curve is spread over every frame.
+        let spread = back.clusters[0].scoring_variance(c);
+        assert_eq!(spread.len(), g.variance.len());
+        for (q, &v) in spread.iter().enumerate() {
+            assert_eq!(v, 1.0 + (q % c) as f32);
+        }
+        for (bad, what) in [
+            (vec![1.0; c + 1], "values"),
+            (
+                {
+                    let mut v = vec![1.0; c];
+                    v[0] = 0.0;
+                    v
+                },
+                "score_variance[0]",
+            ),
+            (
+                {
+                    let mut v = vec![1.0; c];
+                    v[0] = f32::NAN;
+                    v
+                },
+                "score_variance",
+            ),
+        ] {
+            let mut m = base.clone();
+            m.clusters[0].score_variance = bad;
+            let e = m.validate().unwrap_err();
+            assert!(
+                e.contains("clusters[0].score_variance") && e.contains(what),
+                "{e}"
+            );
+        }
     }
 
     #[test]

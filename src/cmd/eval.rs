@@ -277,6 +277,9 @@ pub(super) fn train_config(model: &Model, overrides: &[String]) -> Result<TrainC
     let mut cfg: TrainConfig =
         serde_json::from_value(model.training.settings.clone()).unwrap_or_default();
     cfg.warp = model.warp;
+    // The scoring is the model's, not a setting: without this a likelihood model's folds
+    // were retrained (and scored) by cost.
+    cfg.scoring = model.scoring;
     cfg.features = model.features.clone();
     cfg.channels = Some(model.channels.clone());
     cfg.dmax = match model.training.dmax.first() {
@@ -703,4 +706,34 @@ fn plot_confusion(m: &Confusion, path: &Path) -> Result<()> {
     }
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use motionwarp::model::Scoring;
+    use motionwarp::synth::{self, SynthConfig};
+
+    /// Each fold is retrained with the model's own scoring (it is a model field, not one
+    /// of the stored settings): a likelihood model's folds were once scored by cost.
+    #[test]
+    fn folds_retrain_with_the_models_scoring() {
+        let cfg = SynthConfig {
+            per_class: 3,
+            classes: vec!["wave".into(), "squat".into()],
+            ..SynthConfig::default()
+        };
+        let (motions, labels): (Vec<Motion>, Vec<String>) =
+            synth::generate(&cfg).into_iter().unzip();
+        for scoring in [Scoring::Cost, Scoring::Likelihood] {
+            let tc = TrainConfig {
+                scoring,
+                ..TrainConfig::default()
+            };
+            let model = train::fit(&motions, Some(&labels), &tc, &|_, _| {}).unwrap();
+            assert_eq!(train_config(&model, &[]).unwrap().scoring, scoring);
+            let over = train_config(&model, &["variance_cross=2".into()]).unwrap();
+            assert_eq!((over.scoring, over.variance_cross), (scoring, 2.0));
+        }
+    }
 }

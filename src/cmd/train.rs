@@ -77,6 +77,14 @@ pub struct Args {
     /// Shrinkage λ of each parameter's variance toward the curve's pooled variance (0–1).
     #[arg(long, default_value_t = TrainConfig::default().variance_shrink)]
     pub variance_shrink: f32,
+    /// Likelihood scoring: one tied variance for every parameter (`false`: each
+    /// parameter's own, from the cluster's members).
+    #[arg(long, default_value_t = TrainConfig::default().variance_tied, action = clap::ArgAction::Set)]
+    pub variance_tied: bool,
+    /// Likelihood scoring: floor each curve's scoring variance at this × the label's
+    /// cross-style spread around the cluster's mean (0: off).
+    #[arg(long, default_value_t = TrainConfig::default().variance_cross)]
+    pub variance_cross: f32,
     /// Cost gate = this × the largest member cost onto the prototype.
     #[arg(long, default_value_t = TrainConfig::default().cost_margin)]
     pub cost_margin: f32,
@@ -287,6 +295,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         scoring: args.scoring,
         variance_floor: args.variance_floor,
         variance_shrink: args.variance_shrink,
+        variance_tied: args.variance_tied,
+        variance_cross: args.variance_cross,
         cost_margin: args.cost_margin,
         cross_margin: args.cross_margin,
         energy_margin: args.energy_margin,

@@ -66,6 +66,10 @@ pub struct TrainConfig {
     /// variance over all curves (floored by `variance_floor`), instead of one per
     /// parameter. Per-parameter variances of clusters of a few takes of one style are
     /// far too sharp for a style never seen (see `docs/evaluation.md`).
+    ///
+    /// This and `variance_cross` shape only the variances the likelihood scores with
+    /// ([`crate::model::GenericModel::score_variance`]); the members' own per-parameter
+    /// variances, which `generate` draws from, are kept as they are.
     pub variance_tied: bool,
     /// The density of each parameter under likelihood scoring.
     pub density: Density,
@@ -106,8 +110,8 @@ impl Default for TrainConfig {
             variance_floor: 1e-3,
             variance_floor_rel: 0.05,
             variance_shrink: 0.0,
-            variance_cross: 0.0,
-            variance_tied: false,
+            variance_cross: 0.5,
+            variance_tied: true,
             density: Density::Laplace,
             cost_margin: 1.5,
             cross_margin: 1.75,

@@ -32,10 +32,12 @@
 //!    `c`'s pooled within-cluster variance. A singleton cluster has no variance of
 //!    its own and takes the pooled one (floored), which is more honest than the bare
 //!    floor (it would make one clip's model absurdly sharp).
-//!    With [`TrainConfig::variance_tied`] (off by default) every parameter takes one tied
-//!    variance (the pooled one averaged over curves), floored per curve by
-//!    [`TrainConfig::variance_cross`] × the cross-style spread: the label's clips in other
-//!    clusters warped onto the prototype, their mean squared deviation from the mean.
+//!    The likelihood scores with variances of its own
+//!    ([`GenericModel::score_variance`]): with [`TrainConfig::variance_tied`] (the default)
+//!    every parameter takes one tied variance (the pooled one averaged over curves),
+//!    floored per curve by [`TrainConfig::variance_cross`] (0.5) × the cross-style spread:
+//!    the label's clips in other clusters warped onto the prototype, their mean squared
+//!    deviation from the mean. `variance` keeps the members' own, for `generate`.
 //! 5. **Priors**: `1/K` ([`Priors::Uniform`], the paper's choice) or `N_i/N`.
 //! 6. **Rejection**, learned from the training clips:
 //!    - cost gate `τ_i = cost_margin · base_i`. `base_i = max_x ĉ(x)`, with `ĉ(x) =
@@ -304,8 +306,9 @@ pub fn fit_with_trees(
                 Priors::Frequency => b.members.len() as f32 / clips.len() as f32,
             };
             let w_total = b.frames as f64 * weights.iter().map(|&w| w as f64).sum::<f64>();
-            let norm = b
-                .variance
+            let model_variance =
+                GenericModel::expand_score_variance(&b.score_variance, &b.variance, names.len());
+            let norm = model_variance
                 .chunks(names.len())
                 .flat_map(|f| f.iter().zip(&weights))
                 .map(|(&v, &w)| w as f64 * cfg.density.log_norm(v as f64))
@@ -323,6 +326,7 @@ pub fn fit_with_trees(
                 prototype: b.prototype,
                 mean: b.mean,
                 variance: b.variance,
+                score_variance: b.score_variance,
                 cost_gate: b.cost_gate,
                 score_threshold,
                 energy: b.energy,

@@ -1,5 +1,6 @@
 //! Step 4: the generic models: prototype (medoid), members warped onto it, per-parameter
-//! mean and floored, shrunk variance, and the leave-one-out z-scores the score
+//! mean and floored, shrunk variance, the likelihood's scoring variance (tied and
+//! floored by the cross-style spread), and the leave-one-out z-scores the score
 //! threshold is learned from.
 
 use super::cut::GroupCut;
@@ -19,7 +20,13 @@ pub(super) struct Built {
     pub(super) frames: usize,
     pub(super) prototype: Vec<f32>,
     pub(super) mean: Vec<f32>,
+    /// Per parameter, the members' own variance (shrunk and floored): how the cluster's
+    /// takes vary, what `generate` draws from.
     pub(super) variance: Vec<f32>,
+    /// The variance the likelihood scores with (see [`crate::model::GenericModel::score_variance`]):
+    /// one per curve when tied, one per parameter when only cross-floored, empty when it
+    /// is `variance`.
+    pub(super) score_variance: Vec<f32>,
     /// Members warped onto the prototype, one `frames × curves` block each.
     pub(super) warped: Vec<Vec<f32>>,
     /// Per curve, the cross-style variance: mean squared deviation from `mean` of the
@@ -124,6 +131,7 @@ pub(super) fn build_generic_models(
                     prototype: ps.values.clone(),
                     mean,
                     variance,
+                    score_variance: Vec::new(),
                     warped,
                     cross,
                     paths,
@@ -178,27 +186,48 @@ pub(super) fn build_generic_models(
         let mean = pooled.iter().map(|&v| v as f64).sum::<f64>() / pooled.len() as f64;
         (mean as f32).max(cfg.variance_floor)
     });
-    // A parameter's variance from its own estimate `own` (None: a singleton, or a
-    // leave-one-out of two members): tied, or shrunk and floored; then the cross floor.
-    let finish = |own: Option<f64>, c: usize, cross: &[f32]| -> f64 {
-        let v = match (tied, own) {
-            (Some(t), _) => t as f64,
-            (None, None) => pooled[c] as f64,
-            (None, Some(v)) => {
+    // A parameter's own variance from its estimate `own` (None: a singleton, or a
+    // leave-one-out of two members): shrunk and floored.
+    let own_variance = |own: Option<f64>, c: usize| -> f64 {
+        match own {
+            None => pooled[c] as f64,
+            Some(v) => {
                 let lam = lambda as f64;
                 ((1.0 - lam) * v + lam * pooled[c] as f64).max(floor[c] as f64)
             }
-        };
+        }
+    };
+    // The scoring variance of a parameter of curve `c` with own variance `v`: tied, then
+    // the cross floor.
+    let scoring = |v: f64, c: usize, cross: &[f32]| -> f64 {
+        let v = tied.map_or(v, |t| t as f64);
         cross.get(c).map_or(v, |&x| v.max(kappa as f64 * x as f64))
+    };
+    let finish = |own: Option<f64>, c: usize, cross: &[f32]| -> f64 {
+        scoring(own_variance(own, c), c, cross)
     };
     for b in &mut built {
         let singleton = b.members.len() < 2;
-        let cross = &b.cross;
         for f in b.variance.chunks_mut(curves) {
             for (c, v) in f.iter_mut().enumerate() {
-                *v = finish((!singleton).then_some(*v as f64), c, cross) as f32;
+                *v = own_variance((!singleton).then_some(*v as f64), c) as f32;
             }
         }
+        let cross = &b.cross;
+        b.score_variance = match tied {
+            // Tied: the same for every frame, so one per curve.
+            Some(_) => (0..curves).map(|c| scoring(0.0, c, cross) as f32).collect(),
+            None if cross.is_empty() => Vec::new(),
+            None => b
+                .variance
+                .chunks(curves)
+                .flat_map(|f| {
+                    f.iter()
+                        .enumerate()
+                        .map(|(c, &v)| scoring(v as f64, c, cross) as f32)
+                })
+                .collect(),
+        };
     }
     // Leave-one-out scores of the members, scored as the classifier scores a candidate
     // (along its warping path, normalised by both lengths), needing the floors and

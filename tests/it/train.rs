@@ -396,3 +396,64 @@ fn missing_channel_is_an_error_naming_it() {
         "{e}"
     );
 }
+
+/// The likelihood's variances (tied and floored by the cross-style spread, the
+/// defaults) are stored apart from the members' own per-parameter variances, which
+/// stay what they are without those settings (`generate` draws from them), and the
+/// classifier scores with the former.
+#[test]
+fn scoring_variances_are_kept_apart_from_the_members_own() {
+    let (motions, labels) = clips(6, 41, &["wave", "punch", "squat"]);
+    let cfg = config(Scoring::Likelihood);
+    assert!(
+        cfg.variance_tied && cfg.variance_cross > 0.0,
+        "the defaults"
+    );
+    let tied = fit(&motions, Some(&labels), &cfg, &no_progress).unwrap();
+    let own_cfg = TrainConfig {
+        variance_tied: false,
+        variance_cross: 0.0,
+        ..cfg
+    };
+    let own = fit(&motions, Some(&labels), &own_cfg, &no_progress).unwrap();
+    let curves = tied.curves();
+    assert_eq!(tied.clusters.len(), own.clusters.len());
+    for (t, o) in tied.clusters.iter().zip(&own.clusters) {
+        assert_eq!(
+            t.variance, o.variance,
+            "the members' variances do not change"
+        );
+        assert!(
+            o.score_variance.is_empty(),
+            "untied, uncrossed: scored with `variance`"
+        );
+        assert_eq!(t.score_variance.len(), curves, "tied: one per curve");
+        let distinct = t
+            .variance
+            .iter()
+            .map(|v| v.to_bits())
+            .collect::<std::collections::BTreeSet<_>>();
+        assert!(
+            distinct.len() > curves,
+            "per-parameter variances are not tied"
+        );
+    }
+    // The classifier scores with the scoring variances: widening them changes a score.
+    let m = &motions[0];
+    let score = |model: &Model| {
+        let mut c = Classifier::new(model);
+        c.set_open_set(false);
+        c.classify_motion(m).unwrap().score
+    };
+    let mut wide = tied.clone();
+    for g in &mut wide.clusters {
+        for v in &mut g.score_variance {
+            *v *= 16.0;
+        }
+    }
+    let (a, b) = (score(&tied), score(&wide));
+    assert!(
+        (a - b).abs() > 1e-3,
+        "score {a} with the scoring variances ×16: {b}"
+    );
+}
