@@ -16,15 +16,19 @@ splits:
               the longer clip, widened to the length difference so every pair has a path.
 
 Features are read from the BVH files the way motionwarp's default feature map does
-(`--rotation quaternion --heading absolute`, no positions): every joint's Euler channels
-composed in the order they appear (intrinsic, `R = R_first · R_second · R_third`), the
-unit quaternion with `w ≥ 0` (first non-zero component positive on `w = 0`), scaled by
-360/π. `--features euler` uses the raw rotation channels in degrees instead.
+(`--rotation quaternion --heading absolute --root-position auto`): every joint's Euler
+channels composed in the order they appear (intrinsic, `R = R_first · R_second ·
+R_third`), the unit quaternion with `w ≥ 0` (first non-zero component positive on
+`w = 0`), scaled by 360/π; then the root's travel: the X/Y/Z positions of the joint
+`--root-position auto` picks (in each clip the first joint, in file order, whose
+positions move by more than 1e-4; for the data set the one most clips pick: `Hips` in
+Bandai), relative to the clip's first frame, in file units. `--features euler` uses the
+raw rotation channels in degrees instead; `--root-position none` drops the positions.
 
 Usage:
   python3 tools/baselines.py [--data DIR] [--labels CSV] [--label-column content]
       [--hold-out-column style] [--methods rocket,ddtw,dtai-dtw] [--seeds 0,1,2]
-      [--features quaternion|euler] [--no-znorm] [--json]
+      [--features quaternion|euler] [--root-position auto|none] [--no-znorm] [--json]
 
 Install the pinned libraries first (a venv anywhere outside the repository):
   python3 -m venv VENV && VENV/bin/pip install -r tools/requirements-baselines.txt
@@ -129,8 +133,44 @@ def _qmul(a, b):
     )
 
 
-def features(names, values, kind):
-    """Frames × curves features, as motionwarp's default map computes them."""
+def moving_root(names, values):
+    """The joint `--root-position auto` picks in one clip: the first (file order) whose
+    position channels move by more than 1e-4, else the first with any; None without."""
+    first = None
+    for k, n in enumerate(names):
+        joint, chan = n.rsplit(".", 1)
+        if not chan.lower().endswith("position"):
+            continue
+        first = first or joint
+        if np.ptp(values[:, k]) > 1e-4:
+            return joint
+    return first
+
+
+def travel(names, values, root):
+    """Frames × 3 (or fewer) positions of `root` relative to the first frame."""
+    cols = []
+    for k, n in enumerate(names):
+        joint, chan = n.rsplit(".", 1)
+        if joint == root and chan.lower().endswith("position"):
+            cols.append(k)
+    if not cols:
+        sys.exit(f"--root-position {root}: no such joint with position channels")
+    pos = values[:, cols]
+    return pos - pos[:1]
+
+
+def features(names, values, kind, root=None):
+    """Frames × curves features, as motionwarp's default map computes them: rotations,
+    then the travel of `root` (None: no positions)."""
+    rot = rotation_features(names, values, kind)
+    if root is None:
+        return rot
+    return np.concatenate([rot, travel(names, values, root)], axis=1)
+
+
+def rotation_features(names, values, kind):
+    """Frames × curves rotation features."""
     joints = {}
     order = []
     for k, n in enumerate(names):
@@ -159,9 +199,10 @@ def features(names, values, kind):
     return np.concatenate(out, axis=1)
 
 
-def load_clips(data, labels, label_column, hold_column, kind):
-    """(files, labels, groups, clips) in the labels CSV's order; clips are frames × curves."""
-    files, y, g, clips = [], [], [], []
+def load_clips(data, labels, label_column, hold_column, kind, root_position="auto"):
+    """(files, labels, groups, clips, root) in the labels CSV's order; clips are frames ×
+    curves; root is the joint whose travel they carry (None: none)."""
+    files, y, g, raw = [], [], [], []
     with open(labels, newline="", encoding="utf-8") as f:
         reader = csv.DictReader(f)
         for col in ("file", label_column, hold_column):
@@ -179,8 +220,17 @@ def load_clips(data, labels, label_column, hold_column, kind):
             files.append(os.path.basename(path))
             y.append(row[label_column])
             g.append(row[hold_column])
-            clips.append(features(names, values, kind))
-    return files, np.asarray(y), np.asarray(g), clips
+            raw.append((names, values))
+    root = None
+    if root_position == "auto":
+        # One joint for the whole data set, the one most clips pick (`bvh::load_all`).
+        picks = [moving_root(n, v) for n, v in raw]
+        picks = [p for p in picks if p is not None]
+        root = max(sorted(set(picks)), key=picks.count) if picks else None
+    elif root_position != "none":
+        root = root_position
+    clips = [features(n, v, kind, root) for n, v in raw]
+    return files, np.asarray(y), np.asarray(g), clips, root
 
 
 def resample(clip, frames=RESAMPLED):
@@ -276,6 +326,11 @@ def main():
     ap.add_argument("--seeds", default="0,1,2", help="ROCKET seeds")
     ap.add_argument("--features", choices=["quaternion", "euler"], default="quaternion")
     ap.add_argument(
+        "--root-position",
+        default="auto",
+        help="auto (motionwarp's default), none, or a joint name: whose travel to add",
+    )
+    ap.add_argument(
         "--no-znorm",
         action="store_true",
         help="resample only (ROCKET, DDTW): z-normalising near-constant curves amplifies their noise",
@@ -286,11 +341,15 @@ def main():
         sys.exit(f"{a.data}: no such folder (the Bandai clips live in ../shared/data/bandai-2)")
     labels = a.labels or os.path.join(a.data, "labels.csv")
     try:
-        files, y, groups, clips = load_clips(
-            a.data, labels, a.label_column, a.hold_out_column, a.features
+        files, y, groups, clips, root = load_clips(
+            a.data, labels, a.label_column, a.hold_out_column, a.features, a.root_position
         )
     except BvhError as e:
         sys.exit(str(e))
+    print(
+        f"{len(clips)} clips, {clips[0].shape[1]} curves, root travel: {root or 'none'}",
+        file=sys.stderr,
+    )
     scale = (lambda x: x) if a.no_znorm else znorm
     X = np.stack([scale(resample(c)) for c in clips])
     results = []
