@@ -2,12 +2,16 @@
 //! whole gestures.
 //!
 //! The model's gates (cost, energy, directness) are learned from whole clips, one cluster
-//! at a time; on a live stream they still let through rests, drifts between poses, pieces of
-//! longer gestures and wrong classes. This rule is learned from what a spotter actually
-//! meets: streams composed from the training clips ([`crate::compose`]: rests, short
-//! rests, an idle performer with sensor noise), cut by the [`crate::segment::Segmenter`],
-//! every candidate that passed the gates labelled *positive* when it is the first right
-//! event of its clip (the rule of [`crate::score::score_stream`]) and *negative* otherwise.
+//! at a time; on a live stream they let through rests, drifts between poses, pieces of
+//! longer gestures and wrong classes, and they turn away whole gestures of a style they
+//! never saw. This rule is learned from what a spotter actually meets: streams composed
+//! from the training clips ([`crate::compose`]: rests, short rests, each clip followed by a
+//! piece of another, an idle performer with sensor noise), cut by the
+//! [`crate::segment::Segmenter`] trying every candidate it may be asked about (each segment
+//! alone and joined to the rejected ones before it), every candidate labelled *positive*
+//! when it has a clip's label and covers that clip (most of the clip inside it, most of it
+//! inside the clip) and *negative* otherwise. Where a model has a rule, the rule stands in
+//! for the gates: it reads the quantities they test.
 //! Inner leave-one-group-out: the candidates of each training group (a performer style)
 //! come from a model trained without that group, so what the rule learns is how an *unseen*
 //! style's candidates look, and styles training never saw are not rejected for being new.
@@ -23,7 +27,8 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Number of features the rule reads.
+/// Number of features [`crate::classify::Classifier::evidence`] measures; a rule reads
+/// any of them, by name, so a rule stays readable when features are added.
 pub const N_FEATURES: usize = 5;
 
 /// The features, in order: what [`crate::classify::Classifier::evidence`] measures of a
@@ -45,7 +50,7 @@ pub const FEATURES: [&str; N_FEATURES] = [
 /// when `p ≥ threshold`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AcceptRule {
-    /// Feature names, [`FEATURES`] (checked on load).
+    /// The names of the features it reads, from [`FEATURES`] (checked on load).
     pub features: Vec<String>,
     /// Per-feature mean of the training candidates.
     pub mean: Vec<f32>,
@@ -67,8 +72,10 @@ impl AcceptRule {
     /// The probability that the candidate with features `x` is a whole gesture.
     pub fn probability(&self, x: &[f32; N_FEATURES]) -> f32 {
         let mut z = self.bias;
-        for k in 0..N_FEATURES {
-            z += self.weights[k] * (x[k] - self.mean[k]) / self.scale[k];
+        for (k, name) in self.features.iter().enumerate() {
+            // Validated: every name is one of FEATURES.
+            let i = FEATURES.iter().position(|f| f == name).unwrap_or(0);
+            z += self.weights[k] * (x[i] - self.mean[k]) / self.scale[k];
         }
         1.0 / (1.0 + (-z).exp())
     }
@@ -80,22 +87,22 @@ impl AcceptRule {
 
     /// What is wrong with a rule read from a file, if anything.
     pub fn validate(&self) -> Result<(), String> {
-        if self.features.len() != N_FEATURES
-            || self.features.iter().zip(FEATURES).any(|(a, b)| a != b)
-        {
-            return Err(format!(
-                "accept.features is {:?}, this motionwarp reads {:?}: retrain the model",
-                self.features, FEATURES
-            ));
+        for (i, f) in self.features.iter().enumerate() {
+            if !FEATURES.contains(&f.as_str()) || self.features[..i].contains(f) {
+                return Err(format!(
+                    "accept.features holds `{f}`, which is unknown or repeated (this motionwarp reads {FEATURES:?}): retrain the model"
+                ));
+            }
         }
+        let k = self.features.len();
         for (name, v) in [
             ("mean", &self.mean),
             ("scale", &self.scale),
             ("weights", &self.weights),
         ] {
-            if v.len() != N_FEATURES || v.iter().any(|x| !x.is_finite()) {
+            if v.len() != k || v.iter().any(|x| !x.is_finite()) {
                 return Err(format!(
-                    "accept.{name} must hold {N_FEATURES} finite numbers"
+                    "accept.{name} must hold {k} finite numbers, one per feature"
                 ));
             }
         }
@@ -269,6 +276,35 @@ mod tests {
         let back: AcceptRule =
             serde_json::from_str(&serde_json::to_string(&rule).unwrap()).unwrap();
         assert_eq!(back, rule);
+        // Features are read by name: the same rule written in another order, or reading
+        // fewer features, decides the same.
+        let mut shuffled = rule.clone();
+        let order = [4, 2, 0, 3, 1];
+        for v in [
+            &mut shuffled.mean,
+            &mut shuffled.scale,
+            &mut shuffled.weights,
+        ] {
+            *v = order.iter().map(|&k| v[k]).collect();
+        }
+        shuffled.features = order.iter().map(|&k| rule.features[k].clone()).collect();
+        assert!(shuffled.validate().is_ok());
+        let mut fewer = rule.clone();
+        for v in [&mut fewer.mean, &mut fewer.scale, &mut fewer.weights] {
+            v.remove(2);
+        }
+        fewer.features.remove(2);
+        assert!(fewer.validate().is_ok());
+        for r in &x {
+            assert!((shuffled.probability(r) - rule.probability(r)).abs() < 1e-5);
+            // Directness (dropped) is 0.2 in every candidate: its term is constant.
+            let without = rule.weights[2] * (0.2 - rule.mean[2]) / rule.scale[2];
+            let z = |p: f32| (p / (1.0 - p)).ln();
+            assert!((z(fewer.probability(r)) + without - z(rule.probability(r))).abs() < 1e-3);
+        }
+        let mut twice = rule.clone();
+        twice.features[1] = twice.features[0].clone();
+        assert!(twice.validate().unwrap_err().contains("repeated"));
     }
 
     #[test]
@@ -301,6 +337,20 @@ pub struct LearnConfig {
     /// Follow every clip of the streams by a piece of another (see [`learn`]).
     pub pieces: bool,
 }
+
+/// Whether candidate `e` covers clip `t`: at least [`COVER_CLIP`] of the clip lies inside
+/// it, and at least [`COVER_SELF`] of it inside the clip (a segment starts with the move
+/// into the gesture's first pose and carries a little rest at each end).
+fn covers(e: &crate::score::Spotted, t: &crate::score::Truth) -> bool {
+    let overlap = (e.end.min(t.end) - e.start.max(t.start) + 1).max(0) as f32;
+    overlap >= COVER_CLIP * (t.end - t.start + 1) as f32
+        && overlap >= COVER_SELF * (e.end - e.start + 1) as f32
+}
+
+/// See [`covers`].
+const COVER_CLIP: f32 = 0.7;
+/// See [`covers`].
+const COVER_SELF: f32 = 0.5;
 
 /// The label of a piece of a clip in the streams [`learn`] composes: no class has it.
 const PIECE: &str = "\u{0}piece";
@@ -348,7 +398,7 @@ pub fn learn_from(
     lc: &LearnConfig,
 ) -> Result<Option<AcceptRule>, String> {
     use crate::compose::{self, Clip, ComposeConfig};
-    use crate::score::{judge_stream, Spotted};
+    use crate::score::Spotted;
     use rand::seq::SliceRandom;
     use rand::SeedableRng;
     use rayon::prelude::*;
@@ -436,13 +486,11 @@ pub fn learn_from(
                         emitted: c.emitted,
                     })
                     .collect();
-                // Positive when it is the first right event of its clip.
-                for (c, j) in found
-                    .iter()
-                    .zip(judge_stream(&spotted, &s.truth, lc.tolerance))
-                {
+                // Positive when it has a clip's label and covers that clip: a piece of
+                // it, or the clip with much of a rest or of another clip, is negative.
+                for (c, e) in found.iter().zip(&spotted) {
                     x.push(c.features);
-                    y.push(j.right);
+                    y.push(s.truth.iter().any(|t| t.label == e.label && covers(e, t)));
                 }
             }
             if lc.idle_seconds > 0.0 {

@@ -57,9 +57,9 @@ pub struct SegmentConfig {
     pub min_len: f32,
     /// Segments reaching this × the longest prototype are classified and restarted.
     pub max_len: f32,
-    /// A rejected segment is tried again joined to the next one when that starts within
-    /// this many seconds: a gesture that pauses in the middle (raise both hands, hold,
-    /// lower them) comes in two segments.
+    /// A rejected segment is tried again joined to the next ones while each starts within
+    /// this many seconds of the one before: a gesture that pauses in the middle (raise
+    /// both hands, hold, lower them; a slow wave stopping at each turn) comes in pieces.
     pub join: f32,
     /// Seconds over which the pose's speed is measured: longer is steadier under sensor
     /// noise (which does not add up over frames while motion does), shorter sees a stop
@@ -128,18 +128,53 @@ pub struct Segmenter {
     newest: Option<i64>,
     /// First frame of the open segment (padding included), and its last moving frame.
     open: Option<(i64, i64)>,
-    /// The last segment, when it was rejected: (first, last frame).
-    held: Option<(i64, i64)>,
+    /// Rejected segments a following one may complete: where they start (the earliest
+    /// first, then the most recent) and where the last of them ended.
+    held: Held,
     join: usize,
     segments: u64,
     last_us: u32,
     /// The model's learned acceptance rule, when it has one and the configuration uses it.
     rule: Option<AcceptRule>,
-    /// Every candidate the gates accepted, when collecting ([`Segmenter::collect`]).
+    /// Every candidate classified, when collecting ([`Segmenter::collect`]).
     collected: Option<Vec<Collected>>,
+    /// Every candidate tried and what became of it, when tracing ([`Segmenter::trace`]).
+    tried: Option<Vec<Tried>>,
 }
 
-/// A candidate the model's gates accepted, with what the learned rule reads of it: what
+/// What became of a candidate segment ([`Segmenter::trace`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Outcome {
+    /// Shorter than the segmenter's minimum: not classified.
+    Short,
+    /// Nothing to decide (no cluster, or a value that is not finite).
+    Nothing,
+    /// The winning cluster's gates rejected it.
+    Gates,
+    /// The gates passed it and the learned acceptance rule rejected it, with this
+    /// probability of being a whole gesture.
+    Rule(f32),
+    /// Emitted as an event.
+    Accepted,
+}
+
+/// One candidate a [`Segmenter`] classified (or found too short), for reading why a
+/// gesture was not labeled.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tried {
+    /// First and last frame of the candidate.
+    pub start: i64,
+    /// See `start`.
+    pub end: i64,
+    /// Frame at which it was decided.
+    pub emitted: i64,
+    /// The winning cluster, when there was one.
+    pub cluster: Option<usize>,
+    /// What became of it.
+    pub outcome: Outcome,
+}
+
+/// A candidate classified while collecting, with what the learned rule reads of it: what
 /// [`crate::accept`] learns from.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Collected {
@@ -237,12 +272,13 @@ impl Segmenter {
             seen: 0,
             newest: None,
             open: None,
-            held: None,
+            held: Held::default(),
             join: frames(config.join),
             segments: 0,
             last_us: 0,
             rule: model.accept.clone().filter(|_| config.learned),
             collected: None,
+            tried: None,
         })
     }
 
@@ -263,18 +299,20 @@ impl Segmenter {
             seen: 0,
             newest: None,
             open: None,
-            held: None,
+            held: Held::default(),
             quick_last: 0,
             segments: 0,
             last_us: 0,
             rule: self.rule.clone(),
             collected: None,
+            tried: None,
             ..*self
         }
     }
 
-    /// Starts (or stops) keeping every candidate the gates accept, with its features,
-    /// for [`Segmenter::take_collected`]; the learned rule still decides what is emitted.
+    /// Starts (or stops) keeping every candidate classified, with its features, for
+    /// [`Segmenter::take_collected`]; the learned rule (or the gates) still decides what
+    /// is emitted.
     pub fn collect(&mut self, on: bool) {
         self.collected = on.then(Vec::new);
     }
@@ -285,6 +323,17 @@ impl Segmenter {
             .as_mut()
             .map(std::mem::take)
             .unwrap_or_default()
+    }
+
+    /// Starts (or stops) keeping every candidate tried, with what became of it, for
+    /// [`Segmenter::take_tried`]: a diagnostic (`eval --stream --list`), which allocates.
+    pub fn trace(&mut self, on: bool) {
+        self.tried = on.then(Vec::new);
+    }
+
+    /// The candidates tried since the last call (see [`Segmenter::trace`]).
+    pub fn take_tried(&mut self) -> Vec<Tried> {
+        self.tried.as_mut().map(std::mem::take).unwrap_or_default()
     }
 
     /// The speed below which a step counts as still (feature units per frame).
@@ -302,7 +351,7 @@ impl Segmenter {
         self.ring.clear();
         self.newest = None;
         self.open = None;
-        self.held = None;
+        self.held = Held::default();
         self.seen = 0;
     }
 
@@ -380,49 +429,85 @@ impl Segmenter {
     }
 
     /// Closes the open segment at frame `now` and classifies it: alone, and when rejected,
-    /// joined to the last segment if that was rejected too and ended at most `join` frames
-    /// before (a gesture that paused in the middle).
+    /// joined to the rejected segments before it that ended at most `join` frames before
+    /// one another (a gesture that pauses: raise both hands, hold, lower them; a slow wave
+    /// that stops at every turn) — first to the most recent, last to the earliest, so the
+    /// shortest whole candidate wins. Joins are bounded by `max_len`.
+    ///
+    /// While collecting without a rule (what [`crate::accept`] learns from), every
+    /// candidate is tried and the segments are held as if all were rejected: the rule
+    /// that will decide must see every candidate it may be asked about.
     fn close(&mut self, now: i64) -> Option<Event> {
         let (start, last) = self.open.take()?;
         let end = (last + self.pad as i64).min(now);
-        let held = self.held.take();
-        if let Some(e) = self.classify(start, end, now) {
-            return Some(e);
+        let explore = self.collected.is_some() && self.rule.is_none();
+        if self
+            .held
+            .end
+            .is_some_and(|he| start - he > self.join as i64)
+        {
+            self.held = Held::default();
         }
-        if let Some((hs, he)) = held {
-            if ((start - he) as usize) <= self.join && ((end - hs + 1) as usize) <= self.max_len {
-                if let Some(e) = self.classify(hs, end, now) {
-                    return Some(e);
+        let max_len = self.max_len;
+        self.held.keep(|hs| ((end - hs + 1) as usize) <= max_len);
+        let mut out = None;
+        for from in std::iter::once(start).chain(self.held.newest_first()) {
+            if let Some(e) = self.classify(from, end, now) {
+                out = out.or(Some(e));
+                if !explore {
+                    self.held = Held::default();
+                    return out;
                 }
             }
         }
-        self.held = Some((start, end));
-        None
+        self.held.add(start, end);
+        out
     }
 
     fn classify(&mut self, start: i64, end: i64, now: i64) -> Option<Event> {
         let len = (end - start + 1) as usize;
         let back = (now - end) as usize;
-        if len < self.min_len || back + len > self.ring.len() {
+        if back + len > self.ring.len() {
+            return None;
+        }
+        let note = |tried: &mut Option<Vec<Tried>>, cluster, outcome| {
+            if let Some(t) = tried.as_mut() {
+                t.push(Tried {
+                    start,
+                    end,
+                    emitted: now,
+                    cluster,
+                    outcome,
+                });
+            }
+        };
+        if len < self.min_len {
+            note(&mut self.tried, None, Outcome::Short);
             return None;
         }
         let t0 = Instant::now();
         let window = self.ring.window(len, back);
+        let mut outcome = Outcome::Gates;
         let v = if self.rule.is_some() || self.collected.is_some() {
-            let (mut v, x) = self.classifier.evidence(window, len)?;
-            if !v.rejected {
-                if let Some(c) = self.collected.as_mut() {
-                    c.push(Collected {
-                        cluster: v.cluster,
-                        start,
-                        end,
-                        emitted: now,
-                        features: x,
-                    });
-                }
-                if let Some(rule) = &self.rule {
-                    v.rejected = !rule.accepts(&x);
-                }
+            let Some((mut v, x)) = self.classifier.evidence(window, len) else {
+                note(&mut self.tried, None, Outcome::Nothing);
+                return None;
+            };
+            // The learned rule stands in for the gates: it reads the quantities they
+            // test (cost against the gate, energy, directness) and learned from
+            // streams how far a whole gesture of an unseen style strays.
+            if let Some(c) = self.collected.as_mut() {
+                c.push(Collected {
+                    cluster: v.cluster,
+                    start,
+                    end,
+                    emitted: now,
+                    features: x,
+                });
+            }
+            if let Some(rule) = &self.rule {
+                v.rejected = !rule.accepts(&x);
+                outcome = Outcome::Rule(rule.probability(&x));
             }
             v
         } else {
@@ -430,6 +515,16 @@ impl Segmenter {
         };
         self.segments += 1;
         self.last_us = t0.elapsed().as_micros().min(u32::MAX as u128) as u32;
+        let cluster = (v.cluster != crate::classify::NO_CLUSTER).then_some(v.cluster);
+        note(
+            &mut self.tried,
+            cluster,
+            if v.rejected {
+                outcome
+            } else {
+                Outcome::Accepted
+            },
+        );
         (!v.rejected).then(|| Event {
             label: self.labels[v.cluster].clone(),
             cluster: v.cluster,
@@ -469,6 +564,52 @@ impl Segmenter {
             0.0
         };
         (over(self.lag), quick)
+    }
+}
+
+/// Starts of the rejected segments a [`Segmenter`] may still join: at most [`Held::SLOTS`],
+/// the earliest kept (a long gesture in many pieces) and the most recent ones.
+#[derive(Clone, Copy, Debug, Default)]
+struct Held {
+    starts: [i64; Held::SLOTS],
+    len: usize,
+    /// Last frame of the most recent rejected segment.
+    end: Option<i64>,
+}
+
+impl Held {
+    const SLOTS: usize = 3;
+
+    /// Drops the starts that fail `ok`.
+    fn keep(&mut self, ok: impl Fn(i64) -> bool) {
+        let mut n = 0;
+        for i in 0..self.len {
+            if ok(self.starts[i]) {
+                self.starts[n] = self.starts[i];
+                n += 1;
+            }
+        }
+        self.len = n;
+        if n == 0 {
+            self.end = None;
+        }
+    }
+
+    /// The starts, the most recent first.
+    fn newest_first(&self) -> impl Iterator<Item = i64> {
+        let s = *self;
+        (0..s.len).rev().map(move |i| s.starts[i])
+    }
+
+    /// Holds a rejected segment; when full, the middle one makes room.
+    fn add(&mut self, start: i64, end: i64) {
+        if self.len == Self::SLOTS {
+            self.starts.copy_within(2.., 1);
+            self.len -= 1;
+        }
+        self.starts[self.len] = start;
+        self.len += 1;
+        self.end = Some(end);
     }
 }
 

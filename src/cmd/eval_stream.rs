@@ -7,12 +7,13 @@ use anyhow::{bail, Context, Result};
 use motionwarp::accept;
 use motionwarp::bvh;
 use motionwarp::compose::{self, Clip, ComposeConfig};
-use motionwarp::daemon::{make_spotter, Spotting};
+use motionwarp::daemon::{make_spotter, Spotter, Spotting};
 use motionwarp::model::Model;
 use motionwarp::motion::Motion;
 use motionwarp::recognizer::Event;
 use motionwarp::retime::{self, StreamRetimer};
 use motionwarp::score::{judge_stream, score_stream, Spotted, StreamScore, Truth};
+use motionwarp::segment::{Outcome, Segmenter, Tried};
 use motionwarp::train;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -56,7 +57,8 @@ pub struct StreamArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Print every clip and event of every stream (on stderr), each event marked right (✓)
-    /// or wrong (✗) with the clip its midpoint falls in.
+    /// or wrong (✗) with the clip its midpoint falls in, and every candidate segment that
+    /// was not emitted (·) with why (too short, the gates, the learned rule's probability).
     #[arg(long)]
     pub list: bool,
     /// Keep the model's learned acceptance rule as it is in every fold instead of learning
@@ -209,8 +211,20 @@ fn spot(
     how: &Spotting,
     values: &[f32],
     input_fps: Option<f32>,
+    tried: Option<&mut Vec<Tried>>,
 ) -> Result<Vec<Event>> {
-    let mut s = make_spotter(model, how).map_err(anyhow::Error::msg)?;
+    let mut traced = None;
+    let mut boxed = None;
+    let s: &mut dyn Spotter = match (how, &tried) {
+        (Spotting::Segments(c), Some(_)) => {
+            let t = traced.insert(Segmenter::new(model, c).map_err(anyhow::Error::msg)?);
+            t.trace(true);
+            t
+        }
+        _ => boxed
+            .insert(make_spotter(model, how).map_err(anyhow::Error::msg)?)
+            .as_mut(),
+    };
     let w = model.channels.len();
     let Some(f) = input_fps.filter(|&f| retime::rates_differ(1.0 / f, model.frame_time)) else {
         let mut events: Vec<Event> = values
@@ -220,6 +234,9 @@ fn spot(
             .collect();
         while let Some(e) = s.flush() {
             events.push(e);
+        }
+        if let (Some(t), Some(out)) = (traced.as_mut(), tried) {
+            out.extend(t.take_tried());
         }
         return Ok(events);
     };
@@ -251,6 +268,15 @@ fn spot(
     while let Some(mut e) = s.flush() {
         to_model(&mut e, &r);
         events.push(e);
+    }
+    if let (Some(t), Some(out)) = (traced.as_mut(), tried) {
+        // Sender numbering, as the events were before they were turned back.
+        out.extend(t.take_tried().into_iter().map(|mut c| {
+            for v in [&mut c.start, &mut c.end, &mut c.emitted] {
+                *v = (r.to_sender(*v) as f64 / r.step()).round() as i64;
+            }
+            c
+        }));
     }
     Ok(events)
 }
@@ -354,13 +380,28 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
                             ..ComposeConfig::default()
                         },
                     );
-                    let events = spot(&fold_model, &how, &composed.values, stream.input_fps)?;
+                    let mut tried = Vec::new();
+                    let events = spot(
+                        &fold_model,
+                        &how,
+                        &composed.values,
+                        stream.input_fps,
+                        stream.list.then_some(&mut tried),
+                    )?;
                     let spotted: Vec<Spotted> = events.iter().map(Spotted::from).collect();
                     score.merge(&score_stream(&spotted, &composed.truth, stream.tolerance));
                     if stream.list {
                         eprintln!(
                             "{}",
-                            listing(g, gap, &composed.truth, &spotted, stream.tolerance)
+                            listing(
+                                g,
+                                gap,
+                                &composed.truth,
+                                &spotted,
+                                &tried,
+                                &fold_model,
+                                stream.tolerance
+                            )
                         );
                     }
                     timeline.push((composed.truth, spotted, composed.frames));
@@ -389,10 +430,21 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
                     stream.idle_noise,
                     stream.seed,
                 );
-                let events = spot(&fold_model, &how, &v, stream.input_fps)?;
+                let mut tried = Vec::new();
+                let events = spot(
+                    &fold_model,
+                    &how,
+                    &v,
+                    stream.input_fps,
+                    stream.list.then_some(&mut tried),
+                )?;
                 if stream.list {
                     let spotted: Vec<Spotted> = events.iter().map(Spotted::from).collect();
-                    eprintln!("{}", listing(&format!("{g} idle"), 0.0, &[], &spotted, 0));
+                    let name = format!("{g} idle");
+                    eprintln!(
+                        "{}",
+                        listing(&name, 0.0, &[], &spotted, &tried, &fold_model, 0)
+                    );
                 }
                 idle_events = events.len();
                 idle_minutes = (v.len() / w) as f64 / fps as f64 / 60.0;
@@ -526,8 +578,17 @@ fn spotting_name(how: &Spotting) -> &'static str {
     }
 }
 
-/// One stream's clips and events, for reading what went wrong.
-fn listing(group: &str, gap: f32, truth: &[Truth], events: &[Spotted], tolerance: i64) -> String {
+/// One stream's clips, events and the candidates the segmenter rejected (`·`, with the
+/// reason), for reading what went wrong.
+fn listing(
+    group: &str,
+    gap: f32,
+    truth: &[Truth],
+    events: &[Spotted],
+    tried: &[Tried],
+    model: &Model,
+    tolerance: i64,
+) -> String {
     let mut out = format!("== {group}, gap {gap} s\n");
     let mut items: Vec<(i64, String)> = truth
         .iter()
@@ -550,6 +611,23 @@ fn listing(group: &str, gap: f32, truth: &[Truth], events: &[Spotted], tolerance
                 e.label,
                 e.emitted,
                 within
+            ),
+        ));
+    }
+    for t in tried {
+        let why = match t.outcome {
+            Outcome::Accepted => continue,
+            Outcome::Short => "too short".to_string(),
+            Outcome::Nothing => "nothing to decide".to_string(),
+            Outcome::Gates => "rejected by the gates".to_string(),
+            Outcome::Rule(p) => format!("rejected by the learned rule (p {p:.2})"),
+        };
+        let label = t.cluster.map_or("–", |c| model.clusters[c].label.as_str());
+        items.push((
+            t.start,
+            format!(
+                "    · {:>6}–{:<6} {:<22} at {:<6} {why}",
+                t.start, t.end, label, t.emitted
             ),
         ));
     }

@@ -258,3 +258,92 @@ fn eval_stream_scores_held_out_performers_and_draws_the_timeline() {
         );
     }
 }
+
+/// A gesture that stops twice on its way (a slow wave stopping at each turn) comes to the
+/// segmenter in three pieces; it is tried joined across all of them and labelled once, as
+/// a whole, with the span of the whole gesture. (Joining only the last two pieces fails
+/// this.)
+#[test]
+fn a_gesture_in_three_pieces_is_labelled_once_as_a_whole() {
+    use motionwarp::segment::Outcome;
+    let takes = synth::takes(&SynthConfig {
+        per_class: 4,
+        seed: 5,
+        classes: vec!["wave".into(), "squat".into()],
+        ..SynthConfig::default()
+    });
+    let clips: Vec<_> = takes
+        .iter()
+        .map(|t| t.data.motion(&Selection::default()).unwrap())
+        .collect();
+    let labels: Vec<String> = takes.iter().map(|t| t.label.clone()).collect();
+    let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
+    let names = takes[0].data.skeleton.channel_names();
+    let index: Vec<usize> = model
+        .channels
+        .iter()
+        .map(|c| names.iter().position(|n| n == c).unwrap())
+        .collect();
+    let w = names.len();
+    let m = model.channels.len();
+    let take: Vec<f32> = takes[0]
+        .data
+        .values
+        .chunks_exact(w)
+        .flat_map(|f| index.iter().map(move |&i| f[i]))
+        .collect();
+    let frames = take.len() / m;
+    // Rest, the take with two exact holds of 6 frames at 30 % and 60 % of its way, rest.
+    let hold = |v: &mut Vec<f32>, at: usize, n: usize| {
+        for _ in 0..n {
+            v.extend_from_slice(&take[at * m..(at + 1) * m]);
+        }
+    };
+    let mut v = Vec::new();
+    hold(&mut v, 0, 30);
+    let start = 30i64;
+    let (a, b) = (frames * 3 / 10, frames * 6 / 10);
+    v.extend_from_slice(&take[..a * m]);
+    hold(&mut v, a, 6);
+    v.extend_from_slice(&take[a * m..b * m]);
+    hold(&mut v, b, 6);
+    v.extend_from_slice(&take[b * m..]);
+    let end = (v.len() / m) as i64 - 1;
+    hold(&mut v, frames - 1, 30);
+
+    // Candidates under 90 % of the shortest prototype are not classified, so no partial
+    // chain can be taken for the gesture (the gates alone would take 60 % of this one):
+    // what is left to test is that the pieces are joined across all three.
+    let cfg = SegmentConfig {
+        min_len: 0.9,
+        ..SegmentConfig::default()
+    };
+    let mut s = Segmenter::new(&model, &cfg).unwrap();
+    s.trace(true);
+    let mut events = Vec::new();
+    for (i, f) in v.chunks_exact(m).enumerate() {
+        events.extend(s.push_indexed(f, i as i64));
+    }
+    while let Some(e) = s.flush() {
+        events.push(e);
+    }
+    let tried = s.take_tried();
+    let pieces = tried.iter().filter(|t| t.end < end - 10).count();
+    assert!(
+        pieces >= 3,
+        "the holds must cut the take: {tried:?} (else this test says nothing)"
+    );
+    assert_eq!(events.len(), 1, "{events:?}; tried {tried:?}");
+    let e = &events[0];
+    assert_eq!(&*e.label, takes[0].label.as_str());
+    let slack = 10;
+    assert!(
+        e.start_frame <= start + slack && e.end_frame >= end - slack,
+        "the event spans {}–{}, the gesture {start}–{end}",
+        e.start_frame,
+        e.end_frame
+    );
+    assert!(tried
+        .iter()
+        .any(|t| t.outcome == Outcome::Accepted && t.start == e.start_frame));
+}
