@@ -22,9 +22,11 @@
 //! below `noise_factor` × their 5th percentile (the prototypes' own rest: the noise of the
 //! capture), so the threshold follows the model's features, frame rate and sensor. A segment longer than
 //! `max_len` × the longest prototype is classified and restarted (continuous motion without
-//! rest still yields labels, and memory is bounded). Pushing a frame allocates nothing; the
-//! classification at a segment's end may (the classifier's buffers and band-geometry cache grow
-//! for lengths they have not seen), so the game path stays [`crate::recognizer::Recognizer`].
+//! rest still yields labels, and memory is bounded). Pushing a frame allocates nothing, the
+//! classification at a segment's end included (the classifier is sized for the longest
+//! segment when the segmenter is made; only the diagnostics [`Segmenter::collect`] and
+//! [`Segmenter::trace`] allocate); the push that ends a movement pays one whole
+//! classification ([`crate::spotter`] is how a game embeds it).
 //! Latency: `quick_rest` frames after a sharp stop (100 ms at 30 fps), `min_rest` + `lag`
 //! under noise, plus one classification.
 
