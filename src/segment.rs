@@ -151,10 +151,11 @@ pub enum Outcome {
     Short,
     /// Nothing to decide (no cluster, or a value that is not finite).
     Nothing,
-    /// The winning cluster's gates rejected it.
+    /// The winning cluster's gates rejected it (a model without a learned rule, or one
+    /// spotting with `learned` off).
     Gates,
-    /// The gates passed it and the learned acceptance rule rejected it, with this
-    /// probability of being a whole gesture.
+    /// The learned acceptance rule rejected it, with this probability of being a whole
+    /// gesture (where a model has a rule, it decides instead of the gates).
     Rule(f32),
     /// Emitted as an event.
     Accepted,
