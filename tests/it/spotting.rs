@@ -45,23 +45,7 @@ fn stream(model: &Model) -> (Vec<f32>, Vec<Truth>) {
         seed: 99,
         ..SynthConfig::default()
     });
-    let names = takes[0].data.skeleton.channel_names();
-    let index: Vec<usize> = model
-        .channels
-        .iter()
-        .map(|c| names.iter().position(|n| n == c).unwrap())
-        .collect();
-    let w = names.len();
-    let raw: Vec<Vec<f32>> = takes
-        .iter()
-        .map(|t| {
-            t.data
-                .values
-                .chunks_exact(w)
-                .flat_map(|f| index.iter().map(move |&i| f[i]))
-                .collect()
-        })
-        .collect();
+    let raw = in_model_order(model, &takes);
     let m = model.channels.len();
     let pieces: Vec<Vec<f32>> = raw
         .iter()
@@ -93,6 +77,27 @@ fn stream(model: &Model) -> (Vec<f32>, Vec<Truth>) {
     s.values
         .extend(compose::idle(&poses, &angles, fps, 60.0, 1.5, 0.3, 5));
     (s.values, s.truth)
+}
+
+/// Each take's frames in `model`'s channel order, as a stream sends them.
+fn in_model_order(model: &Model, takes: &[synth::Take]) -> Vec<Vec<f32>> {
+    let names = takes[0].data.skeleton.channel_names();
+    let index: Vec<usize> = model
+        .channels
+        .iter()
+        .map(|c| names.iter().position(|n| n == c).unwrap())
+        .collect();
+    let w = names.len();
+    takes
+        .iter()
+        .map(|t| {
+            t.data
+                .values
+                .chunks_exact(w)
+                .flat_map(|f| index.iter().map(move |&i| f[i]))
+                .collect()
+        })
+        .collect()
 }
 
 fn spot(model: &Model, learned: bool, values: &[f32], truth: &[Truth]) -> StreamScore {
@@ -278,20 +283,8 @@ fn a_gesture_in_three_pieces_is_labelled_once_as_a_whole() {
         .collect();
     let labels: Vec<String> = takes.iter().map(|t| t.label.clone()).collect();
     let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
-    let names = takes[0].data.skeleton.channel_names();
-    let index: Vec<usize> = model
-        .channels
-        .iter()
-        .map(|c| names.iter().position(|n| n == c).unwrap())
-        .collect();
-    let w = names.len();
     let m = model.channels.len();
-    let take: Vec<f32> = takes[0]
-        .data
-        .values
-        .chunks_exact(w)
-        .flat_map(|f| index.iter().map(move |&i| f[i]))
-        .collect();
+    let take = in_model_order(&model, &takes[..1]).remove(0);
     let frames = take.len() / m;
     // Rest, the take with two exact holds of 6 frames at 30 % and 60 % of its way, rest.
     let hold = |v: &mut Vec<f32>, at: usize, n: usize| {
