@@ -249,11 +249,13 @@ fn spot(
     let sent = retime::resample(&at_model, 1.0 / f);
     let mut r = StreamRetimer::new(&model.channels, 1.0 / f, model.frame_time);
     let mut events = Vec::new();
+    // Sender numbering first (what serve reports), then back to model frames.
+    let frame_back = |v: &mut i64, r: &StreamRetimer| {
+        *v = (r.to_sender(*v) as f64 / r.step()).round() as i64;
+    };
     let to_model = |e: &mut Event, r: &StreamRetimer| {
-        // Sender numbering first (what serve reports), then back to model frames.
         for v in [&mut e.start_frame, &mut e.end_frame, &mut e.emitted_frame] {
-            let sender = r.to_sender(*v);
-            *v = (sender as f64 / r.step()).round() as i64;
+            frame_back(v, r);
         }
     };
     for t in 0..sent.frames() {
@@ -270,10 +272,9 @@ fn spot(
         events.push(e);
     }
     if let (Some(t), Some(out)) = (traced.as_mut(), tried) {
-        // Sender numbering, as the events were before they were turned back.
         out.extend(t.take_tried().into_iter().map(|mut c| {
             for v in [&mut c.start, &mut c.end, &mut c.emitted] {
-                *v = (r.to_sender(*v) as f64 / r.step()).round() as i64;
+                frame_back(v, &r);
             }
             c
         }));
