@@ -133,6 +133,17 @@ impl Spotter {
         }
     }
 
+    /// Whether [`Spotter::flush`] has anything to decide: an open movement
+    /// ([`Segmenter::pending`]) or a round or event still to come
+    /// ([`Recognizer::pending`]). A performer standing still has nothing, so a stop that
+    /// runs out of time does not count it as dropped.
+    pub fn pending(&self) -> bool {
+        match &self.how {
+            How::Windows(r) => r.pending(),
+            How::Segments(s) => s.pending(),
+        }
+    }
+
     /// Forgets the stream (a new take, a new skeleton); nothing pending is emitted.
     pub fn reset(&mut self) {
         match &mut self.how {
@@ -173,5 +184,50 @@ impl Spotter {
             How::Segments(s) => Some(s),
             How::Windows(_) => None,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn model() -> Model {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.json");
+        Model::load(std::path::Path::new(path)).expect("the shipped model loads")
+    }
+
+    /// What a stop asks, through the daemon's view of a spotter.
+    fn pending(s: &Spotter) -> bool {
+        crate::daemon::Spotter::pending(s)
+    }
+
+    #[test]
+    fn pending_is_what_flush_would_decide_not_always_true() {
+        let model = model();
+        let still = vec![0.0f32; model.channels.len()];
+        for how in [
+            Spotting::default(),
+            Spotting::Windows(RecognizerConfig::default()),
+        ] {
+            let mut s = Spotter::new(&model, &how).unwrap();
+            assert!(!pending(&s), "{}: a fresh spotter has nothing", how.name());
+            for i in 0..(3.0 / model.frame_time) as i64 {
+                s.push_indexed(&still, i);
+            }
+            while s.flush().is_some() {}
+            assert!(!pending(&s), "{}: nothing left after a flush", how.name());
+            s.reset();
+            assert!(!pending(&s), "{}: nothing after a reset", how.name());
+        }
+        // Windows owe a last round on the newest frame until it is run.
+        let mut w = Spotter::new(&model, &Spotting::Windows(RecognizerConfig::default())).unwrap();
+        w.push_indexed(&still, 0);
+        assert!(pending(&w), "one frame in: the last round is owed");
+        // A performer standing still has no open movement to decide.
+        let mut g = Spotter::new(&model, &Spotting::default()).unwrap();
+        for i in 0..(3.0 / model.frame_time) as i64 {
+            g.push_indexed(&still, i);
+        }
+        assert!(!pending(&g), "standing still: nothing open");
     }
 }

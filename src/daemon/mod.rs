@@ -110,6 +110,9 @@ impl Spotter for crate::spotter::Spotter {
     fn rounds(&self) -> (u64, u32) {
         crate::spotter::Spotter::rounds(self)
     }
+    fn pending(&self) -> bool {
+        crate::spotter::Spotter::pending(self)
+    }
 }
 
 /// How the daemon cuts each performer's stream into candidates: the embeddable spotter's
