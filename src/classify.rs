@@ -190,6 +190,18 @@ fn nearer(best: &mut (usize, f32), i: usize, cost: f32, n: usize, m: usize, cap:
     }
 }
 
+/// The nearest normalised cost in `slots` (one per class, as `class_of` maps clusters to
+/// them) of a class other than cluster `winner`'s.
+fn other_than(slots: &[(usize, f32)], winner: usize, class_of: &[usize]) -> f32 {
+    let own = class_of.get(winner).copied();
+    slots
+        .iter()
+        .enumerate()
+        .filter(|&(k, _)| Some(k) != own)
+        .map(|(_, s)| s.1)
+        .fold(f32::INFINITY, f32::min)
+}
+
 /// Whether cluster `i` at raw cost `cost` is nearer than the answer `best` of a bounded
 /// search's first pass (then it becomes `best`): a cluster outside its gates is nearest,
 /// and the window is rejected.
@@ -300,6 +312,11 @@ pub struct Classifier {
     class_best: Vec<(usize, f32)>,
     /// The layer's features of the candidate.
     class_x: Vec<f32>,
+    /// Each cluster's label, as an index into the model's distinct labels (read-only):
+    /// the slots of [`Classifier::evidence`]'s per-label search.
+    label_of: Arc<Vec<usize>>,
+    /// Per distinct label, its nearest (cluster, normalised cost) of the candidate.
+    label_best: Vec<(usize, f32)>,
 }
 
 /// A model's [`Rescorer`] with the class of each cluster in it.
@@ -482,6 +499,17 @@ impl Classifier {
         scoring: Scoring,
     ) -> Classifier {
         let k = clusters.len();
+        let mut distinct: Vec<&String> = Vec::new();
+        let label_of: Vec<usize> = labels
+            .iter()
+            .map(|l| {
+                distinct.iter().position(|d| *d == l).unwrap_or_else(|| {
+                    distinct.push(l);
+                    distinct.len() - 1
+                })
+            })
+            .collect();
+        let label_best = vec![(NO_CLUSTER, f32::INFINITY); distinct.len()];
         Classifier {
             map,
             channels,
@@ -510,6 +538,8 @@ impl Classifier {
             rescoring: false,
             class_best: Vec::new(),
             class_x: Vec::new(),
+            label_of: Arc::new(label_of),
+            label_best,
         }
     }
 
@@ -666,9 +696,11 @@ impl Classifier {
     }
 
     /// [`Classifier::decide`] and what the learned acceptance rule reads of the decision
-    /// ([`crate::accept::FEATURES`]), or `None` when there was nothing to decide. Costs one
-    /// dynamic program, abandoned early, for each cluster of another class: meant for a candidate a spotter has already cut (a segment), not for
-    /// every window.
+    /// ([`crate::accept::FEATURES`]), or `None` when there was nothing to decide. Its
+    /// margin needs the nearest cluster of every other label, so the search keeps one
+    /// exact answer per label (per class of the discriminative layer where the decision is
+    /// the layer's): dearer than [`Classifier::decide`]'s single answer, so meant for a
+    /// candidate a spotter has already cut (a segment), not for every window.
     pub fn evidence(
         &mut self,
         raw: &[f32],
@@ -677,12 +709,53 @@ impl Classifier {
         if !self.map_candidate(raw, frames) {
             return None;
         }
-        // The winner's normalised cost, as the decision compared it with the gate.
-        let (v, cost) = self.decide_mapped(frames);
+        let m = frames;
+        // Another label farther than MARGIN × the winner's cost makes the choice as sure
+        // as it gets.
+        const MARGIN: f32 = 4.0;
+        // The winner, its normalised cost as the decision compared it with the gate, and
+        // the nearest normalised cost of any other label.
+        let (v, cost, other) = if self.scoring == Scoring::Cost && !self.rescoring {
+            // The nearest cluster is the nearest of the per-label answers: one search.
+            self.seq.set_values(&self.feat, self.weights.len());
+            self.per_label(m);
+            let win = self
+                .label_best
+                .iter()
+                .copied()
+                .fold((NO_CLUSTER, f32::INFINITY), |b, s| {
+                    if s.1 < b.1 || (s.1 == b.1 && s.0 < b.0) {
+                        s
+                    } else {
+                        b
+                    }
+                });
+            let other = other_than(&self.label_best, win.0, &self.label_of);
+            let v = Verdict {
+                cluster: win.0,
+                score: -win.1,
+                rejected: false,
+            };
+            let (v, cost) = self.gated(v, win.1);
+            (v, cost, other)
+        } else {
+            let (v, cost) = self.decide_mapped(frames);
+            if v.cluster == NO_CLUSTER {
+                return None;
+            }
+            let other = if self.scoring == Scoring::Cost {
+                // The layer's search already holds every class's nearest.
+                let r = Arc::clone(self.rescore.as_ref().expect("rescoring needs a layer"));
+                other_than(&self.class_best, v.cluster, &r.class_of)
+            } else {
+                self.per_label(m);
+                other_than(&self.label_best, v.cluster, &self.label_of)
+            };
+            (v, cost, other)
+        };
         if v.cluster == NO_CLUSTER {
             return None;
         }
-        let m = frames;
         let c = &self.clusters[v.cluster];
         let n = c.proto.frames();
         let ln = |x: f32| x.max(1e-6).ln().clamp(-10.0, 10.0);
@@ -699,30 +772,21 @@ impl Classifier {
         };
         let direct = crate::features::directness_over(&self.feat, &self.weights, pl);
         let length = ln(m as f32 / n.max(1) as f32);
-        // The nearest cluster of another class, looked for only up to MARGIN × the
-        // winner's cost: beyond that the choice is as sure as it gets.
-        const MARGIN: f32 = 4.0;
-        let label = &self.labels[v.cluster];
-        let mut other = MARGIN * cost;
-        for j in 0..self.clusters.len() {
-            if &self.labels[j] == label {
-                continue;
-            }
-            let nj = self.clusters[j].proto.frames();
-            let limit = raw_limit(other, nj, m);
-            if let Some(cj) = self
-                .warper
-                .cost_below(&self.clusters[j].proto, &self.seq, limit)
-            {
-                other = other.min(crate::train::normalised_cost(cj, nj, m));
-            }
-        }
         let margin = if cost > 0.0 {
-            ln(other / cost)
+            ln(other.min(MARGIN * cost) / cost)
         } else {
             ln(MARGIN)
         };
         Some((v, [gate, energy, direct, length, margin]))
+    }
+
+    /// Each label's nearest (cluster, normalised cost) of the candidate `seq` of `m`
+    /// frames into `label_best`.
+    fn per_label(&mut self, m: usize) {
+        let label_of = Arc::clone(&self.label_of);
+        let mut slots = std::mem::take(&mut self.label_best);
+        self.nearest_in(m, Some(&label_of), &mut slots);
+        self.label_best = slots;
     }
 
     /// [`Classifier::decide`] on the candidate already mapped into `feat`, and the
@@ -735,6 +799,12 @@ impl Classifier {
             Scoring::Cost => self.nearest(frames),
             Scoring::Likelihood => self.most_likely(frames),
         };
+        self.gated(best, cost)
+    }
+
+    /// The decision `best` at normalised cost `cost` with the open set's gates applied
+    /// (rejected outside them); [`NONE`] when there is no cluster.
+    fn gated(&self, best: Verdict, cost: f32) -> (Verdict, f32) {
         if best.cluster == NO_CLUSTER {
             return (NONE, f32::INFINITY);
         }
@@ -1390,22 +1460,15 @@ mod tests {
     use crate::synth::{self, StreamConfig, SynthConfig};
     use crate::train::{self, TrainConfig};
 
-    /// `accepted_above` is `decide` filtered to accepted answers above the floor, on
-    /// stream windows of many lengths and on held poses (which the energy gate rejects).
-    #[test]
-    fn accepted_above_is_decide_filtered() {
-        let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
-            per_class: 4,
-            seed: 4,
-            ..SynthConfig::default()
-        })
-        .into_iter()
-        .unzip();
-        let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {})
-            .expect("training");
+    /// A synthetic stream of four gestures (seed `seed`), time-major in `model`'s channel
+    /// order, with the take and its gestures' spans.
+    fn stream_raw(
+        model: &crate::model::Model,
+        seed: u64,
+    ) -> (Vec<f32>, crate::bvh::BvhData, Vec<synth::TruthSpan>) {
         let (take, spans) = synth::stream_data(&StreamConfig {
             gestures: 4,
-            seed: 8,
+            seed,
             fps: 1.0 / model.frame_time,
             ..StreamConfig::default()
         });
@@ -1422,11 +1485,31 @@ mod tests {
             })
             .collect();
         let w = take.skeleton.channel_count();
-        let values = &take.values;
         let raw: Vec<f32> = (0..take.frames)
-            .flat_map(|t| idx.iter().map(move |&k| values[t * w + k]))
+            .flat_map(|t| {
+                idx.iter()
+                    .map(|&k| take.values[t * w + k])
+                    .collect::<Vec<_>>()
+            })
             .collect();
-        let ch = idx.len();
+        (raw, take, spans)
+    }
+
+    /// `accepted_above` is `decide` filtered to accepted answers above the floor, on
+    /// stream windows of many lengths and on held poses (which the energy gate rejects).
+    #[test]
+    fn accepted_above_is_decide_filtered() {
+        let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
+            per_class: 4,
+            seed: 4,
+            ..SynthConfig::default()
+        })
+        .into_iter()
+        .unzip();
+        let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {})
+            .expect("training");
+        let (raw, take, spans) = stream_raw(&model, 8);
+        let ch = model.channels.len();
         let mut windows: Vec<Vec<f32>> = Vec::new();
         for len in [30, 45, 60, 75, 90] {
             for end in (len..take.frames).step_by(17) {
@@ -1465,6 +1548,72 @@ mod tests {
         }
         let (_, _, _, gate_rejected, _) = compare_bounded(&skewed, &windows, ch);
         assert!(gate_rejected > 5, "{gate_rejected}");
+    }
+
+    /// The acceptance rule's evidence is that of a search without pruning (each label's
+    /// nearest is exact, so the margin is), and its decision is `decide`'s: with nearest,
+    /// rescored and likelihood decisions, on stream windows of many lengths.
+    #[test]
+    fn evidence_is_exact_and_decides_as_decide() {
+        let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
+            per_class: 4,
+            seed: 5,
+            ..SynthConfig::default()
+        })
+        .into_iter()
+        .unzip();
+        // A cluster per clip, so each label has several and its nearest can be pruned.
+        let cfg = TrainConfig {
+            dmax: Some(1e-6),
+            ..TrainConfig::default()
+        };
+        let mut model = train::fit(&clips, Some(&labels), &cfg, &|_, _| {}).expect("training");
+        assert_eq!(model.clusters.len(), clips.len());
+        let groups: Vec<String> = (0..clips.len()).map(|i| format!("g{}", i % 3)).collect();
+        train::fit_layers(
+            &mut model,
+            &clips,
+            &labels,
+            &groups,
+            &cfg,
+            &train::Layers {
+                rescore: Some(Default::default()),
+                accept: None,
+            },
+        )
+        .expect("layer");
+        assert!(model.rescore.is_some(), "the test needs a layer");
+        let mut likely = model.clone();
+        likely.scoring = Scoring::Likelihood;
+        let (raw, _, _) = stream_raw(&model, 3);
+        let ch = model.channels.len();
+        let frames = raw.len() / ch;
+        let mut margins = Vec::new();
+        for (m, rescoring) in [(&model, false), (&model, true), (&likely, false)] {
+            let mut fast = Classifier::new(m);
+            fast.set_rescoring(rescoring);
+            let mut plain = Classifier::new(m);
+            plain.set_rescoring(rescoring);
+            plain.set_pruning(false);
+            for len in [30, 50, 80] {
+                for end in (len..frames).step_by(23) {
+                    let w = &raw[(end - len) * ch..end * ch];
+                    let (v, x) = fast.evidence(w, len).expect("a decision");
+                    let (_, y) = plain.evidence(w, len).expect("a decision");
+                    let d = fast.decide(w, len);
+                    assert_eq!((v.cluster, v.rejected), (d.cluster, d.rejected));
+                    let bits = |a: &[f32]| a.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&x), bits(&y), "len {len} end {end}");
+                    margins.push(x[4]);
+                }
+            }
+            assert!(
+                fast.pruned() > 0,
+                "nothing was pruned: the test cannot fail"
+            );
+        }
+        // Margins that vary and are not all the cap: each label's nearest was needed.
+        assert!(margins.iter().any(|&g| g < 4f32.ln() - 0.01), "{margins:?}");
     }
 
     /// Deciding builds one envelope table per distinct radius its prototypes need (they are
