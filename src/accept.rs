@@ -451,47 +451,66 @@ pub fn learn_from(
                 .iter()
                 .map(|(v, _)| &v[..(v.len() / w * 2 / 5).max(1) * w])
                 .collect();
-            for &gap in &lc.gaps {
-                let mut mine: Vec<Clip> = Vec::with_capacity(2 * order.len());
-                for (k, &i) in order.iter().enumerate() {
-                    mine.push(Clip {
-                        values: &raw[i].0,
-                        label: raw[i].1,
-                    });
-                    if lc.pieces && order.len() > 1 {
+            // Each clip goes into one gap's stream, dealt in turn: every kind of rest is
+            // met and every clip cut once (cutting each in every stream cost one more
+            // pass over all candidates, the dearest part of training, for no better rule).
+            let streams: Vec<Result<FoldCandidates, String>> = lc
+                .gaps
+                .par_iter()
+                .enumerate()
+                .map(|(g, &gap)| {
+                    let mut mine: Vec<Clip> = Vec::with_capacity(2 * order.len());
+                    for (k, &i) in order.iter().enumerate() {
+                        if k % lc.gaps.len() != g {
+                            continue;
+                        }
                         mine.push(Clip {
-                            values: pieces[order[(k + 1) % order.len()]],
-                            label: PIECE,
+                            values: &raw[i].0,
+                            label: raw[i].1,
                         });
+                        if lc.pieces && order.len() > 1 {
+                            mine.push(Clip {
+                                values: pieces[order[(k + 1) % order.len()]],
+                                label: PIECE,
+                            });
+                        }
                     }
-                }
-                let s = compose::compose(
-                    &mine,
-                    &angles,
-                    fps,
-                    &ComposeConfig {
-                        gap,
-                        seed: lc.seed,
-                        ..ComposeConfig::default()
-                    },
-                );
-                n_clips += s.truth.iter().filter(|t| t.label != PIECE).count();
-                let found = run(&s.values)?;
-                let spotted: Vec<Spotted> = found
-                    .iter()
-                    .map(|c| Spotted {
-                        label: model.clusters[c.cluster].label.clone(),
-                        start: c.start,
-                        end: c.end,
-                        emitted: c.emitted,
-                    })
-                    .collect();
-                // Positive when it has a clip's label and covers that clip: a piece of
-                // it, or the clip with much of a rest or of another clip, is negative.
-                for (c, e) in found.iter().zip(&spotted) {
-                    x.push(c.features);
-                    y.push(s.truth.iter().any(|t| t.label == e.label && covers(e, t)));
-                }
+                    let s = compose::compose(
+                        &mine,
+                        &angles,
+                        fps,
+                        &ComposeConfig {
+                            gap,
+                            seed: lc.seed,
+                            ..ComposeConfig::default()
+                        },
+                    );
+                    let n_clips = s.truth.iter().filter(|t| t.label != PIECE).count();
+                    let found = run(&s.values)?;
+                    let spotted: Vec<Spotted> = found
+                        .iter()
+                        .map(|c| Spotted {
+                            label: model.clusters[c.cluster].label.clone(),
+                            start: c.start,
+                            end: c.end,
+                            emitted: c.emitted,
+                        })
+                        .collect();
+                    // Positive when it has a clip's label and covers that clip: a piece of
+                    // it, or the clip with much of a rest or of another clip, is negative.
+                    let x = found.iter().map(|c| c.features).collect();
+                    let y = spotted
+                        .iter()
+                        .map(|e| s.truth.iter().any(|t| t.label == e.label && covers(e, t)))
+                        .collect();
+                    Ok((x, y, n_clips))
+                })
+                .collect();
+            for r in streams {
+                let (sx, sy, sn) = r?;
+                x.extend(sx);
+                y.extend(sy);
+                n_clips += sn;
             }
             if lc.idle_seconds > 0.0 {
                 let w = model.channels.len();
