@@ -317,6 +317,9 @@ pub struct Classifier {
     label_of: Arc<Vec<usize>>,
     /// Per distinct label, its nearest (cluster, normalised cost) of the candidate.
     label_best: Vec<(usize, f32)>,
+    /// Borrows its largest buffers from the thread that runs it ([`Classifier::share_lent`]):
+    /// the sizes it needs there, or `None` when it keeps buffers of its own.
+    lent: Option<Arc<crate::scratch::Sizes>>,
 }
 
 /// A model's [`Rescorer`] with the class of each cluster in it.
@@ -540,6 +543,7 @@ impl Classifier {
             class_x: Vec::new(),
             label_of: Arc::new(label_of),
             label_best,
+            lent: None,
         }
     }
 
@@ -576,6 +580,69 @@ impl Classifier {
         c.warp = self.warp.sized_like();
         c.raw = like(&self.raw);
         c
+    }
+
+    /// Like [`Classifier::share`], but the new classifier keeps no buffers for the candidate
+    /// (envelope tables, features, values, derivatives: most of a performer's memory with a
+    /// real model) and borrows the running thread's for each [`Classifier::decide`] and
+    /// [`Classifier::evidence`] ([`crate::scratch`]): performers that one thread runs one
+    /// at a time share one set. Sizes the calling thread's set like this classifier's
+    /// buffers, so make it on the thread that will run it (there, classifying allocates
+    /// nothing). For candidates decided in one call: the bounded search that goes on
+    /// across calls ([`Classifier::begin_above`]) keeps its own.
+    pub fn share_lent(&self) -> Classifier {
+        let sizes = self.lent.clone().unwrap_or_else(|| {
+            let [tables, g, h] = self.envelope.buffer_capacities();
+            Arc::new(crate::scratch::Sizes {
+                floats: [
+                    tables,
+                    g,
+                    h,
+                    self.feat.capacity(),
+                    self.seq.values.capacity(),
+                    self.seq.derivs.capacity(),
+                ],
+                kernel: self.warper.scratch_sized_like(),
+            })
+        });
+        let mut c = self.share();
+        let mut none = crate::scratch::Buffers::default();
+        c.swap_lent(&mut none);
+        crate::scratch::reserve(&sizes);
+        c.lent = Some(sizes);
+        c
+    }
+
+    /// Exchanges the buffers a lent classifier borrows with `b` (its inverse is itself).
+    fn swap_lent(&mut self, b: &mut crate::scratch::Buffers) {
+        self.envelope
+            .swap_buffers([&mut b.tables, &mut b.g, &mut b.h]);
+        std::mem::swap(&mut self.feat, &mut b.features);
+        std::mem::swap(&mut self.seq.values, &mut b.values);
+        std::mem::swap(&mut self.seq.derivs, &mut b.derivs);
+        self.warper.swap_scratch(&mut b.kernel);
+    }
+
+    /// Runs `f` on this classifier with the thread's buffers lent to it when it borrows
+    /// them ([`Classifier::share_lent`]); with its own otherwise, or when the thread's are
+    /// in use.
+    fn lent<R>(&mut self, f: impl FnOnce(&mut Self) -> R) -> R {
+        if self.lent.is_none() {
+            return f(self);
+        }
+        let mut f = Some(f);
+        let done = crate::scratch::with(|b| {
+            self.swap_lent(b);
+            let r = f.take().map(|f| f(self));
+            self.swap_lent(b);
+            r
+        });
+        match (done.flatten(), f) {
+            (Some(r), _) => r,
+            (None, Some(f)) => f(self),
+            // `f` ran and returned (the `take` above), so `done` holds its result.
+            (None, None) => unreachable!("a lent classification ran without a result"),
+        }
     }
 
     /// Makes the band geometries computed so far (one per prototype length, candidate
@@ -679,10 +746,12 @@ impl Classifier {
     /// Like [`Classifier::classify`] without allocating: the label is
     /// `labels()[cluster]` when not rejected.
     pub fn decide(&mut self, raw: &[f32], frames: usize) -> Verdict {
-        if !self.map_candidate(raw, frames) {
-            return NONE;
-        }
-        self.decide_mapped(frames).0
+        self.lent(|c| {
+            if !c.map_candidate(raw, frames) {
+                return NONE;
+            }
+            c.decide_mapped(frames).0
+        })
     }
 
     /// Maps `frames` raw frames into `feat`; `false` (nothing mapped) when there is nothing
@@ -702,6 +771,15 @@ impl Classifier {
     /// the layer's): dearer than [`Classifier::decide`]'s single answer, so meant for a
     /// candidate a spotter has already cut (a segment), not for every window.
     pub fn evidence(
+        &mut self,
+        raw: &[f32],
+        frames: usize,
+    ) -> Option<(Verdict, [f32; crate::accept::N_FEATURES])> {
+        self.lent(|c| c.evidence_own(raw, frames))
+    }
+
+    /// [`Classifier::evidence`] in the buffers the classifier holds now.
+    fn evidence_own(
         &mut self,
         raw: &[f32],
         frames: usize,

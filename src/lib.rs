@@ -28,6 +28,7 @@ pub mod generate;
 pub mod model;
 mod quat;
 pub mod rescore;
+mod scratch;
 pub mod train;
 
 // Live input.

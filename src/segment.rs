@@ -292,7 +292,8 @@ impl Segmenter {
     /// collection.
     pub fn another(&self) -> Self {
         Segmenter {
-            classifier: self.classifier.share(),
+            // Performers a thread runs one at a time share its candidate buffers.
+            classifier: self.classifier.share_lent(),
             labels: self.labels.clone(),
             speed_map: self.speed_map.clone(),
             weights: self.weights.clone(),

@@ -18,6 +18,7 @@ pub mod bounds;
 mod candidate;
 mod kernel;
 pub(crate) use kernel::Rows;
+pub(crate) use kernel::Scratch as KernelScratch;
 pub mod naive;
 mod pairwise;
 mod resample;
@@ -288,6 +289,21 @@ impl Warper {
             scratch: self.scratch.sized_like(),
             runs: self.runs.sized_like(),
         }
+    }
+
+    /// Exchanges the dynamic program's buffers with `scratch` (a thread's, lent for one
+    /// classification: [`crate::scratch`]). Every run lays them out again for its inputs
+    /// (what it reuses, the band and a transposed B, it checks first), so any warper's
+    /// buffers serve; only a run in rows ([`Warper::cost_below_rest_rows`]) must not be
+    /// split by a swap.
+    pub(crate) fn swap_scratch(&mut self, scratch: &mut KernelScratch) {
+        std::mem::swap(&mut self.scratch, scratch);
+    }
+
+    /// Dynamic-program buffers as large as this warper's, holding nothing (zeroed,
+    /// untouched): the size a thread's lent buffers must reach.
+    pub(crate) fn scratch_sized_like(&self) -> KernelScratch {
+        self.scratch.sized_like()
     }
 
     /// The configuration.

@@ -8,7 +8,7 @@ use motionwarp::stream::Feed;
 use motionwarp::synth::{self, StreamConfig, SynthConfig};
 use motionwarp::train::{self, TrainConfig};
 
-use crate::common::counting_alloc::{allocs, arm};
+use crate::common::counting_alloc::{allocs, arm, live_bytes};
 
 #[test]
 fn push_with_a_trained_model_allocates_nothing_after_construction() {
@@ -175,4 +175,114 @@ fn spotter_push_allocates_nothing_with_either_spotting() {
             );
         }
     }
+}
+
+/// Performers a thread runs share its candidate buffers (`Classifier::share_lent`): made on
+/// the worker, a second performer reserves a small part of what the first (which sized the
+/// thread's buffers) did; their pushes, interleaved, allocate nothing; and each decides as a
+/// segmenter with buffers of its own does.
+#[test]
+fn performers_of_one_thread_share_its_buffers_and_decide_as_alone() {
+    use motionwarp::segment::{SegmentConfig, Segmenter};
+    let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
+        per_class: 4,
+        seed: 3,
+        ..SynthConfig::default()
+    })
+    .into_iter()
+    .unzip();
+    let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
+    let stream = |seed| {
+        let (take, _) = synth::stream_data(&StreamConfig {
+            gestures: 6,
+            seed,
+            fps: 1.0 / model.frame_time,
+            ..StreamConfig::default()
+        });
+        let w = take.skeleton.channel_count();
+        let mut feed = Feed::new(&model.channels);
+        feed.skeleton(&synth::skeleton().channel_names());
+        (0..take.frames)
+            .filter_map(|t| {
+                let f = feed
+                    .frame(Some(t as i64), &take.values[t * w..(t + 1) * w])
+                    .ok()?;
+                Some((f.values.to_vec(), f.index))
+            })
+            .collect::<Vec<_>>()
+    };
+    let streams = [stream(4), stream(9)];
+    let events = |seg: &mut Segmenter, frames: &[(Vec<f32>, i64)]| {
+        let mut out: Vec<_> = frames
+            .iter()
+            .filter_map(|(f, i)| seg.push_indexed(f, *i))
+            .collect();
+        out.extend(seg.flush());
+        out.into_iter()
+            .map(|e| (e.label, e.start_frame, e.end_frame, e.score))
+            .collect::<Vec<_>>()
+    };
+    let template = Segmenter::new(&model, &SegmentConfig::default()).unwrap();
+    // Alone: each stream on a segmenter of its own buffers.
+    let alone: Vec<_> = streams
+        .iter()
+        .map(|s| {
+            events(
+                &mut Segmenter::new(&model, &SegmentConfig::default()).unwrap(),
+                s,
+            )
+        })
+        .collect();
+    let (bytes, shared) = std::thread::scope(|scope| {
+        scope
+            .spawn(|| {
+                let made = |bytes: &mut Vec<isize>| {
+                    let before = live_bytes();
+                    arm(true);
+                    let s = template.another();
+                    arm(false);
+                    bytes.push(live_bytes() - before);
+                    s
+                };
+                let mut bytes = Vec::new();
+                let mut a = made(&mut bytes);
+                let mut b = made(&mut bytes);
+                let mut got = [Vec::with_capacity(64), Vec::with_capacity(64)];
+                let before = allocs();
+                arm(true);
+                let n = streams[0].len().max(streams[1].len());
+                for t in 0..n {
+                    for (k, seg) in [&mut a, &mut b].into_iter().enumerate() {
+                        if let Some((f, i)) = streams[k].get(t) {
+                            got[k].extend(seg.push_indexed(f, *i));
+                        }
+                    }
+                }
+                got[0].extend(a.flush());
+                got[1].extend(b.flush());
+                arm(false);
+                assert_eq!(allocs() - before, 0, "allocations on the push path");
+                let shared: Vec<Vec<_>> = got
+                    .into_iter()
+                    .map(|g| {
+                        g.into_iter()
+                            .map(|e| (e.label, e.start_frame, e.end_frame, e.score))
+                            .collect()
+                    })
+                    .collect();
+                (bytes, shared)
+            })
+            .join()
+            .unwrap()
+    });
+    println!("bytes reserved by the first and the second performer: {bytes:?}");
+    assert!(
+        bytes[1] * 2 < bytes[0],
+        "the second performer keeps buffers of its own: {bytes:?}"
+    );
+    assert!(!alone[0].is_empty() && !alone[1].is_empty(), "{alone:?}");
+    assert_eq!(
+        shared, alone,
+        "sharing a thread's buffers changed a decision"
+    );
 }

@@ -184,6 +184,23 @@ impl CandidateEnvelope {
         self.shared = std::sync::Arc::new(all);
     }
 
+    /// Exchanges the storage of the envelope tables and of the sliding min/max that builds
+    /// them with `[tables, g, h]` (a thread's buffers, lent for one classification:
+    /// [`crate::scratch`]) and forgets the candidate: the tables are built again after the
+    /// next [`CandidateEnvelope::reset`], whatever the buffers hold.
+    pub(crate) fn swap_buffers(&mut self, [tables, g, h]: [&mut Vec<f32>; 3]) {
+        std::mem::swap(&mut self.tables, tables);
+        std::mem::swap(&mut self.g, g);
+        std::mem::swap(&mut self.h, h);
+        self.radii.fill(usize::MAX);
+        self.m = 0;
+    }
+
+    /// Floats the buffers of [`CandidateEnvelope::swap_buffers`] hold room for.
+    pub(crate) fn buffer_capacities(&self) -> [usize; 3] {
+        [self.tables.capacity(), self.g.capacity(), self.h.capacity()]
+    }
+
     /// Binds to candidate `b`, dropping the tables of the previous one. Call it whenever
     /// the candidate changes: [`lb_keogh_rows`] must then be given this same `b`.
     pub fn reset(&mut self, b: &Sequence) {

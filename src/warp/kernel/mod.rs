@@ -146,6 +146,25 @@ fn bytes(x: &[f32]) -> &[u8] {
 }
 
 impl Scratch {
+    /// Bytes the buffers hold room for.
+    pub fn bytes(&self) -> usize {
+        let f = [
+            &self.dp,
+            &self.init,
+            &self.av,
+            &self.ad,
+            &self.bv,
+            &self.bd,
+            &self.w,
+            &self.cost,
+            &self.b_seen.values,
+            &self.b_seen.derivs,
+        ];
+        let floats: usize = f.iter().map(|v| v.capacity()).sum();
+        (floats + self.idx.capacity() + self.band.lo.capacity() + self.band.hi.capacity()) * 4
+            + self.spans.capacity() * 8
+    }
+
     /// Buffers as large as these, holding nothing (no band, no B seen): what
     /// [`super::Warper::sized_like`] gives another owner.
     pub fn sized_like(&self) -> Scratch {
