@@ -93,9 +93,13 @@ def parse_counters(line):
     m = COUNTERS.search(line)
     if not m:
         return None
+    # Counters after "dropped:" are drops by reason ("dropped_events" beside "events").
+    kept, _, dropped = m.group(1).partition("dropped:")
     out = {}
-    for k, v in re.findall(r"(\w+)=(\d+)", m.group(1)):
+    for k, v in re.findall(r"(\w+)=(\d+)", kept):
         out[k] = int(v)
+    for k, v in re.findall(r"(\w+)=(\d+)", dropped):
+        out["dropped_" + k] = int(v)
     return out
 
 
@@ -210,7 +214,7 @@ def main():
         s = samples[-1]
         print("t=%6.1fs rss=%s KiB sent=%d counters=%s" % (
             s["t_s"], s["rss_kib"], s["sent"],
-            {k: (counters or {}).get(k) for k in ("frames", "taken", "events", "overload", "round_p99_us")}),
+            {k: (counters or {}).get(k) for k in ("frames", "taken", "events", "dropped_overload", "round_p99_us")}),
             file=sys.stderr, flush=True)
     stop.set()
     th.join()

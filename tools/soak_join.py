@@ -200,7 +200,7 @@ def burst(a):
                  "/".join("%.1f" % x for x in (lat[0], lat[len(lat) // 2], lat[-1])) if lat else "-",
                  (r["rss_kib"] or 0) / 1024, None if r["stop_s"] is None else round(r["stop_s"], 3),
                  {k: (r["final_counters"] or {}).get(k) for k in
-                  ("packets", "performers", "performers_refused", "evicted", "overload")}),
+                  ("packets", "performers", "dropped_performers_refused", "evicted", "dropped_overload")}),
               file=sys.stderr)
     print("same events (label, start, end, emitted frame): %s" % same, file=sys.stderr)
 

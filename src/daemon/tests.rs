@@ -535,3 +535,61 @@ fn a_pipe_nobody_reads_never_holds_back_the_other_outputs() {
     println!("{snap:?}");
     drop(read_end);
 }
+
+#[test]
+fn frames_outside_the_limits_of_a_frame_each_have_a_counter() {
+    let (cfg, _rx) = probe_config(false);
+    let h = spawn(cfg).unwrap();
+    let s = sender();
+    let to = h.local_addr();
+    // A skeleton of one channel, then a frame of two: the declared width is the limit.
+    s.send_to(&osc::encode_skeleton("ana", &["J.Xrotation".into()]), to)
+        .unwrap();
+    s.send_to(&osc::encode_frame("ana", 0, &[0.5]), to).unwrap();
+    wait_for(h.stats(), |s| s.frames_taken == 1);
+    s.send_to(&osc::encode_frame("ana", 1, &[0.5, 0.5]), to)
+        .unwrap();
+    // An int64 frame index past ±2^40.
+    let far = rosc::encoder::encode(&rosc::OscPacket::Message(rosc::OscMessage {
+        addr: "/mocap/frame".into(),
+        args: vec![
+            rosc::OscType::String("ana".into()),
+            rosc::OscType::Long(osc::MAX_FRAME_INDEX + 1),
+            rosc::OscType::Float(0.5),
+        ],
+    }))
+    .unwrap();
+    s.send_to(&far, to).unwrap();
+    let snap = wait_for(h.stats(), |s| {
+        s.packets == 4 && s.dropped.wrong_width + s.dropped.bad_arguments == 2
+    });
+    assert_eq!(
+        (snap.dropped.wrong_width, snap.dropped.bad_arguments),
+        (1, 1),
+        "{snap:?}"
+    );
+    h.shutdown();
+}
+
+#[cfg(unix)]
+#[test]
+fn a_closed_events_pipe_is_counted_as_write_errors() {
+    use std::os::fd::AsRawFd;
+    let (read_end, write_end) = std::io::pipe().unwrap();
+    let (mut cfg, rx) = probe_config(true);
+    cfg.events = EventsOut::File(PathBuf::from(format!("/dev/fd/{}", write_end.as_raw_fd())));
+    cfg.workers = 1;
+    let h = spawn(cfg).unwrap();
+    // The daemon holds its own descriptor of the pipe now; nobody will read it.
+    drop(read_end);
+    drop(write_end);
+    let s = sender();
+    for i in 0..20 {
+        s.send_to(&frame("ana", i), h.local_addr()).unwrap();
+    }
+    let snap = wait_for(h.stats(), |s| s.write_errors >= 20);
+    assert_eq!(snap.write_errors, 20, "{snap:?}");
+    // The labels still reached the other output.
+    assert_eq!(rx.try_iter().count(), 20);
+    h.shutdown();
+}
