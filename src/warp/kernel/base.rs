@@ -3,10 +3,8 @@
 
 use super::dp::dp;
 use super::isa::Kernel;
-use super::{Rows, Scratch};
+use super::{Job, Rows, Scratch};
 use crate::measure::Measure;
-use crate::warp::Sequence;
-use std::ops::Range;
 
 /// The baseline instruction set.
 pub(super) struct Base;
@@ -14,15 +12,7 @@ pub(super) struct Base;
 impl Kernel for Base {
     const WIDTH: usize = 8;
 
-    unsafe fn dp<M: Measure>(
-        a: &Sequence,
-        s: &mut Scratch,
-        g: usize,
-        trace: bool,
-        limit: f32,
-        rest: &[f32],
-        rows: Range<usize>,
-    ) -> Rows {
-        dp::<M, 8, 4, false>(a, s, g, trace, limit, rest, rows)
+    unsafe fn dp<M: Measure>(job: &Job<'_>, s: &mut Scratch) -> Rows {
+        dp::<M, 8, 4, false>(job, s)
     }
 }

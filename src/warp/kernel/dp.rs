@@ -6,10 +6,8 @@ use super::columns::{columns_dp, row_costs, Cols, Idle, Rec};
 use super::lanes::lanes_row;
 use super::prepare::{pick, uses};
 use super::simd::min2;
-use super::{Band, Rows, Schedule, Scratch, INF};
+use super::{Band, Job, Rows, Schedule, Scratch, INF};
 use crate::measure::Measure;
-use crate::warp::Sequence;
-use std::ops::Range;
 
 /// One row's read-only inputs.
 pub(super) struct Row<'a> {
@@ -27,14 +25,11 @@ pub(super) struct Row<'a> {
 /// vectors, `F` when FMA is available.
 #[inline(always)]
 pub(super) fn dp<M: Measure, const W: usize, const B: usize, const F: bool>(
-    a: &Sequence,
+    job: &Job<'_>,
     s: &mut Scratch,
-    g: usize,
-    trace: bool,
-    limit: f32,
-    rest: &[f32],
-    rows: Range<usize>,
 ) -> Rows {
+    let (a, trace, limit, rest) = (job.a, job.trace, job.limit, job.rest);
+    let (g, rows) = (job.layout.groups(), job.rows.clone());
     let Scratch {
         band,
         schedule,

@@ -1,10 +1,8 @@
 //! Which instruction set the kernels run with, and the trait every instruction set's
 //! kernel implements (`base.rs`, `x86.rs`).
 
-use super::{Rows, Scratch};
+use super::{Job, Rows, Scratch};
 use crate::measure::Measure;
-use crate::warp::Sequence;
-use std::ops::Range;
 use std::sync::atomic::{AtomicU8, Ordering};
 
 /// One instruction set's build of the DP template ([`super::dp::dp`]).
@@ -17,16 +15,7 @@ pub(super) trait Kernel {
     /// # Safety
     /// The CPU runs this instruction set ([`isa`] detected it), and `s` was prepared
     /// for [`Kernel::WIDTH`].
-    #[allow(clippy::too_many_arguments)] // the template's arguments
-    unsafe fn dp<M: Measure>(
-        a: &Sequence,
-        s: &mut Scratch,
-        g: usize,
-        trace: bool,
-        limit: f32,
-        rest: &[f32],
-        rows: Range<usize>,
-    ) -> Rows;
+    unsafe fn dp<M: Measure>(job: &Job<'_>, s: &mut Scratch) -> Rows;
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]

@@ -289,72 +289,58 @@ pub(crate) fn run_rows<M: Measure>(
     rest: &[f32],
     rows: Range<usize>,
 ) -> Rows {
+    let job = Job {
+        a,
+        b,
+        layout,
+        radius,
+        trace,
+        limit: abandon_above,
+        rest,
+        rows,
+    };
     match isa() {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => rows_on::<x86::Avx512, M>(
-            a,
-            b,
-            layout,
-            radius,
-            scratch,
-            trace,
-            abandon_above,
-            rest,
-            rows,
-        ),
+        Isa::Avx512 => rows_on::<x86::Avx512, M>(&job, scratch),
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => rows_on::<x86::Avx2, M>(
-            a,
-            b,
-            layout,
-            radius,
-            scratch,
-            trace,
-            abandon_above,
-            rest,
-            rows,
-        ),
-        Isa::Base => rows_on::<base::Base, M>(
-            a,
-            b,
-            layout,
-            radius,
-            scratch,
-            trace,
-            abandon_above,
-            rest,
-            rows,
-        ),
+        Isa::Avx2 => rows_on::<x86::Avx2, M>(&job, scratch),
+        Isa::Base => rows_on::<base::Base, M>(&job, scratch),
     }
 }
 
-/// [`run_rows`] with kernel `K`, which [`isa`] must have seen this CPU run.
-#[allow(clippy::too_many_arguments)] // run_rows's arguments
-#[inline(always)]
-fn rows_on<K: Kernel, M: Measure>(
-    a: &Sequence,
-    b: &Sequence,
-    layout: &Layout,
+/// One dynamic program's inputs, as [`run_rows`] takes them: passed down as one value
+/// through the instruction-set dispatch to the DP template, so the list is written once.
+struct Job<'a> {
+    a: &'a Sequence,
+    b: &'a Sequence,
+    layout: &'a Layout,
     radius: usize,
-    scratch: &mut Scratch,
+    /// Keep every row (for [`backtrack`]).
     trace: bool,
-    abandon_above: f32,
-    rest: &[f32],
+    /// `abandon_above`.
+    limit: f32,
+    /// Per row, a lower bound of what the later rows add (empty: none).
+    rest: &'a [f32],
     rows: Range<usize>,
-) -> Rows {
-    let (n, m) = (a.frames(), b.frames());
-    let g = layout.groups();
-    if rows.start == 0 {
+}
+
+/// [`run_rows`] with kernel `K`, which [`isa`] must have seen this CPU run.
+#[inline(always)]
+fn rows_on<K: Kernel, M: Measure>(job: &Job<'_>, scratch: &mut Scratch) -> Rows {
+    let (a, b) = (job.a, job.b);
+    let (n, m, radius) = (a.frames(), b.frames(), job.radius);
+    if job.rows.start == 0 {
         if scratch.band_key != Some((n, m, radius)) {
             scratch.band.compute(n, m, radius);
             scratch.band_key = Some((n, m, radius));
         }
-        scratch.traced = trace;
+        scratch.traced = job.trace;
         if n == 0 || m == 0 {
             return Rows::Done(Some(if n == m { 0.0 } else { INF }));
         }
+        let (layout, trace) = (job.layout, job.trace);
         prepare::prepare(a, b, layout, scratch, trace, K::WIDTH, uses::<M>());
     }
     // SAFETY: `K` is the kernel of the instruction set `isa()` detected on this CPU.
-    unsafe { K::dp::<M>(a, scratch, g, trace, abandon_above, rest, rows) }
+    unsafe { K::dp::<M>(job, scratch) }
 }

@@ -120,7 +120,17 @@ fn portable_body_matches_dispatched() {
             let mut s = Scratch::default();
             s.band.compute(a.frames(), b.frames(), 6);
             prepare(&a, &b, &layout, &mut s, false, 8, (true, true));
-            let got = crate::with_measure!(kind, M => dp::<M, 8, 4, false>(&a, &mut s, layout.groups(), false, INF, &[], 0..usize::MAX));
+            let job = Job {
+                a: &a,
+                b: &b,
+                layout: &layout,
+                radius: 6,
+                trace: false,
+                limit: INF,
+                rest: &[],
+                rows: 0..usize::MAX,
+            };
+            let got = crate::with_measure!(kind, M => dp::<M, 8, 4, false>(&job, &mut s));
             let Rows::Done(Some(got)) = got else {
                 panic!("{kind} {mode}: {got:?}")
             };

@@ -3,10 +3,8 @@
 
 use super::dp::dp;
 use super::isa::Kernel;
-use super::{Rows, Scratch};
+use super::{Job, Rows, Scratch};
 use crate::measure::Measure;
-use crate::warp::Sequence;
-use std::ops::Range;
 
 /// AVX2 with FMA.
 pub(super) struct Avx2;
@@ -15,16 +13,8 @@ impl Kernel for Avx2 {
     const WIDTH: usize = 8;
 
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn dp<M: Measure>(
-        a: &Sequence,
-        s: &mut Scratch,
-        g: usize,
-        trace: bool,
-        limit: f32,
-        rest: &[f32],
-        rows: Range<usize>,
-    ) -> Rows {
-        dp::<M, 8, 3, true>(a, s, g, trace, limit, rest, rows)
+    unsafe fn dp<M: Measure>(job: &Job<'_>, s: &mut Scratch) -> Rows {
+        dp::<M, 8, 3, true>(job, s)
     }
 }
 
@@ -35,15 +25,7 @@ impl Kernel for Avx512 {
     const WIDTH: usize = 16;
 
     #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn dp<M: Measure>(
-        a: &Sequence,
-        s: &mut Scratch,
-        g: usize,
-        trace: bool,
-        limit: f32,
-        rest: &[f32],
-        rows: Range<usize>,
-    ) -> Rows {
-        dp::<M, 16, 4, true>(a, s, g, trace, limit, rest, rows)
+    unsafe fn dp<M: Measure>(job: &Job<'_>, s: &mut Scratch) -> Rows {
+        dp::<M, 16, 4, true>(job, s)
     }
 }
