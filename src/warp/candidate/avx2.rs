@@ -1,26 +1,22 @@
 //! The summing loop of the bounds in AVX2 registers (LLVM does not vectorise the portable
 //! form for the eight inputs of an interval).
 
-use super::sum::{sum, Side, LANES};
+use super::sum::{sum, Job, LANES};
 use crate::measure::{Measure, MeasureKind};
 use crate::warp::kernel::uses;
 
+/// [`sum`] compiled for AVX2 and FMA, its rows summed by [`row_avx2`].
+///
+/// # Safety
+/// The CPU has AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)] // the flat inputs of one hot loop
 pub(super) unsafe fn sum_avx2<M: Measure>(
-    tab: &[f32],
-    m: usize,
-    c: usize,
-    a: Side,
-    centre: &[u32],
-    w: &[f32],
+    job: &Job<'_>,
     e: &mut Vec<f32>,
     rows: &mut Vec<f32>,
-    abandon_above: f64,
-    order: &[u32],
 ) -> (f64, usize) {
-    sum::<M, true>(tab, m, c, a, centre, w, e, rows, abandon_above, order)
+    sum::<M, true>(job, e, rows)
 }
 
 /// One item's sum (see [`sum`]) in AVX2 registers, `c ≥ LANES` curves: whole lanes,

@@ -92,16 +92,7 @@ pub fn lb_keogh_blocks_below(
     measure: MeasureKind,
     abandon_above: f32,
 ) -> f32 {
-    assert!(
-        b.frames() == env.m && b.curves == env.curves,
-        "the candidate envelope was reset with another candidate"
-    );
-    assert_eq!(a.curves, env.curves, "A has the wrong number of curves");
-    assert_eq!(
-        layout.curves(),
-        env.curves,
-        "the layout has the wrong number of curves"
-    );
+    env.check(a.curves, b, layout);
     let (n, m) = (a.frames, env.m);
     if n == 0 || m == 0 {
         (env.summed, env.built) = (0, 0);

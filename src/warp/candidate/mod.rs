@@ -123,6 +123,21 @@ pub struct CandidateEnvelope {
 }
 
 impl CandidateEnvelope {
+    /// The panics both bounds document: `b` is the candidate `self` was reset with, and A
+    /// (`a_curves` curves) and `layout` have its curves.
+    fn check(&self, a_curves: usize, b: &Sequence, layout: &super::Layout) {
+        assert!(
+            b.frames() == self.m && b.curves == self.curves,
+            "the candidate envelope was reset with another candidate"
+        );
+        assert_eq!(a_curves, self.curves, "A has the wrong number of curves");
+        assert_eq!(
+            layout.curves(),
+            self.curves,
+            "the layout has the wrong number of curves"
+        );
+    }
+
     /// An empty envelope; [`CandidateEnvelope::reset`] binds it to a candidate.
     pub fn new() -> Self {
         CandidateEnvelope::default()

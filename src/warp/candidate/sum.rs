@@ -40,18 +40,23 @@ pub(super) fn summed<M: Measure>(
     };
     let centre = if blocks { &g.block_centre } else { &g.centre };
     let tab = &env.tables[s * 4 * m * c..(s + 1) * 4 * m * c];
-    let (total, n) = dispatch::<M>(
+    let job = Job {
         tab,
         m,
         c,
         side,
         centre,
-        &layout.weights,
-        &mut env.elems,
-        &mut env.rest,
-        abandon_above as f64,
+        w: &layout.weights,
+        abandon_above: abandon_above as f64,
         order,
-    );
+    };
+    let (elems, rest) = (&mut env.elems, &mut env.rest);
+    let (total, n) = match isa() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `isa()` returns Avx2/Avx512 only when the CPU has AVX2 and FMA.
+        Isa::Avx2 | Isa::Avx512 => unsafe { sum_avx2::<M>(&job, elems, rest) },
+        _ => sum::<M, false>(&job, elems, rest),
+    };
     env.summed = n;
     total
 }
@@ -68,28 +73,19 @@ pub(super) struct Side<'a> {
     pub(super) count: Option<&'a [f32]>,
 }
 
-/// [`sum`] on the best instruction set this CPU has.
-#[allow(clippy::too_many_arguments)] // the flat inputs of one hot loop
-fn dispatch<M: Measure>(
-    tab: &[f32],
+/// One bound's sum (see [`sum`]): B's envelope table, `m` frames of `c` curves (the value
+/// minima, maxima, then the same for the derivatives), A's `side`, the envelope centre of
+/// every item, the curve weights, the limit and the order the items are summed in.
+#[derive(Clone, Copy)]
+pub(super) struct Job<'a> {
+    tab: &'a [f32],
     m: usize,
     c: usize,
-    a: Side,
-    centre: &[u32],
-    w: &[f32],
-    e: &mut Vec<f32>,
-    rows: &mut Vec<f32>,
+    side: Side<'a>,
+    centre: &'a [u32],
+    w: &'a [f32],
     abandon_above: f64,
-    order: &[u32],
-) -> (f64, usize) {
-    match isa() {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `isa()` returns Avx2/Avx512 only when the CPU has AVX2 and FMA.
-        Isa::Avx2 | Isa::Avx512 => unsafe {
-            sum_avx2::<M>(tab, m, c, a, centre, w, e, rows, abandon_above, order)
-        },
-        _ => sum::<M, false>(tab, m, c, a, centre, w, e, rows, abandon_above, order),
-    }
+    order: &'a [u32],
 }
 
 /// Distance of the interval `[alo, ahi]` to `[lo, hi]` (0 where they meet), branch-free.
@@ -114,25 +110,27 @@ pub(super) fn gap_elem<M: Measure>(dv: f32, dd: f32) -> f32 {
     }
 }
 
-/// Σ over items `r` of A (rows, or blocks of rows: `a`) and curves `k` of
+/// Σ over items `r` of A (rows, or blocks of rows: `job.side`) and curves `k` of
 /// `count · w_k · M(gaps of A's interval to B's envelope at centre[order[r]])`: each item
 /// summed in f32 across 8 lanes (stored at its index `order[r]` in `rows`, which is left
 /// shorter than `centre` when stopped early), then in f64 in `order` (empty: first to
 /// last), until the total exceeds `abandon_above`; with the items summed.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)] // the flat inputs of one hot loop
 pub(super) fn sum<M: Measure, const AVX: bool>(
-    tab: &[f32],
-    m: usize,
-    c: usize,
-    a: Side,
-    centre: &[u32],
-    w: &[f32],
+    job: &Job<'_>,
     e: &mut Vec<f32>,
     rows: &mut Vec<f32>,
-    abandon_above: f64,
-    order: &[u32],
 ) -> (f64, usize) {
+    let Job {
+        tab,
+        m,
+        c,
+        side: a,
+        centre,
+        w,
+        abandon_above,
+        order,
+    } = *job;
     let (uv, ud) = uses::<M>();
     let mc = m * c;
     let (vlo, rest) = tab.split_at(mc);
