@@ -2,7 +2,7 @@
 //! with the frames the warping path matches joined by lines, the path itself inside the
 //! Sakoe-Chiba band, and B warped onto A's time axis over A.
 
-use super::{failed, A_COLOUR, B_COLOUR};
+use super::{curve, extent, failed, legend, A_COLOUR, B_COLOUR};
 use motionwarp::warp::Band;
 use plotters::prelude::*;
 use std::path::Path;
@@ -34,6 +34,11 @@ pub struct Alignment<'a> {
 /// Picture width and height in pixels.
 const SIZE: (u32, u32) = (960, 780);
 
+/// `values` against their frame numbers.
+fn along(values: &[f32]) -> impl Iterator<Item = (f32, f32)> + '_ {
+    values.iter().enumerate().map(|(t, &v)| (t as f32, v))
+}
+
 /// Draws `al` into the SVG file `path`.
 pub fn draw(al: &Alignment, path: &Path) -> anyhow::Result<()> {
     let err = failed(path);
@@ -54,16 +59,7 @@ pub fn draw(al: &Alignment, path: &Path) -> anyhow::Result<()> {
     let (grid, over) = bottom.split_horizontally(400);
 
     // Both curves, B shifted down, and a line per matched pair of frames.
-    let lo =
-        al.a.iter()
-            .chain(al.b)
-            .copied()
-            .fold(f32::INFINITY, f32::min);
-    let hi =
-        al.a.iter()
-            .chain(al.b)
-            .copied()
-            .fold(f32::NEG_INFINITY, f32::max);
+    let (lo, hi) = extent(al.a.iter().chain(al.b).copied());
     let span = (hi - lo).max(1e-3);
     let shift = 1.2 * span;
     let mut chart = ChartBuilder::on(&top)
@@ -93,28 +89,12 @@ pub fn draw(al: &Alignment, path: &Path) -> anyhow::Result<()> {
             )
         }))
         .map_err(&err)?;
-    chart
-        .draw_series(LineSeries::new(
-            al.a.iter().enumerate().map(|(t, &v)| (t as f32, v)),
-            A_COLOUR.stroke_width(2),
-        ))
-        .map_err(&err)?
-        .label(format!("A: {}", al.a_name))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], A_COLOUR));
-    chart
-        .draw_series(LineSeries::new(
-            al.b.iter().enumerate().map(|(t, &v)| (t as f32, v - shift)),
-            B_COLOUR.stroke_width(2),
-        ))
-        .map_err(&err)?
-        .label(format!("B: {} (shifted down)", al.b_name))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], B_COLOUR));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(&err)?;
+    let a_label = format!("A: {}", al.a_name);
+    curve(&mut chart, along(al.a), A_COLOUR, a_label, path)?;
+    let b_label = format!("B: {} (shifted down)", al.b_name);
+    let b_shifted = along(al.b).map(|(t, v)| (t, v - shift));
+    curve(&mut chart, b_shifted, B_COLOUR, b_label, path)?;
+    legend(&mut chart, SeriesLabelPosition::MiddleRight, path)?;
 
     // The warping path inside the band: B's frames across, A's up.
     let mut band = Band::new();
@@ -152,16 +132,7 @@ pub fn draw(al: &Alignment, path: &Path) -> anyhow::Result<()> {
         .map_err(&err)?;
 
     // A and B warped onto A's frames.
-    let wlo =
-        al.a.iter()
-            .chain(al.warped)
-            .copied()
-            .fold(f32::INFINITY, f32::min);
-    let whi =
-        al.a.iter()
-            .chain(al.warped)
-            .copied()
-            .fold(f32::NEG_INFINITY, f32::max);
+    let (wlo, whi) = extent(al.a.iter().chain(al.warped).copied());
     let wpad = 0.05 * (whi - wlo).max(1e-3);
     let mut chart = ChartBuilder::on(&over)
         .caption("B warped onto A's frames", ("sans-serif", 14))
@@ -176,28 +147,9 @@ pub fn draw(al: &Alignment, path: &Path) -> anyhow::Result<()> {
         .disable_y_mesh()
         .draw()
         .map_err(&err)?;
-    chart
-        .draw_series(LineSeries::new(
-            al.a.iter().enumerate().map(|(t, &v)| (t as f32, v)),
-            A_COLOUR.stroke_width(2),
-        ))
-        .map_err(&err)?
-        .label("A")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], A_COLOUR));
-    chart
-        .draw_series(LineSeries::new(
-            al.warped.iter().enumerate().map(|(t, &v)| (t as f32, v)),
-            B_COLOUR.stroke_width(2),
-        ))
-        .map_err(&err)?
-        .label("B warped")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], B_COLOUR));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(&err)?;
+    curve(&mut chart, along(al.a), A_COLOUR, "A", path)?;
+    curve(&mut chart, along(al.warped), B_COLOUR, "B warped", path)?;
+    legend(&mut chart, SeriesLabelPosition::MiddleRight, path)?;
     root.present().map_err(&err)?;
     Ok(())
 }

@@ -2,7 +2,7 @@
 //! distance, the `D_max` cut as a line across, and the merges below it (the ones the
 //! model keeps) in the colour of the cluster they form.
 
-use super::{failed, PALETTE};
+use super::{failed, legend, PALETTE};
 use motionwarp::train::GroupTree;
 use plotters::prelude::*;
 use std::path::Path;
@@ -148,13 +148,7 @@ pub fn draw(trees: &[GroupTree], names: &[String], path: &Path) -> anyhow::Resul
                 .map_err(&err)?
                 .label(format!("D_max = {:.4}", tree.dmax))
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], RED));
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperLeft)
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(&err)?;
+            legend(&mut chart, SeriesLabelPosition::UpperLeft, path)?;
         }
         // Leaf names under the axis, in the colour of their cluster.
         for (pos, &leaf) in lay.order.iter().enumerate() {

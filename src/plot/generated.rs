@@ -2,7 +2,7 @@
 //! the picture that shows a generator gives motion (smooth curves inside the band), not
 //! the mean (one line) nor noise (jagged curves).
 
-use super::{failed, A_COLOUR, PALETTE};
+use super::{extent, failed, legend, A_COLOUR, PALETTE};
 use motionwarp::generate::Generated;
 use motionwarp::model::Model;
 use plotters::prelude::*;
@@ -52,12 +52,11 @@ pub fn draw(
     let lo_band: Vec<f32> = (0..n).map(|t| at(&g.mean, t) - 2.0 * sd(t)).collect();
     let hi_band: Vec<f32> = (0..n).map(|t| at(&g.mean, t) + 2.0 * sd(t)).collect();
     let values = takes.iter().flat_map(|s| (0..n).map(|t| at(&s.aligned, t)));
-    let (lo, hi) = values
-        .chain(lo_band.iter().copied())
-        .chain(hi_band.iter().copied())
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
-            (a.min(v), b.max(v))
-        });
+    let (lo, hi) = extent(
+        values
+            .chain(lo_band.iter().copied())
+            .chain(hi_band.iter().copied()),
+    );
     let pad = 0.05 * (hi - lo).max(1e-3);
     let root = SVGBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(&err)?;
@@ -91,14 +90,8 @@ pub fn draw(
         .legend(|(x, y)| {
             Rectangle::new([(x, y - 5), (x + 16, y + 5)], A_COLOUR.mix(0.15).filled())
         });
-    chart
-        .draw_series(LineSeries::new(
-            (0..n).map(|t| (t as f32, at(&g.mean, t))),
-            A_COLOUR.stroke_width(2),
-        ))
-        .map_err(&err)?
-        .label("mean")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], A_COLOUR));
+    let mean = (0..n).map(|t| (t as f32, at(&g.mean, t)));
+    super::curve(&mut chart, mean, A_COLOUR, "mean", path)?;
     for (i, s) in takes.iter().enumerate() {
         let colour = PALETTE[(i + 1) % PALETTE.len()];
         chart
@@ -108,12 +101,7 @@ pub fn draw(
             ))
             .map_err(&err)?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(&err)?;
+    legend(&mut chart, SeriesLabelPosition::MiddleRight, path)?;
     root.present().map_err(&err)?;
     Ok(())
 }
