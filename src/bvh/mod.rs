@@ -416,6 +416,24 @@ pub struct BvhData {
 }
 
 impl BvhData {
+    /// The raw values of the channels named `wanted` (`Joint.Zrotation`), time-major in that
+    /// order: a model's channels out of a file that may hold more of them, in another order.
+    ///
+    /// # Errors
+    /// The first name the hierarchy has no channel of.
+    pub fn channels_named<'a>(&self, wanted: &'a [String]) -> Result<Vec<f32>, &'a str> {
+        let names = self.skeleton.channel_names();
+        let index = wanted
+            .iter()
+            .map(|c| names.iter().position(|n| n == c).ok_or(c.as_str()))
+            .collect::<Result<Vec<usize>, _>>()?;
+        Ok(self
+            .values
+            .chunks_exact(names.len().max(1))
+            .flat_map(|fr| index.iter().map(move |&i| fr[i]))
+            .collect())
+    }
+
     /// The selected channels as a [`Motion`], rotations unwrapped along time.
     pub fn motion(&self, sel: &Selection) -> Result<Motion, BvhError> {
         let sk = &self.skeleton;

@@ -267,6 +267,16 @@ struct Take {
 }
 
 impl Take {
+    /// A generated take (`synth::stream_data`), with its gestures' spans.
+    fn generated(cfg: &StreamConfig) -> Take {
+        let (d, spans) = synth::stream_data(cfg);
+        Take {
+            width: d.skeleton.channel_count(),
+            values: d.values,
+            spans,
+        }
+    }
+
     fn frames(&self) -> usize {
         self.values.len() / self.width
     }
@@ -433,18 +443,12 @@ fn file_streams(a: &StreamArgs, model: &Model) -> anyhow::Result<(Vec<Take>, Vec
             / model.clusters.len() as f32;
         let takes = (0..a.performers.min(8))
             .map(|i| {
-                let (d, spans) = synth::stream_data(&StreamConfig {
+                Take::generated(&StreamConfig {
                     gestures: ((a.seconds / seconds.max(0.5)) as usize / 2).max(2),
                     seed: a.seed + 100 + i as u64,
                     fps: 1.0 / model.frame_time,
                     ..StreamConfig::default()
-                });
-                let width = d.skeleton.channel_count();
-                Take {
-                    values: d.values,
-                    width,
-                    spans,
-                }
+                })
             })
             .collect();
         return Ok((takes, names));
@@ -467,24 +471,12 @@ fn file_streams(a: &StreamArgs, model: &Model) -> anyhow::Result<(Vec<Take>, Vec
                 model.frame_time
             );
         }
-        let names = data.skeleton.channel_names();
-        let index = model
-            .channels
-            .iter()
-            .map(|c| {
-                names.iter().position(|n| n == c).with_context(|| {
-                    format!(
-                        "{}: has no channel `{c}`, which the model needs",
-                        f.display()
-                    )
-                })
-            })
-            .collect::<anyhow::Result<Vec<usize>>>()?;
-        let values: Vec<f32> = data
-            .values
-            .chunks_exact(names.len())
-            .flat_map(|fr| index.iter().map(move |&i| fr[i]))
-            .collect();
+        let values = data.channels_named(&model.channels).map_err(|c| {
+            anyhow::anyhow!(
+                "{}: has no channel `{c}`, which the model needs",
+                f.display()
+            )
+        })?;
         clips.push((values, label));
     }
     let kinds = compose::channel_kinds(&model.channels);
@@ -806,7 +798,7 @@ fn synthetic(a: &StreamArgs) -> anyhow::Result<(BenchModel, Vec<Take>)> {
     // every class at least once, and about as many gestures as fit in the run.
     let streams: Vec<Take> = (0..a.performers.min(8))
         .map(|i| {
-            let (d, spans) = synth::stream_data(&StreamConfig {
+            Take::generated(&StreamConfig {
                 gestures: ((a.seconds / a.gesture_seconds) as usize / 2)
                     .max(2)
                     .max(if a.copies { 0 } else { class_count }),
@@ -814,13 +806,7 @@ fn synthetic(a: &StreamArgs) -> anyhow::Result<(BenchModel, Vec<Take>)> {
                 fps: synth_fps,
                 classes: performed.clone(),
                 ..StreamConfig::default()
-            });
-            let width = d.skeleton.channel_count();
-            Take {
-                values: d.values,
-                width,
-                spans,
-            }
+            })
         })
         .collect();
     Ok((bm, streams))

@@ -151,25 +151,9 @@ fn load(
         .map(|f| -> Result<RawClip> {
             let (label, group) = labels.get(f)?;
             let data = bvh::read(f)?;
-            let names = data.skeleton.channel_names();
-            let width = names.len();
-            let index = model
-                .channels
-                .iter()
-                .map(|c| {
-                    names.iter().position(|n| n == c).with_context(|| {
-                        format!(
-                            "{}: has no channel `{c}`, which the model needs",
-                            f.display()
-                        )
-                    })
-                })
-                .collect::<Result<Vec<usize>>>()?;
-            let values: Vec<f32> = data
-                .values
-                .chunks_exact(width)
-                .flat_map(|fr| index.iter().map(move |&i| fr[i]))
-                .collect();
+            let values = data.channels_named(&model.channels).map_err(|c| {
+                anyhow::anyhow!("{}: has no channel `{c}`, which the model needs", f.display())
+            })?;
             let raw = Motion::new(
                 model.channels.clone(),
                 data.frame_time as f32,
