@@ -152,7 +152,7 @@ impl fmt::Display for PacketError {
             ),
             ErrorKind::UnknownAddress => write!(
                 f,
-                ": unknown address (expected {SKELETON}, {FRAME}, {RATE} or {WEK_INPUTS})"
+                ": unknown address (expected {SKELETON}, {FRAME}, {RATE}, {SCALE} or {WEK_INPUTS})"
             ),
             ErrorKind::BadArguments(e) => write!(f, ": {e}"),
             ErrorKind::NameTooLong(n) => write!(
@@ -212,7 +212,9 @@ fn message(m: OscMessage, size: usize) -> Result<Input, PacketError> {
         kind: ErrorKind::BadArguments(why),
     };
     if let Some(OscType::String(p)) = m.args.first() {
-        if p.len() > MAX_PERFORMER_NAME && (m.addr == SKELETON || m.addr == FRAME || m.addr == RATE)
+        // Every address that names a performer (`/wek/inputs` names none).
+        if p.len() > MAX_PERFORMER_NAME
+            && matches!(m.addr.as_str(), SKELETON | FRAME | RATE | SCALE)
         {
             return Err(PacketError {
                 address: Some(m.addr.clone()),
@@ -469,23 +471,20 @@ pub fn encode_skeleton(performer: &str, channels: &[String]) -> Vec<u8> {
     encode_message(SKELETON, args)
 }
 
+/// A message of `addr` holding the performer and one float32 (see [`one_float`]).
+fn encode_one_float(addr: &str, performer: &str, v: f32) -> Vec<u8> {
+    let args = vec![OscType::String(performer.to_string()), OscType::Float(v)];
+    encode_message(addr, args)
+}
+
 /// Encodes `/mocap/rate`.
 pub fn encode_rate(performer: &str, fps: f32) -> Vec<u8> {
-    encode_message(
-        RATE,
-        vec![OscType::String(performer.to_string()), OscType::Float(fps)],
-    )
+    encode_one_float(RATE, performer, fps)
 }
 
 /// Encodes `/mocap/scale`.
 pub fn encode_scale(performer: &str, scale: f32) -> Vec<u8> {
-    encode_message(
-        SCALE,
-        vec![
-            OscType::String(performer.to_string()),
-            OscType::Float(scale),
-        ],
-    )
+    encode_one_float(SCALE, performer, scale)
 }
 
 /// Encodes `/mocap/frame`. Frame indices beyond the int32 range wrap, as a bridge's counter would.
@@ -619,6 +618,17 @@ mod tests {
         (0..n).map(|i| format!("J{i}.Zrotation")).collect()
     }
 
+    /// `addr` from performer "ana" with `args` is refused as bad arguments, saying `why`
+    /// and naming the address.
+    fn refused_naming(addr: &str, args: Vec<OscType>, why: &str) {
+        let mut a = vec![OscType::String("ana".into())];
+        a.extend(args);
+        let e = decode(&encode_message(addr, a))[0].clone().unwrap_err();
+        assert_eq!(e.reason(), "bad_arguments");
+        assert!(e.to_string().contains(why), "{e}");
+        assert!(e.to_string().contains(addr), "{e}");
+    }
+
     #[test]
     fn skeleton_and_frame_round_trip() {
         let sk = decode(&encode_skeleton("ana", &names(3)));
@@ -670,12 +680,7 @@ mod tests {
                 "expected one",
             ),
         ] {
-            let mut a = vec![OscType::String("ana".into())];
-            a.extend(args);
-            let e = decode(&encode_message(RATE, a))[0].clone().unwrap_err();
-            assert_eq!(e.reason(), "bad_arguments");
-            assert!(e.to_string().contains(why), "{e}");
-            assert!(e.to_string().contains(RATE), "{e}");
+            refused_naming(RATE, args, why);
         }
     }
 
@@ -695,12 +700,7 @@ mod tests {
             (vec![OscType::Float(f32::INFINITY)], "finite"),
             (vec![OscType::Float(1e9)], "position scale 1000000000"),
         ] {
-            let mut a = vec![OscType::String("ana".into())];
-            a.extend(args);
-            let e = decode(&encode_message(SCALE, a))[0].clone().unwrap_err();
-            assert_eq!(e.reason(), "bad_arguments");
-            assert!(e.to_string().contains(why), "{e}");
-            assert!(e.to_string().contains(SCALE), "{e}");
+            refused_naming(SCALE, args, why);
         }
     }
 
@@ -855,6 +855,8 @@ mod tests {
         for d in [
             encode_frame(&long, 0, &[1.0]),
             encode_skeleton(&long, &names(1)),
+            encode_rate(&long, 30.0),
+            encode_scale(&long, 100.0),
         ] {
             let e = decode(&d).remove(0).unwrap_err();
             assert_eq!(e.reason(), "name_too_long");
