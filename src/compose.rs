@@ -262,6 +262,20 @@ mod tests {
         (0..n).flat_map(|i| [v + i as f32, 350.0]).collect()
     }
 
+    /// Clip `a` labelled "a", then `b` labelled "b".
+    fn ab<'a>(a: &'a [f32], b: &'a [f32]) -> [Clip<'a>; 2] {
+        [
+            Clip {
+                values: a,
+                label: "a",
+            },
+            Clip {
+                values: b,
+                label: "b",
+            },
+        ]
+    }
+
     #[test]
     fn clips_keep_their_frames_and_truth_spans_are_exact() {
         let (a, b) = (clip(0.0, 10), clip(100.0, 5));
@@ -271,21 +285,7 @@ mod tests {
             lead: 0.5,
             ..Default::default()
         };
-        let s = compose(
-            &[
-                Clip {
-                    values: &a,
-                    label: "a",
-                },
-                Clip {
-                    values: &b,
-                    label: "b",
-                },
-            ],
-            &angles,
-            10.0,
-            &cfg,
-        );
+        let s = compose(&ab(&a, &b), &angles, 10.0, &cfg);
         assert_eq!(s.truth[0].start, 5);
         assert_eq!(s.truth[0].end, 14);
         assert_eq!(s.truth[1].start, 25);
@@ -305,16 +305,7 @@ mod tests {
     fn back_to_back_has_no_rest_and_noise_only_touches_rests() {
         let (a, b) = (clip(0.0, 4), clip(10.0, 4));
         let s = compose(
-            &[
-                Clip {
-                    values: &a,
-                    label: "a",
-                },
-                Clip {
-                    values: &b,
-                    label: "b",
-                },
-            ],
+            &ab(&a, &b),
             &[Channel::Angle, Channel::Other],
             10.0,
             &ComposeConfig {
@@ -342,16 +333,7 @@ mod tests {
             (0..4).flat_map(|i| [x0 + i as f32, y, 10.0]).collect()
         };
         let (a, b) = (walk(0.0, 90.0), walk(500.0, 80.0));
-        let clips = [
-            Clip {
-                values: &a,
-                label: "a",
-            },
-            Clip {
-                values: &b,
-                label: "b",
-            },
-        ];
+        let clips = ab(&a, &b);
         let cfg = ComposeConfig {
             gap: 0.4,
             lead: 0.0,

@@ -3,30 +3,100 @@
 //! Only this test's thread is counted (`common::counting_alloc`), so the tests running
 //! beside it in the `it` binary cannot enter the count.
 
-use motionwarp::recognizer::{Recognizer, RecognizerConfig};
+use motionwarp::bvh::BvhData;
+use motionwarp::model::Model;
+use motionwarp::recognizer::{Event, Recognizer, RecognizerConfig, WindowClassifier};
+use motionwarp::segment::Segmenter;
+use motionwarp::spotter::Spotter;
 use motionwarp::stream::Feed;
 use motionwarp::synth::{self, StreamConfig, SynthConfig};
 use motionwarp::train::{self, TrainConfig};
 
 use crate::common::counting_alloc::{allocs, arm, live_bytes};
 
-#[test]
-fn push_with_a_trained_model_allocates_nothing_after_construction() {
+/// A spotter as these tests drive it: frames in, then the end of the take.
+trait Push {
+    fn push(&mut self, frame: &[f32], index: i64) -> Option<Event>;
+    /// What is left at the end of the take, one event a call.
+    fn flush(&mut self) -> Option<Event>;
+}
+
+impl<C: WindowClassifier> Push for Recognizer<C> {
+    fn push(&mut self, frame: &[f32], index: i64) -> Option<Event> {
+        self.push_indexed(frame, index)
+    }
+    /// Not flushed: windows are found while the take plays.
+    fn flush(&mut self) -> Option<Event> {
+        None
+    }
+}
+
+impl Push for Segmenter {
+    fn push(&mut self, frame: &[f32], index: i64) -> Option<Event> {
+        self.push_indexed(frame, index)
+    }
+    fn flush(&mut self) -> Option<Event> {
+        Segmenter::flush(self)
+    }
+}
+
+impl Push for Spotter {
+    fn push(&mut self, frame: &[f32], index: i64) -> Option<Event> {
+        self.push_indexed(frame, index)
+    }
+    fn flush(&mut self) -> Option<Event> {
+        Spotter::flush(self)
+    }
+}
+
+/// A model trained with the defaults on four synthetic clips per class.
+fn trained(seed: u64) -> Model {
     let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
         per_class: 4,
-        seed: 2,
+        seed,
         ..SynthConfig::default()
     })
     .into_iter()
     .unzip();
-    let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
-    let (take, _) = synth::stream_data(&StreamConfig {
-        gestures: 5,
-        seed: 9,
+    train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap()
+}
+
+/// A synthetic take of `gestures` gestures at the model's rate.
+fn take(model: &Model, gestures: usize, seed: u64) -> BvhData {
+    synth::stream_data(&StreamConfig {
+        gestures,
+        seed,
         fps: 1.0 / model.frame_time,
         ..StreamConfig::default()
-    });
+    })
+    .0
+}
+
+/// Feeds every frame of `take` to `spot` through a fresh feed of `model`'s channels, then
+/// flushes it, counting this thread's allocations meanwhile: (allocations, events).
+fn allocations_pushing(model: &Model, take: &BvhData, spot: &mut impl Push) -> (usize, Vec<Event>) {
     let w = take.skeleton.channel_count();
+    let mut feed = Feed::new(&model.channels);
+    feed.skeleton(&synth::skeleton().channel_names());
+    let mut events = Vec::with_capacity(64);
+    let before = allocs();
+    arm(true);
+    for t in 0..take.frames {
+        if let Ok(f) = feed.frame(Some(t as i64), &take.values[t * w..(t + 1) * w]) {
+            events.extend(spot.push(f.values, f.index));
+        }
+    }
+    while let Some(e) = spot.flush() {
+        events.push(e);
+    }
+    arm(false);
+    (allocs() - before, events)
+}
+
+#[test]
+fn push_with_a_trained_model_allocates_nothing_after_construction() {
+    let model = trained(2);
+    let take = take(&model, 5, 9);
     let template = Recognizer::new(&model, &RecognizerConfig::default()).unwrap();
     // The template warmed up; another performer's recogniser is sized from it and has
     // classified nothing, yet must not allocate either.
@@ -38,20 +108,8 @@ fn push_with_a_trained_model_allocates_nothing_after_construction() {
         "joining classified windows"
     );
     for (who, mut rec) in [("template", template), ("another", another)] {
-        let mut feed = Feed::new(&model.channels);
-        feed.skeleton(&synth::skeleton().channel_names());
-        let mut events = Vec::with_capacity(64);
-        let before = allocs();
-        arm(true);
-        for t in 0..take.frames {
-            if let Ok(f) = feed.frame(Some(t as i64), &take.values[t * w..(t + 1) * w]) {
-                if let Some(e) = rec.push_indexed(f.values, f.index) {
-                    events.push(e);
-                }
-            }
-        }
-        arm(false);
-        assert_eq!(allocs() - before, 0, "{who}: allocations on the push path");
+        let (allocated, events) = allocations_pushing(&model, &take, &mut rec);
+        assert_eq!(allocated, 0, "{who}: allocations on the push path");
         // The loop did real work: rounds ran and gestures were spotted.
         assert!(rec.rounds() > 10 && !events.is_empty(), "{who}: {events:?}");
     }
@@ -63,15 +121,8 @@ fn push_with_a_trained_model_allocates_nothing_after_construction() {
 #[test]
 fn segmenter_push_allocates_nothing_after_construction() {
     use motionwarp::accept::{AcceptRule, FEATURES, N_FEATURES};
-    use motionwarp::segment::{SegmentConfig, Segmenter};
-    let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
-        per_class: 4,
-        seed: 3,
-        ..SynthConfig::default()
-    })
-    .into_iter()
-    .unzip();
-    let mut model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
+    use motionwarp::segment::SegmentConfig;
+    let mut model = trained(3);
     model.accept = Some(AcceptRule {
         features: FEATURES.iter().map(|f| f.to_string()).collect(),
         mean: vec![0.0; N_FEATURES],
@@ -82,33 +133,12 @@ fn segmenter_push_allocates_nothing_after_construction() {
         positives: 1,
         negatives: 1,
     });
-    let (take, _) = synth::stream_data(&StreamConfig {
-        gestures: 6,
-        seed: 4,
-        fps: 1.0 / model.frame_time,
-        ..StreamConfig::default()
-    });
-    let w = take.skeleton.channel_count();
+    let take = take(&model, 6, 4);
     let template = Segmenter::new(&model, &SegmentConfig::default()).unwrap();
     let another = template.another();
     for (who, mut seg) in [("template", template), ("another", another)] {
-        let mut feed = Feed::new(&model.channels);
-        feed.skeleton(&synth::skeleton().channel_names());
-        let mut events = Vec::with_capacity(64);
-        let before = allocs();
-        arm(true);
-        for t in 0..take.frames {
-            if let Ok(f) = feed.frame(Some(t as i64), &take.values[t * w..(t + 1) * w]) {
-                if let Some(e) = seg.push_indexed(f.values, f.index) {
-                    events.push(e);
-                }
-            }
-        }
-        if let Some(e) = seg.flush() {
-            events.push(e);
-        }
-        arm(false);
-        assert_eq!(allocs() - before, 0, "{who}: allocations on the push path");
+        let (allocated, events) = allocations_pushing(&model, &take, &mut seg);
+        assert_eq!(allocated, 0, "{who}: allocations on the push path");
         assert!(
             seg.rounds().0 >= 4 && !events.is_empty(),
             "{who}: {events:?}"
@@ -123,8 +153,7 @@ fn segmenter_push_allocates_nothing_after_construction() {
 #[test]
 fn spotter_push_allocates_nothing_with_either_spotting() {
     use motionwarp::bvh::Selection;
-    use motionwarp::recognizer::RecognizerConfig;
-    use motionwarp::spotter::{Spotter, Spotting};
+    use motionwarp::spotter::Spotting;
     let takes = synth::takes(&SynthConfig {
         per_class: 4,
         seed: 6,
@@ -135,13 +164,7 @@ fn spotter_push_allocates_nothing_with_either_spotting() {
     let labels: Vec<String> = takes.iter().map(|t| t.label.clone()).collect();
     let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
     assert!(model.features.relative_positions);
-    let (take, _) = synth::stream_data(&StreamConfig {
-        gestures: 6,
-        seed: 4,
-        fps: 1.0 / model.frame_time,
-        ..StreamConfig::default()
-    });
-    let w = take.skeleton.channel_count();
+    let take = take(&model, 6, 4);
     for how in [
         Spotting::default(),
         Spotting::Windows(RecognizerConfig::default()),
@@ -149,26 +172,9 @@ fn spotter_push_allocates_nothing_with_either_spotting() {
         let template = Spotter::new(&model, &how).unwrap();
         let another = template.another();
         for (who, mut spot) in [("template", template), ("another", another)] {
-            let mut feed = Feed::new(&model.channels);
-            feed.skeleton(&synth::skeleton().channel_names());
-            let mut events = Vec::with_capacity(64);
-            let before = allocs();
-            arm(true);
-            for t in 0..take.frames {
-                if let Ok(f) = feed.frame(Some(t as i64), &take.values[t * w..(t + 1) * w]) {
-                    events.extend(spot.push_indexed(f.values, f.index));
-                }
-            }
-            while let Some(e) = spot.flush() {
-                events.push(e);
-            }
-            arm(false);
+            let (allocated, events) = allocations_pushing(&model, &take, &mut spot);
             let name = how.name();
-            assert_eq!(
-                allocs() - before,
-                0,
-                "{name}, {who}: allocations on the push path"
-            );
+            assert_eq!(allocated, 0, "{name}, {who}: allocations on the push path");
             assert!(
                 spot.rounds().0 >= 4 && !events.is_empty(),
                 "{name}, {who}: {events:?}"

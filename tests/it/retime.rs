@@ -2,6 +2,7 @@
 //! with `--no-resample`), and a 120 Hz stream with `/mocap/rate` spotted like its 30 Hz form,
 //! its events in the sender's numbering.
 
+use motionwarp::bvh::BvhData;
 use motionwarp::daemon::{self, EventRecord, Spotting};
 use motionwarp::osc;
 use motionwarp::retime;
@@ -14,15 +15,33 @@ use std::sync::Arc;
 
 const BIN: &str = env!("CARGO_BIN_EXE_motionwarp");
 
-fn train_model(path: &Path) {
-    let cfg = SynthConfig {
-        per_class: 6,
-        seed: 11,
+/// Synthetic clips: `per_class` of every class.
+fn clip_set(per_class: usize, seed: u64) -> SynthConfig {
+    SynthConfig {
+        per_class,
+        seed,
         ..SynthConfig::default()
-    };
-    let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&cfg).into_iter().unzip();
+    }
+}
+
+fn train_model(path: &Path) {
+    let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&clip_set(6, 11)).into_iter().unzip();
     let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
     model.save(path).unwrap();
+}
+
+/// The daemon's engine with `serve`'s default spotting over the model file `model`.
+fn engine(model: &Path) -> Arc<daemon::Engine> {
+    Arc::new((daemon::spotting_loader(Spotting::default()))(model).unwrap())
+}
+
+/// A synthetic take of twelve gestures at 30 Hz, with its gestures' spans.
+fn take(seed: u64) -> (BvhData, Vec<synth::TruthSpan>) {
+    synth::stream_data(&StreamConfig {
+        gestures: 12,
+        seed,
+        ..StreamConfig::default()
+    })
 }
 
 /// A performer's skeleton, optional rate and frames, as a bridge sends them.
@@ -75,12 +94,8 @@ fn a_120_hz_stream_with_its_rate_is_spotted_as_at_30_hz_in_its_own_numbering() {
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("model.json");
     train_model(&model);
-    let engine = Arc::new((daemon::spotting_loader(Spotting::default()))(&model).unwrap());
-    let (data, spans) = synth::stream_data(&StreamConfig {
-        gestures: 12,
-        seed: 5,
-        ..StreamConfig::default()
-    });
+    let engine = engine(&model);
+    let (data, spans) = take(5);
     let at30 = data.full_motion();
     let at120 = retime::resample(&at30, 1.0 / 120.0);
     assert_eq!(at120.frames(), 4 * (at30.frames() - 1) + 1);
@@ -116,12 +131,8 @@ fn a_stream_sent_as_quaternions_gives_the_events_of_its_euler_form() {
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("model.json");
     train_model(&model);
-    let engine = Arc::new((daemon::spotting_loader(Spotting::default()))(&model).unwrap());
-    let (data, spans) = synth::stream_data(&StreamConfig {
-        gestures: 12,
-        seed: 7,
-        ..StreamConfig::default()
-    });
+    let engine = engine(&model);
+    let (data, spans) = take(7);
     let euler = data.full_motion();
     // Each joint's Euler channels replaced by its quaternion, in the joint's place.
     let mut qnames: Vec<String> = Vec::new();
@@ -203,21 +214,12 @@ fn spot_in_unit(
 fn a_stream_in_another_unit_told_its_scale_gives_the_events_of_the_centimetre_stream() {
     let dir = tempfile::tempdir().unwrap();
     let clips = dir.path().join("clips");
-    let cfg = SynthConfig {
-        per_class: 6,
-        seed: 11,
-        ..SynthConfig::default()
-    };
-    synth::write_dataset(&clips, &cfg).unwrap();
+    synth::write_dataset(&clips, &clip_set(6, 11)).unwrap();
     let model = train_cli(&clips, &dir.path().join("model.json"));
     let channels = motionwarp::model::Model::load(&model).unwrap().channels;
     assert!(channels.iter().any(|c| motionwarp::units::is_position(c)));
-    let engine = Arc::new((daemon::spotting_loader(Spotting::default()))(&model).unwrap());
-    let (data, spans) = synth::stream_data(&StreamConfig {
-        gestures: 12,
-        seed: 5,
-        ..StreamConfig::default()
-    });
+    let engine = engine(&model);
+    let (data, spans) = take(5);
     let cm = data.full_motion();
     let want = spot_scaled(&engine, &datagrams("ana", &cm, None), 1.0);
     let s = score(&want, &truth(&spans, 1), 0.5);
@@ -249,12 +251,7 @@ fn a_stream_in_another_unit_told_its_scale_gives_the_events_of_the_centimetre_st
 fn position_unit_flags_need_a_model_that_says_its_unit() {
     let dir = tempfile::tempdir().unwrap();
     let clips = dir.path().join("clips");
-    let cfg = SynthConfig {
-        per_class: 3,
-        seed: 4,
-        ..SynthConfig::default()
-    };
-    let files = synth::write_dataset(&clips, &cfg).unwrap();
+    let files = synth::write_dataset(&clips, &clip_set(3, 4)).unwrap();
     let model = train_cli(&clips, &dir.path().join("m.json"));
     let m = motionwarp::model::Model::load(&model).unwrap();
     assert_eq!(m.position_unit, Some(motionwarp::units::PositionUnit::Cm));
@@ -311,11 +308,7 @@ fn classify_resamples_a_120_fps_clip_and_no_resample_refuses_it_naming_it_once()
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("model.json");
     train_model(&model);
-    let cfg = SynthConfig {
-        per_class: 2,
-        seed: 99,
-        ..SynthConfig::default()
-    };
+    let cfg = clip_set(2, 99);
     let files = synth::write_dataset(&dir.path().join("clips"), &cfg).unwrap();
     let mut fast = Vec::new();
     for f in files
