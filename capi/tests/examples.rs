@@ -15,17 +15,25 @@ const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
 /// One printed event: label, span, score bits.
 type Line = (String, i64, i64, u32);
 
-/// The directory holding this build's `libmotionwarp.so`: `deps/`, beside the test binary,
-/// where cargo builds the package's library (all its crate types) before its tests.
-fn lib_dir() -> PathBuf {
+/// A directory (inside `into`) holding this build's library under the name users link,
+/// `libmotionwarp.so`: cargo builds the shared library of `motionwarp-capi` (`deps/`, beside
+/// the test binary, all the package's crate types before its tests) as
+/// `libmotionwarp_capi.so`, and `clib/` re-exports it whole as `libmotionwarp`.
+fn lib_dir(into: &Path) -> PathBuf {
     let exe = std::env::current_exe().unwrap();
-    let dir = exe.parent().unwrap().to_path_buf();
-    let lib = dir.join(format!(
-        "{}motionwarp{}",
-        std::env::consts::DLL_PREFIX,
-        std::env::consts::DLL_SUFFIX
-    ));
-    assert!(lib.exists(), "{} was not built", lib.display());
+    let (prefix, suffix) = (std::env::consts::DLL_PREFIX, std::env::consts::DLL_SUFFIX);
+    let built = exe
+        .parent()
+        .unwrap()
+        .join(format!("{prefix}motionwarp_capi{suffix}"));
+    assert!(built.exists(), "{} was not built", built.display());
+    let dir = into.join("lib");
+    std::fs::create_dir_all(&dir).unwrap();
+    let named = dir.join(format!("{prefix}motionwarp{suffix}"));
+    #[cfg(unix)]
+    std::os::unix::fs::symlink(&built, &named).unwrap();
+    #[cfg(not(unix))]
+    std::fs::copy(&built, &named).unwrap();
     dir
 }
 
@@ -121,7 +129,7 @@ fn the_c_and_python_examples_label_a_take_as_serve_does() {
         want.len() >= 5,
         "the take must hold several gestures: {want:?}"
     );
-    let libs = lib_dir();
+    let libs = lib_dir(dir.path());
 
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
     if has(&cc) {
@@ -192,7 +200,7 @@ int main(void) {
 "#,
     )
     .unwrap();
-    let libs = lib_dir();
+    let libs = lib_dir(dir.path());
     let exe = dir.path().join("all");
     run(Command::new(&cc)
         .args(["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror"])
