@@ -391,6 +391,53 @@ fn architecture_names_every_module() {
     );
 }
 
+/// The README's commands outside the tour block run as written: the first of the two
+/// commands (`cargo run --release -- demo`, here the binary under test, which the README says
+/// it stands for) and the game's example, `cargo run --release --example game_loop` (the
+/// build of it `cargo test` made beside this test; the C example is run by
+/// `capi/tests/examples.rs`).
+#[test]
+fn readme_demo_and_game_example_run_as_written() {
+    let readme = read("README.md");
+    assert!(readme.contains("\n    cargo run --release -- demo\n"));
+    let demo = Command::new(env!("CARGO_BIN_EXE_motionwarp"))
+        .arg("demo")
+        .current_dir(root())
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&demo.stdout);
+    assert!(
+        demo.status.success(),
+        "demo failed\n{out}\n{}",
+        String::from_utf8_lossy(&demo.stderr)
+    );
+    assert!(out.contains("events for 10 gestures: precision"), "{out}");
+
+    assert!(readme.contains("\n    cargo run --release --example game_loop\n"));
+    // `cargo test` builds every example (uplifted to `examples/` beside `deps/`) before it
+    // runs a test; a run of this binary alone (`--test it`) builds none.
+    let deps = std::env::current_exe().unwrap();
+    let game = deps.parent().unwrap().parent().unwrap().join(format!(
+        "examples/game_loop{}",
+        std::env::consts::EXE_SUFFIX
+    ));
+    if !game.exists() {
+        println!(
+            "skipped game_loop: {} was not built (cargo test --test it builds no examples)",
+            game.display()
+        );
+        return;
+    }
+    let run = Command::new(&game).current_dir(root()).output().unwrap();
+    let out = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "game_loop failed\n{out}\n{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(out.contains("→ trigger"), "no gesture triggered: {out}");
+}
+
 /// The sh block that follows the tour marker in the README.
 fn tour_script(readme: &str) -> String {
     let marker = "<!-- tour:";
