@@ -2,6 +2,7 @@
 //! page names exists in that subcommand's `--help` and every flag of `--help` is in
 //! docs/cli.md, every relative link resolves, and ARCHITECTURE.md names every module.
 
+use crate::common::cli::stdout_of;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -405,12 +406,7 @@ fn readme_demo_and_game_example_run_as_written() {
         .current_dir(root())
         .output()
         .unwrap();
-    let out = String::from_utf8_lossy(&demo.stdout);
-    assert!(
-        demo.status.success(),
-        "demo failed\n{out}\n{}",
-        String::from_utf8_lossy(&demo.stderr)
-    );
+    let out = stdout_of(&demo);
     assert!(out.contains("events for 10 gestures: precision"), "{out}");
 
     assert!(readme.contains("\n    cargo run --release --example game_loop\n"));
@@ -429,12 +425,7 @@ fn readme_demo_and_game_example_run_as_written() {
         return;
     }
     let run = Command::new(&game).current_dir(root()).output().unwrap();
-    let out = String::from_utf8_lossy(&run.stdout);
-    assert!(
-        run.status.success(),
-        "game_loop failed\n{out}\n{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    let out = stdout_of(&run);
     assert!(out.contains("→ trigger"), "no gesture triggered: {out}");
 }
 

@@ -1,6 +1,6 @@
 //! `motionwarp train` and `motionwarp classify` as users run them.
 
-use crate::common::cli::succeeded;
+use crate::common::cli::{stdout_of, succeeded};
 use assert_cmd::Command;
 use motionwarp::model::Model;
 use motionwarp::synth::{self, SynthConfig};
@@ -33,12 +33,7 @@ fn train_then_classify_json_with_a_bad_file() {
         .arg(&model)
         .output()
         .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let stdout = stdout_of(&out);
     // The dendrogram summary names every label and D_max.
     for l in ["wave", "squat", "bow"] {
         assert!(stdout.contains(&format!("{l}: 4 clips")), "{stdout}");

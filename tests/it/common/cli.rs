@@ -10,3 +10,15 @@ pub fn succeeded(out: &Output) {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// Asserts that the command exited successfully, showing its stdout and stderr when it did not,
+/// and returns its stdout.
+pub fn stdout_of(out: &Output) -> String {
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    stdout
+}
