@@ -585,8 +585,8 @@ impl Classifier {
     /// Like [`Classifier::share`], but the new classifier keeps no buffers for the candidate
     /// (envelope tables, features, values, derivatives: most of a performer's memory with a
     /// real model) and borrows the running thread's for each [`Classifier::decide`] and
-    /// [`Classifier::evidence`] ([`crate::scratch`]): performers that one thread runs one
-    /// at a time share one set. Sizes the calling thread's set like this classifier's
+    /// [`Classifier::evidence`] (the thread-local set in `src/scratch.rs`): performers that
+    /// one thread runs one at a time share one set. Sizes the calling thread's set like this classifier's
     /// buffers, so make it on the thread that will run it (there, classifying allocates
     /// nothing). For candidates decided in one call: the bounded search that goes on
     /// across calls ([`Classifier::begin_above`]) keeps its own.
