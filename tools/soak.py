@@ -76,30 +76,33 @@ def read_bvh(path):
     return names, frames
 
 
-def rss_kib(pid):
+def rss_kib(pid, field="VmRSS"):
+    """The process's resident set (KiB), or with field="VmHWM" its peak so far."""
     try:
         with open("/proc/%d/status" % pid) as f:
             for line in f:
-                if line.startswith("VmRSS:"):
+                if line.startswith(field + ":"):
                     return int(line.split()[1])
     except OSError:
         return None
 
 
 COUNTERS = re.compile(r"counters: (.*)")
+ROUNDS = ("rounds", "round_p50_us", "round_p99_us")
 
 
 def parse_counters(line):
     m = COUNTERS.search(line)
     if not m:
         return None
-    # Counters after "dropped:" are drops by reason ("dropped_events" beside "events").
+    # Counters after "dropped:" are drops by reason ("dropped_events" beside "events"),
+    # but for the rounds' count and percentiles that close the line.
     kept, _, dropped = m.group(1).partition("dropped:")
     out = {}
     for k, v in re.findall(r"(\w+)=(\d+)", kept):
         out[k] = int(v)
     for k, v in re.findall(r"(\w+)=(\d+)", dropped):
-        out["dropped_" + k] = int(v)
+        out[k if k in ROUNDS else "dropped_" + k] = int(v)
     return out
 
 
@@ -218,17 +221,19 @@ def main():
             file=sys.stderr, flush=True)
     stop.set()
     th.join()
+    peak = rss_kib(proc.pid, "VmHWM")
     stop_s, final = stop_daemon(proc, log.name)
     with open(events.name) as f:
         n_events = sum(1 for _ in f)
     result = {"performers": a.performers, "rate_hz": a.rate, "minutes": a.minutes,
               "cmd": " ".join(cmd), "samples": samples, "final_counters": final,
-              "events_written": n_events, "stop_s": stop_s, "exit_code": proc.returncode,
+              "events_written": n_events, "peak_rss_kib": peak, "stop_s": stop_s, "exit_code": proc.returncode,
               "sent": sent[0], "late_sends": late[0]}
     print(json.dumps(result))
     rss = [s["rss_kib"] for s in samples if s["rss_kib"]]
     if rss:
-        print("\nRSS first/last/max sample: %.1f / %.1f / %.1f MiB" % (rss[0] / 1024, rss[-1] / 1024, max(rss) / 1024), file=sys.stderr)
+        print("\nRSS first/last/max sample: %.1f / %.1f / %.1f MiB; peak (VmHWM) %.1f MiB" % (
+            rss[0] / 1024, rss[-1] / 1024, max(rss) / 1024, (peak or 0) / 1024), file=sys.stderr)
     print("stop after SIGINT: %s s; exit code %s; events written %d" % (
         None if stop_s is None else round(stop_s, 3), proc.returncode, n_events), file=sys.stderr)
     print("final counters: %s" % final, file=sys.stderr)

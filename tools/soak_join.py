@@ -14,10 +14,13 @@ helpers are tools/soak.py's):
          rate, alone; then again right after BURST one-frame names were sent as fast as
          possible. Prints both runs' events (label, frames) and each event's latency (from
          sending the frame it was emitted at to its line in --events), and whether the
-         events are the same.
+         events are the same, and the daemon's RSS after and at its peak (VmHWM). Sent as
+         fast as Python can, most of the names are lost in the kernel's socket buffer before
+         the daemon sees them; --pace N pauses 1 ms after every N names so that all of them
+         arrive (the counters' `packets` says how many did).
 
          python3 tools/soak_join.py burst --model models/default.json --bvh take.bvh \\
-             --burst 20000
+             --burst 20000 [--pace 100]
 
 Each run starts its own daemon and stops it with SIGINT (the stop time is printed).
 """
@@ -137,6 +140,8 @@ def stream(a, burst):
         t = time.perf_counter()
         for i in range(burst):
             sock.sendto(frame_message("burst-%05d" % i, 0, one), to)
+            if a.pace and i % a.pace == a.pace - 1:
+                time.sleep(0.001)
         t_burst = time.perf_counter() - t
     seen = {}  # line number -> arrival time
     done = threading.Event()
@@ -167,7 +172,7 @@ def stream(a, burst):
     time.sleep(2.0)  # the last gesture is decided after a short silence
     done.set()
     th.join()
-    rss = rss_kib(proc.pid)
+    rss, peak = rss_kib(proc.pid), rss_kib(proc.pid, "VmHWM")
     took, final = stop_daemon(proc, log)
     evs = []
     for n in sorted(seen):
@@ -181,7 +186,7 @@ def stream(a, burst):
     os.unlink(events)
     os.unlink(log)
     return {"burst": burst, "burst_send_s": t_burst, "cmd": " ".join(cmd), "events": evs,
-            "rss_kib": rss, "stop_s": took, "final_counters": final}
+            "rss_kib": rss, "peak_rss_kib": peak, "stop_s": took, "final_counters": final}
 
 
 def burst(a):
@@ -195,10 +200,10 @@ def burst(a):
     print(json.dumps({"mode": "burst", "alone": alone, "after_burst": after, "same_events": same}))
     for name, r in (("alone", alone), ("after %d names" % a.burst, after)):
         lat = sorted(e["latency_ms"] for e in r["events"] if e["latency_ms"] is not None)
-        print("%s: %d events, latency ms min/median/max %s, RSS %.1f MiB, stop %s s, counters %s"
+        print("%s: %d events, latency ms min/median/max %s, RSS %.1f MiB (peak %.1f), stop %s s, counters %s"
               % (name, len(r["events"]),
                  "/".join("%.1f" % x for x in (lat[0], lat[len(lat) // 2], lat[-1])) if lat else "-",
-                 (r["rss_kib"] or 0) / 1024, None if r["stop_s"] is None else round(r["stop_s"], 3),
+                 (r["rss_kib"] or 0) / 1024, (r["peak_rss_kib"] or 0) / 1024, None if r["stop_s"] is None else round(r["stop_s"], 3),
                  {k: (r["final_counters"] or {}).get(k) for k in
                   ("packets", "performers", "dropped_performers_refused", "evicted", "dropped_overload")}),
               file=sys.stderr)
@@ -214,6 +219,8 @@ def main():
     ap.add_argument("--extra", default="", help="more serve flags, space-separated")
     ap.add_argument("--names", type=int, default=1000, help="joins: new names")
     ap.add_argument("--burst", type=int, default=20000, help="burst: one-frame names first")
+    ap.add_argument("--pace", type=int, default=0,
+                    help="burst: pause 1 ms after every PACE names (0: never)")
     ap.add_argument("--bvh", help="burst: the real performer's take")
     ap.add_argument("--performer", default="dancer")
     ap.add_argument("--fps", type=float, help="burst: send rate (default: the model's)")
