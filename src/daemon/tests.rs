@@ -593,3 +593,31 @@ fn a_closed_events_pipe_is_counted_as_write_errors() {
     assert_eq!(rx.try_iter().count(), 20);
     h.shutdown();
 }
+
+#[test]
+fn the_largest_udp_datagram_is_decoded_whole() {
+    let (cfg, _rx) = probe_config(false);
+    let h = spawn(cfg).unwrap();
+    // As many values as UDP's 65,507-byte maximum holds (5 bytes each, a type tag and a
+    // float): cut short by a smaller receive buffer, it would not decode.
+    let mut k = 12_000;
+    assert!(osc::encode_frame("big", 0, &vec![0.5; k]).len() < 65_507);
+    while osc::encode_frame("big", 0, &vec![0.5; k + 1]).len() <= 65_507 {
+        k += 1;
+    }
+    let d = osc::encode_frame("big", 0, &vec![0.5; k]);
+    assert!(d.len() > 65_500 && d.len() <= 65_507, "{}", d.len());
+    sender().send_to(&d, h.local_addr()).unwrap();
+    let snap = wait_for(h.stats(), |s| s.packets == 1 && s.frames == 1);
+    // Decoded as the frame it is, of a width no skeleton declared.
+    assert_eq!(
+        (
+            snap.frames,
+            snap.dropped.malformed,
+            snap.dropped.no_skeleton
+        ),
+        (1, 0, 1),
+        "{snap:?}"
+    );
+    h.shutdown();
+}
