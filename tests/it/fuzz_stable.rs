@@ -132,6 +132,34 @@ fn osc_seeds() -> Vec<Vec<u8>> {
 }
 
 #[test]
+fn the_valid_osc_seeds_decode_without_an_error() {
+    // Seeds the fuzzers start from (tests/corpus/osc/valid-*): a frame of the corpus model's
+    // width for the performer `fuzzing::daemon_datagram` declares, a skeleton, a nested bundle.
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/corpus/osc");
+    let mut seen = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if !p
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .starts_with("valid-")
+        {
+            continue;
+        }
+        let out = osc::decode(&std::fs::read(&p).unwrap());
+        assert!(
+            !out.is_empty() && out.iter().all(|r| r.is_ok()),
+            "{}: {out:?}",
+            p.display()
+        );
+        seen += out.len();
+    }
+    // One frame, one skeleton, two frames in the bundle.
+    assert_eq!(seen, 4);
+}
+
+#[test]
 fn osc_decoder_survives_mutated_datagrams() {
     run(fuzzing::osc_decode, &osc_seeds(), 5000, 0x05c0_dec0_de01);
 }
