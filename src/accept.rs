@@ -27,9 +27,11 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Number of features [`crate::classify::Classifier::evidence`] measures; a rule reads
-/// any of them, by name, so a rule stays readable when features are added.
-pub const N_FEATURES: usize = 5;
+/// Number of features a rule may read: what [`crate::classify::Classifier::evidence`]
+/// measures of the decision, then how the spotter cut the candidate (from
+/// [`CUT_FEATURES`] on). A rule reads any of them, by name, so a rule stays readable when
+/// features are added.
+pub const N_FEATURES: usize = 7;
 
 /// The features, in order: what [`crate::classify::Classifier::evidence`] measures of a
 /// decision.
@@ -44,7 +46,15 @@ pub const FEATURES: [&str; N_FEATURES] = [
     "log_length_ratio",
     // ln(nearest other class's cost / the winner's), capped: how sure the choice is.
     "log_margin",
+    // 1 when the candidate is segments joined across pauses, 0 for one segment alone.
+    "joined",
+    // How many earlier segments were joined to it (0–3).
+    "pieces_joined",
 ];
+
+/// Where the segmenter's own features start in [`FEATURES`]: how it cut the candidate,
+/// which [`crate::classify::Classifier::evidence`] cannot know and leaves 0.
+pub const CUT_FEATURES: usize = 5;
 
 /// A learned accept/reject rule: `p = σ(bias + Σ w_k (x_k − mean_k) / scale_k)`, accepted
 /// when `p ≥ threshold`.
@@ -258,9 +268,11 @@ mod tests {
         let mut y = Vec::new();
         for i in 0..40 {
             let t = i as f32 / 40.0;
-            x.push([-1.0 + 0.3 * t, 0.0, 0.2, 0.0 + 0.1 * t, 0.5]);
+            // How the candidate was cut, alike in both: it says nothing here.
+            let (j, k) = ((i % 2) as f32, (i % 3) as f32);
+            x.push([-1.0 + 0.3 * t, 0.0, 0.2, 0.0 + 0.1 * t, 0.5, j, k]);
             y.push(true);
-            x.push([-0.8 + 0.3 * t, -0.5, 0.2, -0.9 + 0.1 * t, 0.3]);
+            x.push([-0.8 + 0.3 * t, -0.5, 0.2, -0.9 + 0.1 * t, 0.3, j, k]);
             y.push(false);
         }
         let rule = AcceptRule::fit(&x, &y, 40).expect("both classes");
@@ -279,7 +291,7 @@ mod tests {
         // Features are read by name: the same rule written in another order, or reading
         // fewer features, decides the same.
         let mut shuffled = rule.clone();
-        let order = [4, 2, 0, 3, 1];
+        let order = [4, 2, 0, 6, 3, 1, 5];
         for v in [
             &mut shuffled.mean,
             &mut shuffled.scale,

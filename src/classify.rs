@@ -855,7 +855,9 @@ impl Classifier {
         } else {
             ln(MARGIN)
         };
-        Some((v, [gate, energy, direct, length, margin]))
+        // How the candidate was cut (joined across pauses or not) is the spotter's to
+        // fill in: a classifier sees frames, not segments.
+        Some((v, [gate, energy, direct, length, margin, 0.0, 0.0]))
     }
 
     /// Each label's nearest (cluster, normalised cost) of the candidate `seq` of `m`

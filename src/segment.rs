@@ -412,7 +412,7 @@ impl Segmenter {
                     out = out.or(self.close(index));
                 } else if last == index && (index - start + 1) as usize >= self.max_len {
                     // Continuous motion: label what there is and go on from here.
-                    let e = self.classify(start, index, index);
+                    let e = self.classify(start, index, index, 0);
                     self.open = Some((index, index));
                     out = out.or(e);
                 }
@@ -455,8 +455,11 @@ impl Segmenter {
         let max_len = self.max_len;
         self.held.keep(|hs| ((end - hs + 1) as usize) <= max_len);
         let mut out = None;
-        for from in std::iter::once(start).chain(self.held.newest_first()) {
-            if let Some(e) = self.classify(from, end, now) {
+        for (joined, from) in std::iter::once(start)
+            .chain(self.held.newest_first())
+            .enumerate()
+        {
+            if let Some(e) = self.classify(from, end, now, joined) {
                 out = out.or(Some(e));
                 if !explore {
                     self.held = Held::default();
@@ -468,7 +471,9 @@ impl Segmenter {
         out
     }
 
-    fn classify(&mut self, start: i64, end: i64, now: i64) -> Option<Event> {
+    /// Classifies frames `start..=end` (the segment closed at `now`), `joined` earlier
+    /// segments joined to the one that just closed.
+    fn classify(&mut self, start: i64, end: i64, now: i64, joined: usize) -> Option<Event> {
         let len = (end - start + 1) as usize;
         let back = (now - end) as usize;
         if back + len > self.ring.len() {
@@ -493,10 +498,13 @@ impl Segmenter {
         let window = self.ring.window(len, back);
         let mut outcome = Outcome::Gates;
         let v = if self.rule.is_some() || self.collected.is_some() {
-            let Some((mut v, x)) = self.classifier.evidence(window, len) else {
+            let Some((mut v, mut x)) = self.classifier.evidence(window, len) else {
                 note(&mut self.tried, None, Outcome::Nothing);
                 return None;
             };
+            let cut = crate::accept::CUT_FEATURES;
+            x[cut] = (joined > 0) as u8 as f32;
+            x[cut + 1] = joined as f32;
             // The learned rule stands in for the gates: it reads the quantities they
             // test (cost against the gate, energy, directness) and learned from
             // streams how far a whole gesture of an unseen style strays.

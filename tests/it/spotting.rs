@@ -264,13 +264,10 @@ fn eval_stream_scores_held_out_performers_and_draws_the_timeline() {
     }
 }
 
-/// A gesture that stops twice on its way (a slow wave stopping at each turn) comes to the
-/// segmenter in three pieces; it is tried joined across all of them and labelled once, as
-/// a whole, with the span of the whole gesture. (Joining only the last two pieces fails
-/// this.)
-#[test]
-fn a_gesture_in_three_pieces_is_labelled_once_as_a_whole() {
-    use motionwarp::segment::Outcome;
+/// A gesture stopped twice on its way: rest, the take of a synthetic wave with two exact
+/// holds of 6 frames at 30 % and 60 % of its way, rest. The model, the take's label, the
+/// stream (model order) and the gesture's first and last frames.
+fn three_pieces() -> (Model, String, Vec<f32>, i64, i64) {
     let takes = synth::takes(&SynthConfig {
         per_class: 4,
         seed: 5,
@@ -286,7 +283,6 @@ fn a_gesture_in_three_pieces_is_labelled_once_as_a_whole() {
     let m = model.channels.len();
     let take = in_model_order(&model, &takes[..1]).remove(0);
     let frames = take.len() / m;
-    // Rest, the take with two exact holds of 6 frames at 30 % and 60 % of its way, rest.
     let hold = |v: &mut Vec<f32>, at: usize, n: usize| {
         for _ in 0..n {
             v.extend_from_slice(&take[at * m..(at + 1) * m]);
@@ -303,6 +299,18 @@ fn a_gesture_in_three_pieces_is_labelled_once_as_a_whole() {
     v.extend_from_slice(&take[b * m..]);
     let end = (v.len() / m) as i64 - 1;
     hold(&mut v, frames - 1, 30);
+    (model, takes[0].label.clone(), v, start, end)
+}
+
+/// A gesture that stops twice on its way (a slow wave stopping at each turn) comes to the
+/// segmenter in three pieces; it is tried joined across all of them and labelled once, as
+/// a whole, with the span of the whole gesture. (Joining only the last two pieces fails
+/// this.)
+#[test]
+fn a_gesture_in_three_pieces_is_labelled_once_as_a_whole() {
+    use motionwarp::segment::Outcome;
+    let (model, label, v, start, end) = three_pieces();
+    let m = model.channels.len();
 
     // Candidates under 90 % of the shortest prototype are not classified, so no partial
     // chain can be taken for the gesture (the gates alone would take 60 % of this one):
@@ -328,7 +336,7 @@ fn a_gesture_in_three_pieces_is_labelled_once_as_a_whole() {
     );
     assert_eq!(events.len(), 1, "{events:?}; tried {tried:?}");
     let e = &events[0];
-    assert_eq!(&*e.label, takes[0].label.as_str());
+    assert_eq!(&*e.label, label.as_str());
     let slack = 10;
     assert!(
         e.start_frame <= start + slack && e.end_frame >= end - slack,
@@ -339,4 +347,56 @@ fn a_gesture_in_three_pieces_is_labelled_once_as_a_whole() {
     assert!(tried
         .iter()
         .any(|t| t.outcome == Outcome::Accepted && t.start == e.start_frame));
+}
+
+/// What the rule learns of how a candidate was cut: a segment alone has `joined` 0, the
+/// three pieces joined have `joined` 1 and `pieces_joined` 2, each candidate as many as
+/// the pauses its span crosses.
+#[test]
+fn collected_candidates_say_how_many_pieces_were_joined() {
+    let (mut model, _, v, start, end) = three_pieces();
+    // No rule: the segmenter then tries every candidate alone and joined (what the rule
+    // learns from).
+    model.accept = None;
+    let m = model.channels.len();
+    let cfg = SegmentConfig {
+        min_len: 0.0,
+        ..SegmentConfig::default()
+    };
+    let mut s = Segmenter::new(&model, &cfg).unwrap();
+    s.collect(true);
+    for (i, f) in v.chunks_exact(m).enumerate() {
+        s.push_indexed(f, i as i64);
+    }
+    while s.flush().is_some() {}
+    let got = s.take_collected();
+    let cut = accept::CUT_FEATURES;
+    assert_eq!(
+        (accept::FEATURES[cut], accept::FEATURES[cut + 1]),
+        ("joined", "pieces_joined")
+    );
+    // The segments alone, in order: their starts are where the pieces begin.
+    let mut alone: Vec<i64> = got
+        .iter()
+        .filter(|c| c.features[cut] == 0.0)
+        .map(|c| c.start)
+        .collect();
+    alone.sort_unstable();
+    alone.dedup();
+    assert!(alone.len() >= 3, "three pieces, alone: {got:?}");
+    for c in &got {
+        let crossed = alone.iter().filter(|&&a| a > c.start && a <= c.end).count();
+        assert_eq!(
+            (c.features[cut], c.features[cut + 1]),
+            ((crossed > 0) as u8 as f32, crossed as f32),
+            "{c:?} crosses {crossed} pauses (pieces start at {alone:?})"
+        );
+    }
+    let slack = 10;
+    assert!(
+        got.iter().any(|c| c.start <= start + slack
+            && c.end >= end - slack
+            && c.features[cut + 1] == 2.0),
+        "the whole gesture, joined across both pauses: {got:?}"
+    );
 }
