@@ -31,8 +31,10 @@ use std::path::{Path, PathBuf};
 /// (older files load without it: their weights were all given), and
 /// [`Model::position_unit`], the training clips' position unit (older files take input
 /// positions as they come), and [`GenericModel::score_variance`], the likelihood's own
-/// (tied, cross-style floored) variances (older files score with `variance`).
-pub const SCHEMA_VERSION: u32 = 4;
+/// (tied, cross-style floored) variances (older files score with `variance`). Version 5
+/// added [`GenericModel::draw`], what `generate` draws from when it is not `mean` and
+/// `variance` (older files draw from those, as before).
+pub const SCHEMA_VERSION: u32 = 5;
 
 /// The oldest model file format this build reads.
 pub const OLDEST_SCHEMA_VERSION: u32 = 1;
@@ -336,9 +338,74 @@ pub struct GenericModel {
     /// before version 3 and for clusters of one member.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub deviation_time: Option<f32>,
+    /// What `generate` draws this cluster's takes from where it is not `mean` and
+    /// `variance` (added by `generate::describe`); `None` in models from before version
+    /// 5 and where both are as trained.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub draw: Option<Draw>,
+}
+
+/// A cluster's Gaussians as `generate` draws from them, where they differ from the
+/// trained ones ([`GenericModel::draw_mean`], [`GenericModel::draw_variance`]).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Draw {
+    /// The parameters (`frame × curves + curve`, increasing) whose mean and variance are
+    /// those of the members with every joint's quaternion turned into the prototype's
+    /// hemisphere first: q and −q are one rotation, and averaged as they come, a joint
+    /// near 180° averages to no rotation at all. Only where a member was turned, so the
+    /// file stays small.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub aligned: Vec<u32>,
+    /// The aligned members' mean at each of `aligned`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub mean: Vec<f32>,
+    /// The aligned members' variance at each of `aligned`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub variance: Vec<f32>,
+    /// What every variance is multiplied by, for clusters of few members: so that a
+    /// take is expected as far from its nearest member as the closest two members are
+    /// from each other (see `generate`'s docs); `None`: 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale: Option<f32>,
 }
 
 impl GenericModel {
+    /// The per-parameter means `generate` draws around: `mean`, with [`Draw::mean`] at
+    /// [`Draw::aligned`].
+    pub fn draw_mean(&self) -> std::borrow::Cow<'_, [f32]> {
+        use std::borrow::Cow;
+        match &self.draw {
+            Some(d) if !d.aligned.is_empty() => {
+                let mut m = self.mean.clone();
+                for (&q, &v) in d.aligned.iter().zip(&d.mean) {
+                    m[q as usize] = v;
+                }
+                Cow::Owned(m)
+            }
+            _ => Cow::Borrowed(&self.mean),
+        }
+    }
+
+    /// The per-parameter variances `generate` draws with: `variance`, with
+    /// [`Draw::variance`] at [`Draw::aligned`], times [`Draw::scale`].
+    pub fn draw_variance(&self) -> std::borrow::Cow<'_, [f32]> {
+        use std::borrow::Cow;
+        let Some(d) = &self.draw else {
+            return Cow::Borrowed(&self.variance);
+        };
+        if d.aligned.is_empty() && d.scale.is_none() {
+            return Cow::Borrowed(&self.variance);
+        }
+        let mut v = self.variance.clone();
+        for (&q, &x) in d.aligned.iter().zip(&d.variance) {
+            v[q as usize] = x;
+        }
+        if let Some(k) = d.scale {
+            v.iter_mut().for_each(|x| *x *= k);
+        }
+        Cow::Owned(v)
+    }
+
     /// The per-parameter variances the likelihood scores with ([`GenericModel::score_variance`]
     /// spread over the frames, or `variance`), for a model of `curves` feature curves.
     pub fn scoring_variance(&self, curves: usize) -> Vec<f32> {
@@ -705,6 +772,45 @@ impl Model {
             if let Some(d) = g.deviation_time {
                 if !(d.is_finite() && d >= 0.0) {
                     return Err(format!("{} is {d} (must be ≥ 0)", at("deviation_time")));
+                }
+            }
+            if let Some(d) = &g.draw {
+                for (name, v) in [("draw.mean", &d.mean), ("draw.variance", &d.variance)] {
+                    if v.len() != d.aligned.len() {
+                        return Err(format!(
+                            "{} has {} values, expected one per entry of draw.aligned ({})",
+                            at(name),
+                            v.len(),
+                            d.aligned.len()
+                        ));
+                    }
+                }
+                let params = g.mean.len();
+                if let Some(k) = (0..d.aligned.len()).find(|&k| {
+                    d.aligned[k] as usize >= params || (k > 0 && d.aligned[k] <= d.aligned[k - 1])
+                }) {
+                    return Err(format!(
+                        "{}[{k}] is {} (must increase, below {params}: frames × curves)",
+                        at("draw.aligned"),
+                        d.aligned[k]
+                    ));
+                }
+                if let Some(k) = d.scale {
+                    if !(k.is_finite() && k > 0.0) {
+                        return Err(format!("{} is {k} (must be > 0)", at("draw.scale")));
+                    }
+                }
+                check_finite(&at("draw.mean"), &d.mean)?;
+                if let Some(k) = d
+                    .variance
+                    .iter()
+                    .position(|v| !(v.is_finite() && *v >= 0.0))
+                {
+                    return Err(format!(
+                        "{}[{k}] is {} (must be finite, ≥ 0)",
+                        at("draw.variance"),
+                        d.variance[k]
+                    ));
                 }
             }
             let [lo, hi] = g.energy_range;

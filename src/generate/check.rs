@@ -14,7 +14,7 @@ use crate::model::Model;
 use crate::train::normalised_cost;
 use crate::warp::{Layout, Sequence, Warper};
 
-/// A take's departure from its cluster's mean, see [`deviation_stats`].
+/// A take's departure from the mean it was drawn around, see [`deviation_stats`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DeviationStats {
     /// Mean squared z-score `((x − μ)/σ)²` over every parameter.
@@ -23,7 +23,9 @@ pub struct DeviationStats {
     pub lag1: f64,
 }
 
-/// [`DeviationStats`] of `aligned` (`frames × curves` on cluster `cluster`'s time axis).
+/// [`DeviationStats`] of `aligned` (`frames × curves` on cluster `cluster`'s time axis),
+/// against the Gaussians takes are drawn from
+/// ([`crate::model::GenericModel::draw_mean`], `draw_variance`).
 pub fn deviation_stats(model: &Model, cluster: usize, aligned: &[f32]) -> DeviationStats {
     let g = &model.clusters[cluster];
     let c = model.curves();
@@ -34,8 +36,8 @@ pub fn deviation_stats(model: &Model, cluster: usize, aligned: &[f32]) -> Deviat
     );
     let z: Vec<f64> = aligned
         .iter()
-        .zip(&g.mean)
-        .zip(&g.variance)
+        .zip(g.draw_mean().iter())
+        .zip(g.draw_variance().iter())
         .map(|((&x, &m), &v)| (x as f64 - m as f64) / (v as f64).sqrt())
         .collect();
     let z2 = z.iter().map(|v| v * v).sum::<f64>() / z.len().max(1) as f64;

@@ -1,18 +1,113 @@
-//! What generation needs from the training clips beyond the Gaussians, added to a trained
-//! model by [`describe`]: each member's length (the tempo range), how smooth the members'
-//! deviations from the mean are (the time scale of the drawn deviations), and each
-//! feature curve's range over the training clips (the joint ranges a take stays in).
+//! What generation needs from the training clips beyond the trained Gaussians, added to a
+//! trained model by [`describe`]: each member's length (the tempo range), how smooth the
+//! members' deviations from the mean are (the time scale of the drawn deviations), each
+//! feature curve's range over the training clips (the joint ranges a take stays in), and
+//! the Gaussians takes are drawn from where they differ from the trained ones
+//! ([`crate::model::Draw`]):
+//!
+//! - **Quaternion hemispheres.** q and −q are one rotation; the feature map keeps the
+//!   hemisphere `w ≥ 0`, so a joint that rests near 180° (Bandai's upper legs) flips sign
+//!   between frames and between members. Averaged as they come, q and −q give a short
+//!   vector near no rotation, with a variance as wide as the joint's whole range. Every
+//!   member's quaternions are first turned into the hemisphere of the prototype's (made
+//!   continuous along time), per joint and frame; where any member was turned the mean
+//!   and variance are those of the aligned members.
+//! - **Small clusters.** A draw around the mean of two or three takes with their own
+//!   spread lies between them, nearer to one than they are to each other: a near copy.
+//!   Clusters of 2 to [`POOL_BELOW`]` − 1` members get a variance scale ([`calibrate`]):
+//!   the least at which trial takes lie as far from their nearest member as the closest
+//!   two members are from each other, [`SPACING`] × over.
 
 use crate::features::FeatureMap;
-use crate::model::Model;
+use crate::model::{Draw, Model};
 use crate::motion::Motion;
-use crate::warp::{Sequence, Warp};
+use crate::warp::{Sequence, Warp, Warper};
+use rayon::prelude::*;
 use std::collections::HashMap;
 
+/// Clusters with fewer members (and at least two) get their variances scaled by
+/// [`calibrate`]. Measured on Bandai before this rule: every near copy was in a cluster of
+/// two or three members, none in the 370 takes of clusters of four to eighteen.
+pub const POOL_BELOW: usize = 4;
+
+/// What a small cluster's trial takes must reach: the least δ to a nearest member over
+/// the members' least nearest-neighbour δ ([`calibrate`]).
+pub const SPACING: f32 = 1.1;
+
+/// Trial takes per scale tried by [`calibrate`].
+const TRIALS: u64 = 8;
+
+/// The seed of the trial takes: not one a user is likely to ask for, so the takes a
+/// check measures are not the ones the scale was fitted on.
+const TRIAL_SEED: u64 = 0x5eed_ca1b_0000_0001;
+
+/// Feature index of each joint's `qw` that its `qx`, `qy`, `qz` follow: the quaternion
+/// blocks of a feature map.
+pub(super) fn quaternion_blocks(names: &[String]) -> Vec<usize> {
+    names
+        .iter()
+        .enumerate()
+        .filter_map(|(i, n)| {
+            let joint = n.strip_suffix(".qw")?;
+            let rest = ["qx", "qy", "qz"].iter().enumerate().all(|(d, q)| {
+                names
+                    .get(i + 1 + d)
+                    .is_some_and(|m| *m == format!("{joint}.{q}"))
+            });
+            rest.then_some(i)
+        })
+        .collect()
+}
+
+fn dot4(a: &[f32], b: &[f32]) -> f32 {
+    a[..4].iter().zip(&b[..4]).map(|(x, y)| x * y).sum()
+}
+
+fn negate4(a: &mut [f32]) {
+    a[..4].iter_mut().for_each(|v| *v = -*v);
+}
+
+/// Turns every quaternion block of `values` (time-major, `c` curves) that points away
+/// from the previous frame's, so each joint's curve is continuous along time.
+pub(super) fn make_continuous(values: &mut [f32], c: usize, blocks: &[usize]) {
+    let frames = values.len() / c;
+    for &b in blocks {
+        for t in 1..frames {
+            let (before, after) = values.split_at_mut(t * c);
+            if dot4(&before[(t - 1) * c + b..], &after[b..]) < 0.0 {
+                negate4(&mut after[b..]);
+            }
+        }
+    }
+}
+
+/// Turns every quaternion block of `values` into the hemisphere of the same block of the
+/// same frame of `reference` (both `frames × c`); sets `turned[t × blocks + j]` where
+/// block `j` of frame `t` was turned.
+fn align_to(
+    values: &mut [f32],
+    reference: &[f32],
+    c: usize,
+    blocks: &[usize],
+    turned: &mut [bool],
+) {
+    let frames = values.len() / c;
+    for t in 0..frames {
+        for (j, &b) in blocks.iter().enumerate() {
+            let q = t * c + b;
+            if dot4(&values[q..], &reference[q..]) < 0.0 {
+                negate4(&mut values[q..]);
+                turned[t * blocks.len() + j] = true;
+            }
+        }
+    }
+}
+
 /// Fills [`crate::model::GenericModel::member_frames`],
-/// [`crate::model::GenericModel::deviation_time`] and [`Model::feature_ranges`] from
-/// `clips`, the clips `model` was trained on (matched to members by source; a member
-/// whose clip is missing is left out). Channels are picked by name.
+/// [`crate::model::GenericModel::deviation_time`], [`crate::model::GenericModel::draw`]
+/// and [`Model::feature_ranges`] from `clips`, the clips `model` was trained on (matched
+/// to members by source; a member whose clip is missing is left out). Channels are picked
+/// by name.
 pub fn describe(model: &mut Model, clips: &[Motion]) -> Result<(), String> {
     let map = FeatureMap::new(&model.features, &model.channels).map_err(|e| e.to_string())?;
     let c = model.curves();
@@ -35,50 +130,238 @@ pub fn describe(model: &mut Model, clips: &[Motion]) -> Result<(), String> {
     }
     let ranges = super::check::Ranges::of(c, features.values().map(Vec::as_slice));
     model.feature_ranges = ranges.bounds;
-    let mut w = super::check::warper(model);
-    let mut warp = Warp::default();
-    for g in &mut model.clusters {
-        let members: Vec<&Vec<f32>> = g
+    let blocks = quaternion_blocks(&model.feature_names);
+    let shared: &Model = model;
+    let facts: Vec<Facts> = (0..shared.clusters.len())
+        .into_par_iter()
+        .map_init(
+            || (super::check::warper(shared), Warp::default()),
+            |(w, warp), gi| cluster_facts(shared, gi, &features, &blocks, w, warp),
+        )
+        .collect();
+    for (g, f) in model.clusters.iter_mut().zip(facts) {
+        g.member_frames = f.member_frames;
+        g.deviation_time = f.deviation_time;
+        g.draw = f.draw;
+    }
+    for gi in 0..model.clusters.len() {
+        let g = &model.clusters[gi];
+        if !(2..POOL_BELOW).contains(&g.members) || g.member_frames.is_empty() {
+            continue;
+        }
+        let members: Vec<Sequence> = g
             .member_sources
             .iter()
-            .filter_map(|s| features.get(s.as_str()))
+            .map(|s| Sequence::from_values(&features[s.as_str()], c))
             .collect();
-        g.member_frames = if members.len() == g.members {
-            members.iter().map(|v| v.len() / c).collect()
-        } else {
-            Vec::new()
+        calibrate(model, gi, &map, &members);
+    }
+    Ok(())
+}
+
+/// Sets [`Draw::scale`] of cluster `gi` (of 2 to [`POOL_BELOW`] `members`): the least
+/// variance factor, from 1 up, at which every one of [`TRIALS`] trial takes lies at
+/// least [`SPACING`] × the members' least nearest-neighbour δ from its nearest member.
+/// Drawn around the mean of two or three takes with their own spread, a take falls
+/// between them, nearer to one than they are to each other; a new take of the gesture
+/// would not.
+fn calibrate(model: &mut Model, gi: usize, map: &FeatureMap, members: &[Sequence]) {
+    let mut w = super::check::warper(model);
+    let low = super::check::Novelty::measure(&mut w, &[], members)
+        .member_low()
+        .unwrap_or(0.0);
+    if low.is_nan() || low <= 0.0 {
+        return;
+    }
+    let least = |model: &Model, w: &mut Warper| -> f32 {
+        let config = super::GenerateConfig {
+            seed: TRIAL_SEED,
+            ..super::GenerateConfig::default()
         };
-        // Lag-1 autocorrelation of the members' standardised deviations from the mean,
-        // pooled over members and curves: a Gaussian kernel of width w frames gives
-        // exp(−1/4w²), so w = √(−1 / 4 ln ρ).
-        let proto = Sequence::from_values(&g.prototype, c);
-        let (mut num, mut den) = (0.0f64, 0.0f64);
-        for v in &members {
-            w.warp_into(&proto, &Sequence::from_values(v, c), &mut warp);
-            let z: Vec<f64> = warp
-                .warped
-                .iter()
-                .zip(&g.mean)
-                .zip(&g.variance)
-                .map(|((&x, &m), &s)| (x as f64 - m as f64) / (s as f64).sqrt())
-                .collect();
-            for k in 0..c {
-                for t in 0..g.frames {
-                    let a = z[t * c + k];
-                    den += a * a;
-                    if t > 0 {
-                        num += a * z[(t - 1) * c + k];
-                    }
+        let Ok(gen) = super::Generator::new(model, config) else {
+            return f32::INFINITY;
+        };
+        let takes: Vec<Sequence> = (0..TRIALS)
+            .filter_map(|t| gen.sample(gi, t).ok())
+            .map(|s| Sequence::from_motion(&map.apply(&s.raw)))
+            .collect();
+        let nov = super::check::Novelty::measure(w, &takes, members);
+        nov.generated.iter().fold(f32::INFINITY, |a, &d| a.min(d)) / low
+    };
+    let set = |model: &mut Model, k: Option<f32>| {
+        model.clusters[gi]
+            .draw
+            .get_or_insert_with(Draw::default)
+            .scale = k;
+    };
+    set(model, None);
+    if least(model, &mut w) >= SPACING {
+        if model.clusters[gi].draw == Some(Draw::default()) {
+            model.clusters[gi].draw = None;
+        }
+        return;
+    }
+    // Doubling to a scale that reaches it, then halving the gap (in log scale).
+    let (mut lo, mut hi) = (1.0f32, 2.0f32);
+    loop {
+        set(model, Some(hi));
+        if least(model, &mut w) >= SPACING || hi >= MAX_SCALE {
+            break;
+        }
+        (lo, hi) = (hi, hi * 2.0);
+    }
+    for _ in 0..4 {
+        let mid = (lo * hi).sqrt();
+        set(model, Some(mid));
+        if least(model, &mut w) >= SPACING {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    set(model, Some(hi));
+}
+
+/// The largest variance factor [`calibrate`] tries.
+const MAX_SCALE: f32 = 64.0;
+
+/// What [`describe`] finds for one cluster.
+struct Facts {
+    member_frames: Vec<usize>,
+    deviation_time: Option<f32>,
+    draw: Option<Draw>,
+}
+
+/// `clips` warped onto `proto` (its quaternions continuous), each turned into the
+/// prototype's hemispheres; `turned` marks the (frame, block) entries any clip was
+/// turned at.
+fn warped_aligned(
+    w: &mut Warper,
+    warp: &mut Warp,
+    proto: &[f32],
+    clips: &[&Vec<f32>],
+    c: usize,
+    blocks: &[usize],
+    turned: &mut [bool],
+) -> Vec<Vec<f32>> {
+    let p = Sequence::from_values(proto, c);
+    clips
+        .iter()
+        .map(|v| {
+            w.warp_into(&p, &Sequence::from_values(v, c), warp);
+            let mut x = warp.warped.clone();
+            align_to(&mut x, proto, c, blocks, turned);
+            x
+        })
+        .collect()
+}
+
+fn cluster_facts(
+    model: &Model,
+    gi: usize,
+    features: &HashMap<&str, Vec<f32>>,
+    blocks: &[usize],
+    w: &mut Warper,
+    warp: &mut Warp,
+) -> Facts {
+    let g = &model.clusters[gi];
+    let c = model.curves();
+    let members: Vec<&Vec<f32>> = g
+        .member_sources
+        .iter()
+        .filter_map(|s| features.get(s.as_str()))
+        .collect();
+    if members.len() != g.members {
+        return Facts {
+            member_frames: Vec::new(),
+            deviation_time: None,
+            draw: None,
+        };
+    }
+    let member_frames = members.iter().map(|v| v.len() / c).collect();
+    let mut proto = g.prototype.clone();
+    make_continuous(&mut proto, c, blocks);
+    let nb = blocks.len();
+    let mut turned = vec![false; g.frames * nb];
+    let warped = warped_aligned(w, warp, &proto, &members, c, blocks, &mut turned);
+
+    // The aligned members' mean and unbiased variance where any was turned; the trained
+    // ones elsewhere (the same numbers: the same warps of the same members).
+    let mut mean = g.mean.clone();
+    let mut variance = g.variance.clone();
+    let n = warped.len();
+    // Training floors each curve's variance; its least value over time is that floor.
+    let floor: Vec<f32> = (0..c)
+        .map(|k| {
+            (0..g.frames)
+                .map(|t| g.variance[t * c + k])
+                .fold(f32::INFINITY, f32::min)
+        })
+        .collect();
+    for t in 0..g.frames {
+        for (j, &b) in blocks.iter().enumerate() {
+            if !turned[t * nb + j] {
+                continue;
+            }
+            for q in t * c + b..t * c + b + 4 {
+                let mu = warped.iter().map(|x| x[q] as f64).sum::<f64>() / n as f64;
+                mean[q] = mu as f32;
+                if n >= 2 {
+                    let ss: f64 = warped.iter().map(|x| (x[q] as f64 - mu).powi(2)).sum();
+                    variance[q] = ((ss / (n - 1) as f64) as f32).max(floor[q % c]);
                 }
             }
         }
-        g.deviation_time = if members.len() >= 2 && den > 0.0 {
-            let rho = (num / den).clamp(1e-6, 0.999_999);
-            let frames = (-1.0 / (4.0 * rho.ln())).sqrt();
-            Some((frames * model.frame_time as f64) as f32)
-        } else {
-            None
-        };
     }
-    Ok(())
+    let deviation_time = deviation_time(&warped, &mean, &variance, g.frames, c, model.frame_time);
+
+    let mut draw = Draw::default();
+    for (q, (&m, &v)) in mean.iter().zip(&variance).enumerate() {
+        if m != g.mean[q] || v != g.variance[q] {
+            draw.aligned.push(q as u32);
+            draw.mean.push(m);
+            draw.variance.push(v);
+        }
+    }
+    Facts {
+        member_frames,
+        deviation_time,
+        draw: (draw != Draw::default()).then_some(draw),
+    }
+}
+
+/// The time scale, seconds, of the members' standardised deviations from the mean, from
+/// their lag-1 autocorrelation pooled over members and curves: a Gaussian kernel of width
+/// w frames gives exp(−1/4w²), so w = √(−1 / 4 ln ρ). `None` below two members.
+fn deviation_time(
+    warped: &[Vec<f32>],
+    mean: &[f32],
+    variance: &[f32],
+    frames: usize,
+    c: usize,
+    frame_time: f32,
+) -> Option<f32> {
+    let (mut num, mut den) = (0.0f64, 0.0f64);
+    for x in warped {
+        let z: Vec<f64> = x
+            .iter()
+            .zip(mean)
+            .zip(variance)
+            .map(|((&x, &m), &s)| (x as f64 - m as f64) / (s as f64).sqrt())
+            .collect();
+        for k in 0..c {
+            for t in 0..frames {
+                let a = z[t * c + k];
+                den += a * a;
+                if t > 0 {
+                    num += a * z[(t - 1) * c + k];
+                }
+            }
+        }
+    }
+    (warped.len() >= 2 && den > 0.0).then(|| {
+        let rho = (num / den).clamp(1e-6, 0.999_999);
+        let frames = (-1.0 / (4.0 * rho.ln())).sqrt();
+        (frames * frame_time as f64) as f32
+    })
 }

@@ -11,8 +11,11 @@
 //! (times [`GenerateConfig::spread`]), but neighbouring frames move together, as the
 //! members' deviations do: the kernel's width is fitted per cluster to its members'
 //! warped deviations ([`describe`]: the same lag-1 autocorrelation, so the same derivative
-//! energy, which the VDDTW cost weighs). Values are then kept inside each feature curve's
-//! training range ([`Model::feature_ranges`], the joint limits seen in training).
+//! energy, which the VDDTW cost weighs). The Gaussians are the trained ones except where
+//! [`describe`] found otherwise ([`crate::model::Draw`]): quaternions averaged in one
+//! hemisphere, and clusters of two or three members spread so their takes are no near
+//! copies. Values are then kept inside each feature curve's training range
+//! ([`Model::feature_ranges`], the joint limits seen in training).
 //!
 //! The tempo is drawn uniformly within the members' lengths
 //! ([`crate::model::GenericModel::member_frames`]) and the curves are resampled onto it
@@ -44,6 +47,12 @@ use rand_distr::StandardNormal;
 
 /// The deviations' time scale, seconds, for clusters that do not have their own.
 pub const DEFAULT_SMOOTHNESS: f32 = 0.25;
+
+/// The length of a quaternion feature (the map scales unit quaternions by `360/π`).
+const QUATERNION_LENGTH: f32 = 360.0 / std::f32::consts::PI;
+
+/// Rounds of normalising and clamping a drawn quaternion into its joint's ranges.
+const QUATERNION_PASSES: usize = 4;
 
 /// How clips are drawn.
 #[derive(Clone, Debug, PartialEq)]
@@ -109,6 +118,10 @@ pub struct Generator<'a> {
     model: &'a Model,
     config: GenerateConfig,
     inverse: Inverse,
+    /// The quaternion blocks of the model's features ([`describe`]).
+    blocks: Vec<usize>,
+    /// The position curves, when the features make positions relative to the first frame.
+    relative: Vec<usize>,
 }
 
 /// A 64-bit mix (splitmix64's finaliser): one independent seed per (seed, cluster, take).
@@ -153,6 +166,18 @@ impl<'a> Generator<'a> {
             model,
             config,
             inverse,
+            blocks: describe::quaternion_blocks(&model.feature_names),
+            relative: if model.features.relative_positions {
+                (0..model.curves())
+                    .filter(|&k| {
+                        model.feature_names[k]
+                            .to_ascii_lowercase()
+                            .ends_with("position")
+                    })
+                    .collect()
+            } else {
+                Vec::new()
+            },
         })
     }
 
@@ -178,23 +203,25 @@ impl<'a> Generator<'a> {
             .or(g.deviation_time)
             .unwrap_or(DEFAULT_SMOOTHNESS);
         let width = seconds / m.frame_time;
-        let mut aligned = g.mean.clone();
+        let (mean, variance) = (g.draw_mean(), g.draw_variance());
+        let mut aligned = mean.into_owned();
         let mut z = vec![0.0f32; n];
         for k in 0..c {
             smooth_noise(&mut rng, width, &mut z);
             for (t, &zt) in z.iter().enumerate() {
                 let q = t * c + k;
-                aligned[q] += self.config.spread * g.variance[q].sqrt() * zt;
+                aligned[q] += self.config.spread * variance[q].sqrt() * zt;
             }
         }
-        // Joint limits: no value beyond what the training clips reached.
-        if !m.feature_ranges.is_empty() {
+        // Relative positions are 0 at a clip's first frame by definition: a deviation
+        // there would read back as a shift of the whole curve.
+        for &k in &self.relative {
+            let start = aligned[k];
             for f in aligned.chunks_exact_mut(c) {
-                for (v, &[lo, hi]) in f.iter_mut().zip(&m.feature_ranges) {
-                    *v = v.clamp(lo, hi);
-                }
+                f[k] -= start;
             }
         }
+        self.clamp(&mut aligned);
         let frames = match (
             self.config.frames,
             g.member_frames.iter().min(),
@@ -217,6 +244,51 @@ impl<'a> Generator<'a> {
             aligned,
             raw,
         })
+    }
+
+    /// Keeps every value inside its feature curve's training range: no value beyond what
+    /// the training clips reached. The ranges hold features in the map's hemisphere
+    /// (`w ≥ 0`) while a take's quaternions follow its mean's (continuous along time), so
+    /// each quaternion is compared in the map's hemisphere and turned back.
+    fn clamp(&self, aligned: &mut [f32]) {
+        let ranges = &self.model.feature_ranges;
+        if ranges.is_empty() {
+            return;
+        }
+        for f in aligned.chunks_exact_mut(ranges.len()) {
+            let turned: Vec<usize> = self
+                .blocks
+                .iter()
+                .copied()
+                .filter(|&b| f[b] < 0.0)
+                .collect();
+            let flip = |f: &mut [f32]| {
+                for &b in &turned {
+                    f[b..b + 4].iter_mut().for_each(|v| *v = -*v);
+                }
+            };
+            flip(f);
+            let clamp = |f: &mut [f32]| {
+                for (v, &[lo, hi]) in f.iter_mut().zip(ranges) {
+                    *v = v.clamp(lo, hi);
+                }
+            };
+            clamp(f);
+            // A clamped quaternion is no longer of the map's length, and the inverse
+            // normalises it, which can push a component back out: alternating the two
+            // settles near the unit sphere inside the box.
+            for _ in 0..QUATERNION_PASSES {
+                for &b in &self.blocks {
+                    let q = &mut f[b..b + 4];
+                    let n = q.iter().map(|v| v * v).sum::<f32>().sqrt();
+                    if n > 0.0 {
+                        q.iter_mut().for_each(|v| *v *= QUATERNION_LENGTH / n);
+                    }
+                }
+                clamp(f);
+            }
+            flip(f);
+        }
     }
 
     /// `raw` (a take in the model's channels) as every channel of `skeleton`, in its

@@ -213,3 +213,166 @@ fn smooth_noise_has_unit_variance() {
     let var = z.iter().map(|v| (*v as f64).powi(2)).sum::<f64>() / z.len() as f64;
     assert!((0.85..1.15).contains(&var), "{var}");
 }
+
+/// Six takes of a bend whose `Leg` rests at half a turn about an axis between X and Y
+/// (X at 180° ± 3°, so its quaternion's `w` changes sign within and between takes and
+/// the feature map's `w ≥ 0` flips the other three), and the model trained on them,
+/// described.
+fn leg_at_half_turn() -> (Vec<Motion>, Model) {
+    let names: Vec<String> = [
+        "Hips.Zrotation",
+        "Hips.Xrotation",
+        "Hips.Yrotation",
+        "Leg.Zrotation",
+        "Leg.Xrotation",
+        "Leg.Yrotation",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let frames = 40;
+    let clips: Vec<Motion> = (0..6)
+        .map(|i| {
+            let phase = i as f32 * 0.9;
+            let curves: Vec<Vec<f32>> = (0..names.len())
+                .map(|ch| {
+                    (0..frames)
+                        .map(|t| {
+                            let u = t as f32 / (frames - 1) as f32;
+                            match ch {
+                                1 => 50.0 * (std::f32::consts::PI * u).sin() + i as f32,
+                                4 => 180.0 + 3.0 * (6.0 * u + phase).sin(),
+                                3 => 60.0 + 2.0 * (4.0 * u + phase).cos(),
+                                5 => 2.0 * (4.0 * u + phase).cos(),
+                                _ => 0.0,
+                            }
+                        })
+                        .collect()
+                })
+                .collect();
+            Motion::from_curves(names.clone(), 1.0 / 30.0, format!("bend-{i}"), &curves)
+        })
+        .collect();
+    let labels = vec!["bend".to_string(); clips.len()];
+    let mut model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {})
+        .expect("the bends train");
+    describe(&mut model, &clips).unwrap();
+    (clips, model)
+}
+
+/// The largest angle, degrees, between `Leg`'s rotation in any frame of `take` and its
+/// rest in the takes (60° about Z, then 180° about X).
+fn leg_off_half_turn(take: &Motion) -> f64 {
+    use crate::quat::Quat;
+    let half =
+        Quat::axis_angle(2, 60f64.to_radians()).mul(Quat::axis_angle(0, std::f64::consts::PI));
+    let col = |n: &str| take.index_of(n).unwrap();
+    let (z, x, y) = (
+        col("Leg.Zrotation"),
+        col("Leg.Xrotation"),
+        col("Leg.Yrotation"),
+    );
+    (0..take.frames())
+        .map(|t| {
+            let f = take.frame(t);
+            let q = Quat::axis_angle(2, (f[z] as f64).to_radians())
+                .mul(Quat::axis_angle(0, (f[x] as f64).to_radians()))
+                .mul(Quat::axis_angle(1, (f[y] as f64).to_radians()));
+            2.0 * q.dot(half).abs().min(1.0).acos().to_degrees()
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn quaternions_of_a_joint_near_half_a_turn_are_aligned_before_they_are_averaged() {
+    let (_, mut model) = leg_at_half_turn();
+    // The bends train as clusters of three; their spread for novelty is another rule,
+    // tested on its own: here the takes vary as the members do.
+    for d in model.clusters.iter_mut().filter_map(|g| g.draw.as_mut()) {
+        d.scale = None;
+    }
+    // The members' leg stays within about 4° of its rest.
+    assert!(
+        model.clusters.iter().any(|g| g.draw.is_some()),
+        "some member was turned"
+    );
+    let worst = |m: &Model| {
+        let g = Generator::new(m, GenerateConfig::default()).unwrap();
+        (0..m.clusters.len())
+            .flat_map(|c| (0..4).map(move |t| (c, t)))
+            .map(|(c, t)| leg_off_half_turn(&g.sample(c, t).unwrap().raw))
+            .fold(0.0, f64::max)
+    };
+    let aligned = worst(&model);
+    assert!(
+        aligned < 15.0,
+        "a take's leg is {aligned:.1}° off half a turn"
+    );
+    // Averaged as the feature map gives them (q and −q), the leg's quaternion is noise.
+    let mut unaligned = model.clone();
+    unaligned.clusters.iter_mut().for_each(|g| g.draw = None);
+    let off = worst(&unaligned);
+    assert!(off > 30.0, "without alignment the leg stays at {off:.1}°");
+}
+
+#[test]
+fn takes_of_clusters_of_few_members_are_no_copies_and_keep_their_label() {
+    // Two performers, three takes each per class: `squat` trains as two clusters of three
+    // members, one per performer, that share their label.
+    let data = synth::generate(&SynthConfig {
+        per_class: 6,
+        performers: 2,
+        seed: 4,
+        classes: vec!["wave".into(), "squat".into(), "bow".into()],
+        ..SynthConfig::default()
+    });
+    let (clips, labels): (Vec<Motion>, Vec<String>) = data.iter().cloned().unzip();
+    let mut model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {})
+        .expect("the synthetic set trains");
+    describe(&mut model, &clips).unwrap();
+    let map = FeatureMap::new(&model.features, &model.channels).unwrap();
+    let mut w = warper(&model);
+    // Per small cluster, the least ratio of a take's nearest-member δ to the members'
+    // least nearest-neighbour δ, and how many takes the model labels right.
+    let measure = |m: &Model, w: &mut crate::warp::Warper| {
+        let g = Generator::new(m, GenerateConfig::default()).unwrap();
+        let mut clf = Classifier::new(m);
+        let (mut least, mut right, mut total) = (f32::INFINITY, 0, 0);
+        for (cluster, gm) in m.clusters.iter().enumerate() {
+            if !(2..super::describe::POOL_BELOW).contains(&gm.members) {
+                continue;
+            }
+            let members: Vec<Sequence> = data
+                .iter()
+                .filter(|(c, _)| gm.member_sources.contains(&c.source))
+                .map(|(c, _)| Sequence::from_motion(&map.apply(c)))
+                .collect();
+            let takes: Vec<Sequence> = (0..6)
+                .map(|t| {
+                    let s = g.sample(cluster, t).unwrap();
+                    let d = clf.classify_motion(&s.raw).unwrap();
+                    right += usize::from(d.label.as_deref() == Some(gm.label.as_str()));
+                    total += 1;
+                    Sequence::from_motion(&map.apply(&s.raw))
+                })
+                .collect();
+            let nov = Novelty::measure(w, &takes, &members);
+            let low = nov.member_low().unwrap();
+            least = nov.generated.iter().fold(least, |a, &d| a.min(d / low));
+        }
+        (least, right, total)
+    };
+    let (least, right, total) = measure(&model, &mut w);
+    assert!(total >= 12, "only {total} takes of small clusters");
+    assert!(least >= 1.0, "a take is {least:.2} of the members' spacing");
+    assert!(right * 100 >= 95 * total, "{right} of {total} labelled");
+    // Drawn from their own few members' spread, takes fall between them.
+    let mut own = model.clone();
+    for g in &mut own.clusters {
+        if let Some(d) = &mut g.draw {
+            d.scale = None;
+        }
+    }
+    let (least_own, _, _) = measure(&own, &mut w);
+    assert!(least_own < 1.0, "without the rule: {least_own:.2}");
+}

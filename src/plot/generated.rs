@@ -15,8 +15,9 @@ const SIZE: (u32, u32) = (960, 480);
 fn liveliest(model: &Model, cluster: usize) -> usize {
     let g = &model.clusters[cluster];
     let c = model.curves();
+    let variance = g.draw_variance();
     (0..c)
-        .map(|k| (k, (0..g.frames).map(|t| g.variance[t * c + k]).sum::<f32>()))
+        .map(|k| (k, (0..g.frames).map(|t| variance[t * c + k]).sum::<f32>()))
         .max_by(|a, b| a.1.total_cmp(&b.1))
         .map_or(0, |(k, _)| k)
 }
@@ -48,9 +49,10 @@ pub fn draw(
     let c = model.curves();
     let n = g.frames;
     let at = |v: &[f32], t: usize| v[t * c + k];
-    let sd = |t: usize| at(&g.variance, t).sqrt();
-    let lo_band: Vec<f32> = (0..n).map(|t| at(&g.mean, t) - 2.0 * sd(t)).collect();
-    let hi_band: Vec<f32> = (0..n).map(|t| at(&g.mean, t) + 2.0 * sd(t)).collect();
+    let (mean, variance) = (g.draw_mean(), g.draw_variance());
+    let sd = |t: usize| at(&variance, t).sqrt();
+    let lo_band: Vec<f32> = (0..n).map(|t| at(&mean, t) - 2.0 * sd(t)).collect();
+    let hi_band: Vec<f32> = (0..n).map(|t| at(&mean, t) + 2.0 * sd(t)).collect();
     let values = takes.iter().flat_map(|s| (0..n).map(|t| at(&s.aligned, t)));
     let (lo, hi) = extent(
         values
@@ -90,7 +92,7 @@ pub fn draw(
         .legend(|(x, y)| {
             Rectangle::new([(x, y - 5), (x + 16, y + 5)], A_COLOUR.mix(0.15).filled())
         });
-    let mean = (0..n).map(|t| (t as f32, at(&g.mean, t)));
+    let mean = (0..n).map(|t| (t as f32, at(&mean, t)));
     super::curve(&mut chart, mean, A_COLOUR, "mean", path)?;
     for (i, s) in takes.iter().enumerate() {
         let colour = PALETTE[(i + 1) % PALETTE.len()];

@@ -338,6 +338,7 @@ pub fn fit_with_trees(
                 // Generation's facts are added by `generate::describe`.
                 member_frames: Vec::new(),
                 deviation_time: None,
+                draw: None,
             }
         })
         .collect();

@@ -161,6 +161,7 @@ fn without_a_skeleton_the_error_says_to_pass_one_and_a_wrong_one_is_named() {
         let c = c.as_object_mut().unwrap();
         c.remove("member_frames");
         c.remove("deviation_time");
+        c.remove("draw");
     }
     let old = tmp.path().join("old.json");
     std::fs::write(&old, v.to_string()).unwrap();
