@@ -362,6 +362,12 @@ pub struct Draw {
     /// The aligned members' variance at each of `aligned`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub variance: Vec<f32>,
+    /// Per feature curve, the time scale, seconds, of the members' deviations on that
+    /// curve (as [`GenericModel::deviation_time`], which pools every curve): a curve
+    /// whose deviations are a slow drift gets slow noise even where other curves jitter.
+    /// Empty: `deviation_time` for every curve.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub times: Vec<f32>,
     /// What every variance is multiplied by, for clusters of few members: so that a
     /// take is expected as far from its nearest member as the closest two members are
     /// from each other (see `generate`'s docs); `None`: 1.
@@ -793,6 +799,21 @@ impl Model {
                         "{}[{k}] is {} (must increase, below {params}: frames × curves)",
                         at("draw.aligned"),
                         d.aligned[k]
+                    ));
+                }
+                if !d.times.is_empty() && d.times.len() != self.curves() {
+                    return Err(format!(
+                        "{} has {} values, expected one per feature curve ({})",
+                        at("draw.times"),
+                        d.times.len(),
+                        self.curves()
+                    ));
+                }
+                if let Some(k) = d.times.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
+                    return Err(format!(
+                        "{}[{k}] is {} (must be finite, ≥ 0)",
+                        at("draw.times"),
+                        d.times[k]
                     ));
                 }
                 if let Some(k) = d.scale {

@@ -201,6 +201,17 @@ fn model_channels(m: &Motion, channels: &[String]) -> anyhow::Result<Motion> {
 /// Writes the takes; prints what was written (and the check).
 pub fn run(args: Args) -> anyhow::Result<()> {
     let model = Model::load(&args.model)?;
+    if model.schema_version < 5 {
+        eprintln!(
+            "note: {} is a model of version {}: its takes are drawn from the trained means \
+             and variances (a joint near half a turn can flip, small clusters' takes can lie \
+             near a member, one time scale for every curve); retrain it with this motionwarp \
+             (version {}) for the Gaussians generation fits",
+            args.model.display(),
+            model.schema_version,
+            motionwarp::model::SCHEMA_VERSION
+        );
+    }
     let (skeleton, rest) = hierarchy(&model, args.skeleton.as_deref())?;
     let config = GenerateConfig {
         seed: args.seed,

@@ -59,11 +59,11 @@ pub(super) fn quaternion_blocks(names: &[String]) -> Vec<usize> {
         .collect()
 }
 
-fn dot4(a: &[f32], b: &[f32]) -> f32 {
+pub(super) fn dot4(a: &[f32], b: &[f32]) -> f32 {
     a[..4].iter().zip(&b[..4]).map(|(x, y)| x * y).sum()
 }
 
-fn negate4(a: &mut [f32]) {
+pub(super) fn negate4(a: &mut [f32]) {
     a[..4].iter_mut().for_each(|v| *v = -*v);
 }
 
@@ -222,6 +222,11 @@ fn calibrate(model: &mut Model, gi: usize, map: &FeatureMap, members: &[Sequence
     set(model, Some(hi));
 }
 
+/// How far, in feature units (a unit quaternion is 360/π long), a joint's trained mean
+/// may lie from the aligned members' mean before [`describe`] replaces it: numerical
+/// noise aside, they differ only where the warps differ.
+const MEAN_APART: f64 = 0.5;
+
 /// The largest variance factor [`calibrate`] tries.
 const MAX_SCALE: f32 = 64.0;
 
@@ -232,9 +237,9 @@ struct Facts {
     draw: Option<Draw>,
 }
 
-/// `clips` warped onto `proto` (its quaternions continuous), each turned into the
-/// prototype's hemispheres; `turned` marks the (frame, block) entries any clip was
-/// turned at.
+/// `clips` made continuous and warped onto `proto` (its quaternions continuous), each
+/// turned into the prototype's hemispheres; `turned` marks the (frame, block) entries any
+/// clip was turned at.
 fn warped_aligned(
     w: &mut Warper,
     warp: &mut Warp,
@@ -248,7 +253,11 @@ fn warped_aligned(
     clips
         .iter()
         .map(|v| {
-            w.warp_into(&p, &Sequence::from_values(v, c), warp);
+            // Continuous first: the warp averages neighbouring frames (deletions) and
+            // splines through them (insertions), and q next to −q averages to nothing.
+            let mut v = v.to_vec();
+            make_continuous(&mut v, c, blocks);
+            w.warp_into(&p, &Sequence::from_values(&v, c), warp);
             let mut x = warp.warped.clone();
             align_to(&mut x, proto, c, blocks, turned);
             x
@@ -285,8 +294,12 @@ fn cluster_facts(
     let mut turned = vec![false; g.frames * nb];
     let warped = warped_aligned(w, warp, &proto, &members, c, blocks, &mut turned);
 
-    // The aligned members' mean and unbiased variance where any was turned; the trained
-    // ones elsewhere (the same numbers: the same warps of the same members).
+    // The aligned members' mean and unbiased variance where any was turned, or where the
+    // trained mean is not theirs: the warps here are onto the continuous prototype, and
+    // where a path differs from training's, the trained mean can still average q and −q
+    // of members this warp finds in one hemisphere (a walk's hips, turned half round, get
+    // a mean of half their length there and flip in the takes). The trained ones
+    // elsewhere.
     let mut mean = g.mean.clone();
     let mut variance = g.variance.clone();
     let n = warped.len();
@@ -300,20 +313,31 @@ fn cluster_facts(
         .collect();
     for t in 0..g.frames {
         for (j, &b) in blocks.iter().enumerate() {
-            if !turned[t * nb + j] {
+            let at = t * c + b..t * c + b + 4;
+            let mu: Vec<f64> = at
+                .clone()
+                .map(|q| warped.iter().map(|x| x[q] as f64).sum::<f64>() / n as f64)
+                .collect();
+            let apart = at
+                .clone()
+                .zip(&mu)
+                .map(|(q, &m)| (g.mean[q] as f64 - m).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            if !turned[t * nb + j] && apart <= MEAN_APART {
                 continue;
             }
-            for q in t * c + b..t * c + b + 4 {
-                let mu = warped.iter().map(|x| x[q] as f64).sum::<f64>() / n as f64;
-                mean[q] = mu as f32;
+            for (q, &m) in at.zip(&mu) {
+                mean[q] = m as f32;
                 if n >= 2 {
-                    let ss: f64 = warped.iter().map(|x| (x[q] as f64 - mu).powi(2)).sum();
+                    let ss: f64 = warped.iter().map(|x| (x[q] as f64 - m).powi(2)).sum();
                     variance[q] = ((ss / (n - 1) as f64) as f32).max(floor[q % c]);
                 }
             }
         }
     }
-    let deviation_time = deviation_time(&warped, &mean, &variance, g.frames, c, model.frame_time);
+    let (deviation_time, times) =
+        deviation_times(&warped, &mean, &variance, g.frames, c, model.frame_time);
 
     let mut draw = Draw::default();
     for (q, (&m, &v)) in mean.iter().zip(&variance).enumerate() {
@@ -323,6 +347,7 @@ fn cluster_facts(
             draw.variance.push(v);
         }
     }
+    draw.times = times;
     Facts {
         member_frames,
         deviation_time,
@@ -331,17 +356,21 @@ fn cluster_facts(
 }
 
 /// The time scale, seconds, of the members' standardised deviations from the mean, from
-/// their lag-1 autocorrelation pooled over members and curves: a Gaussian kernel of width
-/// w frames gives exp(−1/4w²), so w = √(−1 / 4 ln ρ). `None` below two members.
-fn deviation_time(
+/// their lag-1 autocorrelation: a Gaussian kernel of width w frames gives exp(−1/4w²), so
+/// w = √(−1 / 4 ln ρ). Pooled over members and curves (`deviation_time`), and per curve
+/// pooled over members ([`Draw::times`]): pooled over curves, the many curves whose
+/// deviations jitter set the scale of the few that carry the motion, and a walk's hips
+/// and legs then jitter by tens of degrees a frame. `None` and empty below two members.
+fn deviation_times(
     warped: &[Vec<f32>],
     mean: &[f32],
     variance: &[f32],
     frames: usize,
     c: usize,
     frame_time: f32,
-) -> Option<f32> {
-    let (mut num, mut den) = (0.0f64, 0.0f64);
+) -> (Option<f32>, Vec<f32>) {
+    let mut num = vec![0.0f64; c];
+    let mut den = vec![0.0f64; c];
     for x in warped {
         let z: Vec<f64> = x
             .iter()
@@ -352,16 +381,30 @@ fn deviation_time(
         for k in 0..c {
             for t in 0..frames {
                 let a = z[t * c + k];
-                den += a * a;
+                den[k] += a * a;
                 if t > 0 {
-                    num += a * z[(t - 1) * c + k];
+                    num[k] += a * z[(t - 1) * c + k];
                 }
             }
         }
     }
-    (warped.len() >= 2 && den > 0.0).then(|| {
+    let time = |num: f64, den: f64| {
         let rho = (num / den).clamp(1e-6, 0.999_999);
         let frames = (-1.0 / (4.0 * rho.ln())).sqrt();
         (frames * frame_time as f64) as f32
-    })
+    };
+    if warped.len() < 2 {
+        return (None, Vec::new());
+    }
+    let (n, d) = (num.iter().sum::<f64>(), den.iter().sum::<f64>());
+    let pooled = (d > 0.0).then(|| time(n, d));
+    let Some(p) = pooled else {
+        return (None, Vec::new());
+    };
+    let times = num
+        .iter()
+        .zip(&den)
+        .map(|(&n, &d)| if d > 0.0 { time(n, d) } else { p })
+        .collect();
+    (pooled, times)
 }

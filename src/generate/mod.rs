@@ -40,6 +40,7 @@ pub use describe::describe;
 use crate::features::Heading;
 use crate::model::Model;
 use crate::motion::Motion;
+use describe::negate4;
 use invert::Inverse;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -64,8 +65,9 @@ pub struct GenerateConfig {
     pub frames: Option<usize>,
     /// Time scale of the deviations, seconds: the standard deviation of the Gaussian
     /// kernel that smooths the noise. Near 0 gives white noise; larger gives slower,
-    /// broader departures from the mean. `None`: each cluster's own
-    /// ([`crate::model::GenericModel::deviation_time`], fitted to its members), else
+    /// broader departures from the mean. `None`: each cluster's own, fitted to its
+    /// members per feature curve ([`crate::model::Draw::times`]) or pooled over curves
+    /// ([`crate::model::GenericModel::deviation_time`], older models), else
     /// [`DEFAULT_SMOOTHNESS`].
     pub smoothness: Option<f32>,
     /// Scale of the deviations in standard deviations (1: the members' own spread).
@@ -197,17 +199,21 @@ impl<'a> Generator<'a> {
             mix(self.config.seed) ^ mix((cluster as u64) << 32 | (take & 0xffff_ffff))
         ));
         let (n, c) = (g.frames, m.curves());
-        let seconds = self
+        let pooled = self
             .config
             .smoothness
             .or(g.deviation_time)
             .unwrap_or(DEFAULT_SMOOTHNESS);
-        let width = seconds / m.frame_time;
+        let times = match (&self.config.smoothness, &g.draw) {
+            (None, Some(d)) if d.times.len() == c => d.times.as_slice(),
+            _ => &[],
+        };
         let (mean, variance) = (g.draw_mean(), g.draw_variance());
-        let mut aligned = mean.into_owned();
+        let mut aligned = mean.to_vec();
         let mut z = vec![0.0f32; n];
         for k in 0..c {
-            smooth_noise(&mut rng, width, &mut z);
+            let seconds = times.get(k).copied().unwrap_or(pooled);
+            smooth_noise(&mut rng, seconds / m.frame_time, &mut z);
             for (t, &zt) in z.iter().enumerate() {
                 let q = t * c + k;
                 aligned[q] += self.config.spread * variance[q].sqrt() * zt;
@@ -221,7 +227,7 @@ impl<'a> Generator<'a> {
                 f[k] -= start;
             }
         }
-        self.clamp(&mut aligned);
+        self.clamp(&mut aligned, &mean);
         let frames = match (
             self.config.frames,
             g.member_frames.iter().min(),
@@ -248,26 +254,24 @@ impl<'a> Generator<'a> {
 
     /// Keeps every value inside its feature curve's training range: no value beyond what
     /// the training clips reached. The ranges hold features in the map's hemisphere
-    /// (`w ≥ 0`) while a take's quaternions follow its mean's (continuous along time), so
-    /// each quaternion is compared in the map's hemisphere and turned back.
-    fn clamp(&self, aligned: &mut [f32]) {
+    /// (`w ≥ 0`) while a take's quaternions follow `mean`'s (the Gaussians' means,
+    /// continuous along time), so each quaternion is compared in the map's hemisphere and
+    /// then turned into the hemisphere of the mean's at its frame. Not back to the one it
+    /// was drawn in: a deviation that carried `w` across 0 would come back as the far side
+    /// of the sphere from its neighbours, and resampling between the two spins the joint
+    /// the long way round (a knee bent backwards for a frame or two on Bandai's `run`).
+    fn clamp(&self, aligned: &mut [f32], mean: &[f32]) {
         let ranges = &self.model.feature_ranges;
         if ranges.is_empty() {
             return;
         }
-        for f in aligned.chunks_exact_mut(ranges.len()) {
-            let turned: Vec<usize> = self
-                .blocks
-                .iter()
-                .copied()
-                .filter(|&b| f[b] < 0.0)
-                .collect();
-            let flip = |f: &mut [f32]| {
-                for &b in &turned {
-                    f[b..b + 4].iter_mut().for_each(|v| *v = -*v);
+        let c = ranges.len();
+        for (f, mu) in aligned.chunks_exact_mut(c).zip(mean.chunks_exact(c)) {
+            for &b in &self.blocks {
+                if f[b] < 0.0 {
+                    negate4(&mut f[b..]);
                 }
-            };
-            flip(f);
+            }
             let clamp = |f: &mut [f32]| {
                 for (v, &[lo, hi]) in f.iter_mut().zip(ranges) {
                     *v = v.clamp(lo, hi);
@@ -287,7 +291,11 @@ impl<'a> Generator<'a> {
                 }
                 clamp(f);
             }
-            flip(f);
+            for &b in &self.blocks {
+                if describe::dot4(&f[b..], &mu[b..]) < 0.0 {
+                    negate4(&mut f[b..]);
+                }
+            }
         }
     }
 

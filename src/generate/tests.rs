@@ -260,12 +260,9 @@ fn leg_at_half_turn() -> (Vec<Motion>, Model) {
     (clips, model)
 }
 
-/// The largest angle, degrees, between `Leg`'s rotation in any frame of `take` and its
-/// rest in the takes (60° about Z, then 180° about X).
-fn leg_off_half_turn(take: &Motion) -> f64 {
+/// `Leg`'s rotation in every frame of `take`.
+fn leg_rotations(take: &Motion) -> Vec<crate::quat::Quat> {
     use crate::quat::Quat;
-    let half =
-        Quat::axis_angle(2, 60f64.to_radians()).mul(Quat::axis_angle(0, std::f64::consts::PI));
     let col = |n: &str| take.index_of(n).unwrap();
     let (z, x, y) = (
         col("Leg.Zrotation"),
@@ -275,11 +272,35 @@ fn leg_off_half_turn(take: &Motion) -> f64 {
     (0..take.frames())
         .map(|t| {
             let f = take.frame(t);
-            let q = Quat::axis_angle(2, (f[z] as f64).to_radians())
+            Quat::axis_angle(2, (f[z] as f64).to_radians())
                 .mul(Quat::axis_angle(0, (f[x] as f64).to_radians()))
-                .mul(Quat::axis_angle(1, (f[y] as f64).to_radians()));
-            2.0 * q.dot(half).abs().min(1.0).acos().to_degrees()
+                .mul(Quat::axis_angle(1, (f[y] as f64).to_radians()))
         })
+        .collect()
+}
+
+/// The angle, degrees, between two rotations.
+fn angle(a: crate::quat::Quat, b: crate::quat::Quat) -> f64 {
+    2.0 * a.dot(b).abs().min(1.0).acos().to_degrees()
+}
+
+/// The largest angle, degrees, between `Leg`'s rotation in any frame of `take` and its
+/// rest in the takes (60° about Z, then 180° about X).
+fn leg_off_half_turn(take: &Motion) -> f64 {
+    use crate::quat::Quat;
+    let half =
+        Quat::axis_angle(2, 60f64.to_radians()).mul(Quat::axis_angle(0, std::f64::consts::PI));
+    leg_rotations(take)
+        .into_iter()
+        .map(|q| angle(q, half))
+        .fold(0.0, f64::max)
+}
+
+/// The largest turn, degrees, of `Leg` from one frame of `take` to the next.
+fn leg_largest_step(take: &Motion) -> f64 {
+    leg_rotations(take)
+        .windows(2)
+        .map(|w| angle(w[0], w[1]))
         .fold(0.0, f64::max)
 }
 
@@ -293,7 +314,10 @@ fn quaternions_of_a_joint_near_half_a_turn_are_aligned_before_they_are_averaged(
     }
     // The members' leg stays within about 4° of its rest.
     assert!(
-        model.clusters.iter().any(|g| g.draw.is_some()),
+        model
+            .clusters
+            .iter()
+            .any(|g| g.draw.as_ref().is_some_and(|d| !d.aligned.is_empty())),
         "some member was turned"
     );
     let worst = |m: &Model| {
@@ -308,9 +332,28 @@ fn quaternions_of_a_joint_near_half_a_turn_are_aligned_before_they_are_averaged(
         aligned < 15.0,
         "a take's leg is {aligned:.1}° off half a turn"
     );
+    // Nor does it flip between frames: the members' leg turns by under 1° a frame, a
+    // take's by its noise, a flip by about 180°.
+    let (clips, _) = leg_at_half_turn();
+    let members = clips.iter().map(leg_largest_step).fold(0.0, f64::max);
+    let g = Generator::new(&model, GenerateConfig::default()).unwrap();
+    let step = (0..model.clusters.len())
+        .flat_map(|c| (0..4).map(move |t| (c, t)))
+        .map(|(c, t)| leg_largest_step(&g.sample(c, t).unwrap().raw))
+        .fold(0.0, f64::max);
+    assert!(
+        members < 1.0 && step < 20.0,
+        "the leg turns by {step:.1}° in a frame (members {members:.2}°)"
+    );
     // Averaged as the feature map gives them (q and −q), the leg's quaternion is noise.
     let mut unaligned = model.clone();
-    unaligned.clusters.iter_mut().for_each(|g| g.draw = None);
+    for d in unaligned
+        .clusters
+        .iter_mut()
+        .filter_map(|g| g.draw.as_mut())
+    {
+        (d.aligned, d.mean, d.variance) = (Vec::new(), Vec::new(), Vec::new());
+    }
     let off = worst(&unaligned);
     assert!(off > 30.0, "without alignment the leg stays at {off:.1}°");
 }

@@ -189,7 +189,13 @@ fn without_a_skeleton_the_error_says_to_pass_one_and_a_wrong_one_is_named() {
         "--cluster",
         "0",
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{e}");
+    // It says how the takes of an older model are drawn, and to retrain.
+    assert!(
+        e.contains("a model of version 2") && e.contains("retrain"),
+        "{e}"
+    );
     let model = Model::load(&old).unwrap();
     let data = bvh::read(
         &tmp.path()
