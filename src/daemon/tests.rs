@@ -608,7 +608,11 @@ fn the_largest_udp_datagram_is_decoded_whole() {
     let d = osc::encode_frame("big", 0, &vec![0.5; k]);
     assert!(d.len() > 65_500 && d.len() <= 65_507, "{}", d.len());
     sender().send_to(&d, h.local_addr()).unwrap();
-    let snap = wait_for(h.stats(), |s| s.packets == 1 && s.frames == 1);
+    // The receiver counts the frame and the worker its drop, a moment apart: wait for the
+    // verdict, whichever it is.
+    let snap = wait_for(h.stats(), |s| {
+        s.packets == 1 && s.dropped.malformed + s.dropped.no_skeleton > 0
+    });
     // Decoded as the frame it is, of a width no skeleton declared.
     assert_eq!(
         (
