@@ -34,7 +34,8 @@ use serde::{Deserialize, Serialize};
 pub const N_FEATURES: usize = 7;
 
 /// The features, in order: what [`crate::classify::Classifier::evidence`] measures of a
-/// decision.
+/// decision, then (from [`CUT_FEATURES`] on) what the segmenter knows of how it cut the
+/// candidate.
 pub const FEATURES: [&str; N_FEATURES] = [
     // ln(c / τ): how far inside its cost gate the winner is.
     "log_cost_over_gate",
