@@ -1540,6 +1540,17 @@ mod tests {
     use crate::synth::{self, StreamConfig, SynthConfig};
     use crate::train::{self, TrainConfig};
 
+    /// The synthetic clip set of `per_class` takes per class (seed `seed`) and its labels.
+    fn synth_set(per_class: usize, seed: u64) -> (Vec<crate::motion::Motion>, Vec<String>) {
+        synth::generate(&SynthConfig {
+            per_class,
+            seed,
+            ..SynthConfig::default()
+        })
+        .into_iter()
+        .unzip()
+    }
+
     /// A synthetic stream of four gestures (seed `seed`), time-major in `model`'s channel
     /// order, with the take and its gestures' spans.
     fn stream_raw(
@@ -1579,13 +1590,7 @@ mod tests {
     /// stream windows of many lengths and on held poses (which the energy gate rejects).
     #[test]
     fn accepted_above_is_decide_filtered() {
-        let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
-            per_class: 4,
-            seed: 4,
-            ..SynthConfig::default()
-        })
-        .into_iter()
-        .unzip();
+        let (clips, labels) = synth_set(4, 4);
         let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {})
             .expect("training");
         let (raw, take, spans) = stream_raw(&model, 8);
@@ -1635,13 +1640,7 @@ mod tests {
     /// rescored and likelihood decisions, on stream windows of many lengths.
     #[test]
     fn evidence_is_exact_and_decides_as_decide() {
-        let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
-            per_class: 4,
-            seed: 5,
-            ..SynthConfig::default()
-        })
-        .into_iter()
-        .unzip();
+        let (clips, labels) = synth_set(4, 5);
         // A cluster per clip, so each label has several and its nearest can be pruned.
         let cfg = TrainConfig {
             dmax: Some(1e-6),
@@ -1701,13 +1700,7 @@ mod tests {
     /// order would build one per change of radius; the decision is that of no pruning.
     #[test]
     fn bounds_build_each_radius_once() {
-        let (clips, labels): (Vec<_>, Vec<_>) = synth::generate(&SynthConfig {
-            per_class: 3,
-            seed: 11,
-            ..SynthConfig::default()
-        })
-        .into_iter()
-        .unzip();
+        let (clips, labels) = synth_set(3, 11);
         let mut model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {})
             .expect("training");
         // Prototypes shortened by factors 1, 2, 3, 4 in turn (every f-th frame): the covering
