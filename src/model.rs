@@ -33,8 +33,13 @@ use std::path::{Path, PathBuf};
 /// positions as they come), and [`GenericModel::score_variance`], the likelihood's own
 /// (tied, cross-style floored) variances (older files score with `variance`). Version 5
 /// added [`GenericModel::draw`], what `generate` draws from when it is not `mean` and
-/// `variance` (older files draw from those, as before).
-pub const SCHEMA_VERSION: u32 = 5;
+/// `variance` (older files draw from those, as before). Version 6 added
+/// [`Model::channel_ranges`], each raw channel's range over the training clips, which
+/// generated takes are kept in, and [`Draw::start`], where a cluster's members started
+/// (older files generate without the channel limit, and takes of their relative-position
+/// models start at the channels' training means), and [`Model::max_turns`], how far any
+/// training clip turns each joint in one frame.
+pub const SCHEMA_VERSION: u32 = 6;
 
 /// The oldest model file format this build reads.
 pub const OLDEST_SCHEMA_VERSION: u32 = 1;
@@ -155,6 +160,18 @@ pub struct Model {
     /// are kept in; empty in models from before version 3.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub feature_ranges: Vec<[f32; 2]>,
+    /// Per raw channel (as [`Model::channels`]), `[min, max]` over the training clips as
+    /// the loader reads them (rotations unwrapped along time): the joint ranges generated
+    /// takes are kept in, channel by channel, as a BVH file holds them; empty in models
+    /// from before version 6.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub channel_ranges: Vec<[f32; 2]>,
+    /// Per quaternion joint of the features (each `Joint.qw` followed by its `qx`, `qy`,
+    /// `qz`, in feature order), the largest angle, degrees, any training clip turns it by
+    /// from one frame to the next: how fast a generated take may turn it. Empty in
+    /// models from before version 6 and in models without quaternion features.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub max_turns: Vec<f32>,
     /// The learned discriminative layer over the classes' nearest costs
     /// ([`crate::rescore`]); `None` in models trained without it and in older files: the
     /// nearest prototype then decides.
@@ -373,6 +390,12 @@ pub struct Draw {
     /// from each other (see `generate`'s docs); `None`: 1.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scale: Option<f32>,
+    /// Per feature curve, the members' mean value of its raw channel at their first frame,
+    /// for the position curves the feature map makes relative to the first frame (0 for
+    /// the other curves): where a take of this cluster starts. Empty in models from
+    /// before version 6 and in models without relative positions.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub start: Vec<f32>,
 }
 
 impl GenericModel {
@@ -522,6 +545,37 @@ struct VersionProbe {
     schema_version: Option<u32>,
 }
 
+/// `ranges` is empty or one finite `[lo, hi]` with `lo ≤ hi` per `what` (`n` of them).
+fn check_ranges(field: &str, ranges: &[[f32; 2]], n: usize, what: &str) -> Result<(), String> {
+    if ranges.is_empty() {
+        return Ok(());
+    }
+    if ranges.len() != n {
+        return Err(format!(
+            "`{field}` has {} entries, expected one per {what} ({n})",
+            ranges.len()
+        ));
+    }
+    if let Some(k) = ranges
+        .iter()
+        .position(|&[lo, hi]| !(lo.is_finite() && hi.is_finite() && lo <= hi))
+    {
+        let [lo, hi] = ranges[k];
+        return Err(format!(
+            "{field}[{k}] is [{lo}, {hi}] (must be finite, lo ≤ hi)"
+        ));
+    }
+    Ok(())
+}
+
+/// Every value of `v` finite and not negative; else which one is not.
+fn check_non_negative(what: &str, v: &[f32]) -> Result<(), String> {
+    match v.iter().position(|x| !(x.is_finite() && *x >= 0.0)) {
+        Some(k) => Err(format!("{what}[{k}] is {} (must be finite, ≥ 0)", v[k])),
+        None => Ok(()),
+    }
+}
+
 fn check_finite(what: &str, v: &[f32]) -> Result<(), String> {
     match v.iter().position(|x| !x.is_finite()) {
         Some(k) => Err(format!("{what}[{k}] is {} (must be finite)", v[k])),
@@ -639,24 +693,14 @@ impl Model {
             ));
         }
         let c = self.curves();
-        if !self.feature_ranges.is_empty() {
-            if self.feature_ranges.len() != c {
-                return Err(format!(
-                    "`feature_ranges` has {} entries, expected one per feature curve ({c})",
-                    self.feature_ranges.len()
-                ));
-            }
-            if let Some(k) = self
-                .feature_ranges
-                .iter()
-                .position(|&[lo, hi]| !(lo.is_finite() && hi.is_finite() && lo <= hi))
-            {
-                let [lo, hi] = self.feature_ranges[k];
-                return Err(format!(
-                    "feature_ranges[{k}] is [{lo}, {hi}] (must be finite, lo ≤ hi)"
-                ));
-            }
-        }
+        check_ranges("feature_ranges", &self.feature_ranges, c, "feature curve")?;
+        check_ranges(
+            "channel_ranges",
+            &self.channel_ranges,
+            self.channels.len(),
+            "channel",
+        )?;
+        check_non_negative("max_turns", &self.max_turns)?;
         if self.weights.len() != c {
             return Err(format!(
                 "`weights` has {} entries, expected one per feature curve ({c})",
@@ -801,38 +845,25 @@ impl Model {
                         d.aligned[k]
                     ));
                 }
-                if !d.times.is_empty() && d.times.len() != self.curves() {
-                    return Err(format!(
-                        "{} has {} values, expected one per feature curve ({})",
-                        at("draw.times"),
-                        d.times.len(),
-                        self.curves()
-                    ));
+                for (name, v) in [("draw.times", &d.times), ("draw.start", &d.start)] {
+                    if !v.is_empty() && v.len() != self.curves() {
+                        return Err(format!(
+                            "{} has {} values, expected one per feature curve ({})",
+                            at(name),
+                            v.len(),
+                            self.curves()
+                        ));
+                    }
                 }
-                if let Some(k) = d.times.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
-                    return Err(format!(
-                        "{}[{k}] is {} (must be finite, ≥ 0)",
-                        at("draw.times"),
-                        d.times[k]
-                    ));
-                }
+                check_non_negative(&at("draw.times"), &d.times)?;
+                check_finite(&at("draw.start"), &d.start)?;
                 if let Some(k) = d.scale {
                     if !(k.is_finite() && k > 0.0) {
                         return Err(format!("{} is {k} (must be > 0)", at("draw.scale")));
                     }
                 }
                 check_finite(&at("draw.mean"), &d.mean)?;
-                if let Some(k) = d
-                    .variance
-                    .iter()
-                    .position(|v| !(v.is_finite() && *v >= 0.0))
-                {
-                    return Err(format!(
-                        "{}[{k}] is {} (must be finite, ≥ 0)",
-                        at("draw.variance"),
-                        d.variance[k]
-                    ));
-                }
+                check_non_negative(&at("draw.variance"), &d.variance)?;
             }
             let [lo, hi] = g.energy_range;
             if !(lo >= 0.0 && lo <= hi) || hi.is_nan() {

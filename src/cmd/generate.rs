@@ -205,8 +205,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         eprintln!(
             "note: {} is a model of version {}: its takes are drawn from the trained means \
              and variances (a joint near half a turn can flip, small clusters' takes can lie \
-             near a member, one time scale for every curve); retrain it with this motionwarp \
+             near a member, one time scale for every curve), without the channels' training \
+             ranges or the joints' largest turns; retrain it with this motionwarp \
              (version {}) for the Gaussians generation fits",
+            args.model.display(),
+            model.schema_version,
+            motionwarp::model::SCHEMA_VERSION
+        );
+    } else if model.schema_version < 6 {
+        eprintln!(
+            "note: {} is a model of version {}: it keeps no channel ranges, joint turn limits \
+             or members' start positions, so its takes may leave the channels' training \
+             ranges, turn a joint faster than any training clip does near their ends, and \
+             start at the channels' training means; retrain it with this motionwarp \
+             (version {}) to keep them",
             args.model.display(),
             model.schema_version,
             motionwarp::model::SCHEMA_VERSION

@@ -21,7 +21,7 @@
 use crate::features::FeatureMap;
 use crate::model::{Draw, Model};
 use crate::motion::Motion;
-use crate::warp::{Sequence, Warp, Warper};
+use crate::warp::{Layout, Sequence, Warp, Warper};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
@@ -57,6 +57,28 @@ pub(super) fn quaternion_blocks(names: &[String]) -> Vec<usize> {
             rest.then_some(i)
         })
         .collect()
+}
+
+/// The angle, degrees, of the rotation from quaternion `a` to `b` (any lengths, either
+/// hemisphere).
+pub(super) fn turn_degrees(a: &[f32], b: &[f32]) -> f32 {
+    let n = |q: &[f32]| {
+        q[..4]
+            .iter()
+            .map(|v| (*v as f64).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let d: f64 = a[..4]
+        .iter()
+        .zip(&b[..4])
+        .map(|(x, y)| *x as f64 * *y as f64)
+        .sum();
+    let (na, nb) = (n(a), n(b));
+    if na == 0.0 || nb == 0.0 {
+        return 0.0;
+    }
+    (2.0 * (d.abs() / (na * nb)).min(1.0).acos().to_degrees()) as f32
 }
 
 pub(super) fn dot4(a: &[f32], b: &[f32]) -> f32 {
@@ -112,6 +134,8 @@ pub fn describe(model: &mut Model, clips: &[Motion]) -> Result<(), String> {
     let map = FeatureMap::new(&model.features, &model.channels).map_err(|e| e.to_string())?;
     let c = model.curves();
     let mut features: HashMap<&str, Vec<f32>> = HashMap::with_capacity(clips.len());
+    let mut firsts: HashMap<&str, Vec<f32>> = HashMap::with_capacity(clips.len());
+    let mut channel_ranges = vec![[f32::INFINITY, f32::NEG_INFINITY]; model.channels.len()];
     for m in clips {
         let idx: Vec<usize> = model
             .channels
@@ -124,19 +148,56 @@ pub fn describe(model: &mut Model, clips: &[Motion]) -> Result<(), String> {
         let raw: Vec<f32> = (0..m.frames())
             .flat_map(|t| idx.iter().map(move |&k| m.frame(t)[k]))
             .collect();
+        for f in raw.chunks_exact(idx.len()) {
+            for (b, &v) in channel_ranges.iter_mut().zip(f) {
+                b[0] = b[0].min(v);
+                b[1] = b[1].max(v);
+            }
+        }
         let mut out = Vec::new();
         map.apply_frames(&raw, m.frames(), &mut out);
         features.insert(m.source.as_str(), out);
+        firsts.insert(m.source.as_str(), raw[..idx.len().min(raw.len())].to_vec());
     }
     let ranges = super::check::Ranges::of(c, features.values().map(Vec::as_slice));
     model.feature_ranges = ranges.bounds;
+    model.channel_ranges = if clips.is_empty() {
+        Vec::new()
+    } else {
+        channel_ranges
+    };
     let blocks = quaternion_blocks(&model.feature_names);
+    model.max_turns = blocks
+        .iter()
+        .map(|&b| {
+            features
+                .values()
+                .flat_map(|v| {
+                    v.chunks_exact(c)
+                        .zip(v.chunks_exact(c).skip(1))
+                        .map(move |(f, g)| turn_degrees(&f[b..b + 4], &g[b..b + 4]))
+                })
+                .fold(0.0f32, f32::max)
+        })
+        .collect();
     let shared: &Model = model;
+    // The raw channel of each relative position curve, where a take's start is kept.
+    let starts: Vec<(usize, usize)> = super::relative_curves(shared)
+        .into_iter()
+        .filter_map(|k| {
+            let name = &shared.feature_names[k];
+            Some((k, shared.channels.iter().position(|ch| ch == name)?))
+        })
+        .collect();
     let facts: Vec<Facts> = (0..shared.clusters.len())
         .into_par_iter()
         .map_init(
             || (super::check::warper(shared), Warp::default()),
-            |(w, warp), gi| cluster_facts(shared, gi, &features, &blocks, w, warp),
+            |(w, warp), gi| {
+                let mut f = cluster_facts(shared, gi, &features, &blocks, w, warp);
+                f.start(shared, gi, &firsts, &starts);
+                f
+            },
         )
         .collect();
     for (g, f) in model.clusters.iter_mut().zip(facts) {
@@ -237,6 +298,33 @@ struct Facts {
     draw: Option<Draw>,
 }
 
+impl Facts {
+    /// Sets [`Draw::start`]: per relative position curve `(feature, raw channel)` of
+    /// `starts`, the mean of the members' first raw frames (`firsts`, by source).
+    fn start(
+        &mut self,
+        model: &Model,
+        gi: usize,
+        firsts: &HashMap<&str, Vec<f32>>,
+        starts: &[(usize, usize)],
+    ) {
+        let members: Vec<&Vec<f32>> = model.clusters[gi]
+            .member_sources
+            .iter()
+            .filter_map(|s| firsts.get(s.as_str()))
+            .collect();
+        if starts.is_empty() || members.is_empty() {
+            return;
+        }
+        let mut start = vec![0.0f32; model.curves()];
+        for &(k, ch) in starts {
+            let sum: f64 = members.iter().map(|f| f[ch] as f64).sum();
+            start[k] = (sum / members.len() as f64) as f32;
+        }
+        self.draw.get_or_insert_with(Draw::default).start = start;
+    }
+}
+
 /// `clips` made continuous and warped onto `proto` (its quaternions continuous), each
 /// turned into the prototype's hemispheres; `turned` marks the (frame, block) entries any
 /// clip was turned at.
@@ -259,10 +347,42 @@ fn warped_aligned(
             make_continuous(&mut v, c, blocks);
             w.warp_into(&p, &Sequence::from_values(&v, c), warp);
             let mut x = warp.warped.clone();
+            pick_ends(&mut x, &v, c, w.layout(), warp);
             align_to(&mut x, proto, c, blocks, turned);
             x
         })
         .collect()
+}
+
+/// Replaces the prototype's first and last frames of `warped` (member `member` warped
+/// along `warp`'s paths) by the member's frames next to the rest of the path: the last
+/// member frame its path pairs with the prototype's first frame, the first it pairs with
+/// the last. The warp averages every member frame a path's run of deletions meets, and a
+/// path starts with a long run wherever a member starts earlier than the prototype: that
+/// frame is then the mean pose of the member's opening, a pose the member never held,
+/// and the Gaussians there (Bandai's `run`: an upper arm's mean 32° from the next
+/// frame's, its spread nine times as wide) turned generated takes by more than any
+/// training clip turns in one frame.
+fn pick_ends(warped: &mut [f32], member: &[f32], c: usize, layout: &Layout, warp: &Warp) {
+    let n = warped.len() / c;
+    if n == 0 || member.is_empty() {
+        return;
+    }
+    for (path, &(s, e)) in warp.paths.iter().zip(&layout.ranges) {
+        let (s, e) = (s as usize, e as usize);
+        let first = path.iter().filter(|p| p.0 == 0).map(|p| p.1).max();
+        let last = path
+            .iter()
+            .filter(|p| p.0 as usize == n - 1)
+            .map(|p| p.1)
+            .min();
+        for (t, j) in [(0, first), (n - 1, last)] {
+            if let Some(j) = j {
+                let j = j as usize;
+                warped[t * c + s..t * c + e].copy_from_slice(&member[j * c + s..j * c + e]);
+            }
+        }
+    }
 }
 
 fn cluster_facts(
@@ -311,6 +431,23 @@ fn cluster_facts(
                 .fold(f32::INFINITY, f32::min)
         })
         .collect();
+    // The first and last frames are the members' own there (`pick_ends`), not the
+    // trained averages.
+    let end = |t: usize| t == 0 || t + 1 == g.frames;
+    let params = |q: usize, mean: &mut [f32], variance: &mut [f32], m: f64| {
+        mean[q] = m as f32;
+        if n >= 2 {
+            let ss: f64 = warped.iter().map(|x| (x[q] as f64 - m).powi(2)).sum();
+            variance[q] = ((ss / (n - 1) as f64) as f32).max(floor[q % c]);
+        }
+    };
+    for t in [0, g.frames - 1] {
+        for k in (0..c).filter(|k| !blocks.iter().any(|&b| (b..b + 4).contains(k))) {
+            let q = t * c + k;
+            let m = warped.iter().map(|x| x[q] as f64).sum::<f64>() / n as f64;
+            params(q, &mut mean, &mut variance, m);
+        }
+    }
     for t in 0..g.frames {
         for (j, &b) in blocks.iter().enumerate() {
             let at = t * c + b..t * c + b + 4;
@@ -324,15 +461,11 @@ fn cluster_facts(
                 .map(|(q, &m)| (g.mean[q] as f64 - m).powi(2))
                 .sum::<f64>()
                 .sqrt();
-            if !turned[t * nb + j] && apart <= MEAN_APART {
+            if !turned[t * nb + j] && apart <= MEAN_APART && !end(t) {
                 continue;
             }
             for (q, &m) in at.zip(&mu) {
-                mean[q] = m as f32;
-                if n >= 2 {
-                    let ss: f64 = warped.iter().map(|x| (x[q] as f64 - m).powi(2)).sum();
-                    variance[q] = ((ss / (n - 1) as f64) as f32).max(floor[q % c]);
-                }
+                params(q, &mut mean, &mut variance, m);
             }
         }
     }
@@ -355,12 +488,19 @@ fn cluster_facts(
     }
 }
 
-/// The time scale, seconds, of the members' standardised deviations from the mean, from
-/// their lag-1 autocorrelation: a Gaussian kernel of width w frames gives exp(−1/4w²), so
-/// w = √(−1 / 4 ln ρ). Pooled over members and curves (`deviation_time`), and per curve
-/// pooled over members ([`Draw::times`]): pooled over curves, the many curves whose
-/// deviations jitter set the scale of the few that carry the motion, and a walk's hips
-/// and legs then jitter by tens of degrees a frame. `None` and empty below two members.
+/// The time scale, seconds, of the members' standardised deviations from the mean.
+/// A Gaussian kernel of width w frames correlates values `d` frames apart by
+/// exp(−d²/4w²). Warped members are not that smooth at lag 1: the warp holds a member
+/// frame over two prototype frames and skips one elsewhere, a step of white "nugget" on
+/// top of the member's smooth departure, which lowers every lag's correlation by the same
+/// factor. The ratio of the lag-2 to the lag-1 correlation, exp(−3/4w²), is free of that
+/// factor: w = √(−3 / 4 ln(ρ₂/ρ₁)). Fitted from lag 1 alone, Bandai's `run` and `walk`
+/// curves got 1–2 frames and their takes turned a joint by more than any training clip
+/// does in one frame. Where ρ₁ is too small for the ratio to mean anything
+/// ([`MIN_LAG1`]), or the ratio gives less, w = √(−1 / 4 ln ρ₁). Pooled over members and
+/// curves (`deviation_time`), and per curve pooled over members ([`Draw::times`]):
+/// pooled over curves, the many curves whose deviations jitter set the scale of the few
+/// that carry the motion. `None` and empty below two members.
 fn deviation_times(
     warped: &[Vec<f32>],
     mean: &[f32],
@@ -369,8 +509,8 @@ fn deviation_times(
     c: usize,
     frame_time: f32,
 ) -> (Option<f32>, Vec<f32>) {
-    let mut num = vec![0.0f64; c];
-    let mut den = vec![0.0f64; c];
+    // Per curve: Σ z², Σ z_t z_{t−1}, Σ z_t z_{t−2}.
+    let mut sums = vec![[0.0f64; 3]; c];
     for x in warped {
         let z: Vec<f64> = x
             .iter()
@@ -378,33 +518,48 @@ fn deviation_times(
             .zip(variance)
             .map(|((&x, &m), &s)| (x as f64 - m as f64) / (s as f64).sqrt())
             .collect();
-        for k in 0..c {
+        for (k, s) in sums.iter_mut().enumerate() {
             for t in 0..frames {
                 let a = z[t * c + k];
-                den[k] += a * a;
+                s[0] += a * a;
                 if t > 0 {
-                    num[k] += a * z[(t - 1) * c + k];
+                    s[1] += a * z[(t - 1) * c + k];
+                }
+                if t > 1 {
+                    s[2] += a * z[(t - 2) * c + k];
                 }
             }
         }
     }
-    let time = |num: f64, den: f64| {
-        let rho = (num / den).clamp(1e-6, 0.999_999);
-        let frames = (-1.0 / (4.0 * rho.ln())).sqrt();
+    let time = |s: [f64; 3]| {
+        let rho1 = (s[1] / s[0]).clamp(1e-6, 0.999_999);
+        let lag1 = (-1.0 / (4.0 * rho1.ln())).sqrt();
+        let ratio = s[2] / s[1];
+        let frames = if rho1 >= MIN_LAG1 && ratio > 0.0 && ratio < 1.0 {
+            (-3.0 / (4.0 * ratio.ln())).sqrt().max(lag1)
+        } else {
+            lag1
+        };
         (frames * frame_time as f64) as f32
     };
     if warped.len() < 2 {
         return (None, Vec::new());
     }
-    let (n, d) = (num.iter().sum::<f64>(), den.iter().sum::<f64>());
-    let pooled = (d > 0.0).then(|| time(n, d));
+    let total = sums
+        .iter()
+        .fold([0.0f64; 3], |a, s| [a[0] + s[0], a[1] + s[1], a[2] + s[2]]);
+    let pooled = (total[0] > 0.0).then(|| time(total));
     let Some(p) = pooled else {
         return (None, Vec::new());
     };
-    let times = num
+    let times = sums
         .iter()
-        .zip(&den)
-        .map(|(&n, &d)| if d > 0.0 { time(n, d) } else { p })
+        .map(|&s| if s[0] > 0.0 { time(s) } else { p })
         .collect();
     (pooled, times)
 }
+
+/// The least lag-1 correlation at which [`deviation_times`] reads the time scale from the
+/// ratio of lags 2 and 1: below it the deviations are near white, and the ratio of two
+/// small sums is mostly noise.
+const MIN_LAG1: f64 = 0.3;

@@ -17,6 +17,49 @@ fn euler_of_quaternion(q: [f64; 4], axes: &[(usize, u8)]) -> [f64; 3] {
     q.to_euler(axes).map(f64::to_degrees)
 }
 
+/// How far, degrees, `v` lies outside `[lo, hi]` at its nearest turn (`v + 360 k`).
+fn outside_turns(v: f64, [lo, hi]: [f32; 2]) -> f64 {
+    let (lo, hi) = (lo as f64, hi as f64);
+    (-2..=2)
+        .map(|k| {
+            let x = v + 360.0 * k as f64;
+            (lo - x).max(x - hi).max(0.0)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// How far, degrees summed over a joint's three angles, the first Euler triple must lie
+/// outside the channels' ranges before [`pick_triple`] writes the other.
+const TRIPLE_OUTSIDE: f64 = 5.0;
+
+/// Of the two Euler triples of one rotation about three different axes, `e` (as
+/// [`Quat::to_euler`] gives it, `|b| ≤ 90`) and `(a + 180, 180 − b, c + 180)`, the second
+/// where it lies inside the joint's channel ranges over the training clips (`ranges`, one
+/// per angle) and `e` lies over [`TRIPLE_OUTSIDE`] outside them, else `e`. Chosen by which
+/// is less outside, a joint whose two triples are both a little outside (Bandai's upper
+/// legs near half a turn) swapped between them from frame to frame, and the channels'
+/// limit then bent the two differently: a turn of 150° in a frame. Captures write either: Bandai's exporter the
+/// first, frame by frame (the loader then unwraps whole turns), but a knee bent past 90°
+/// about its middle axis is often written the second way, and its ranges are in that
+/// triple: written the first way, all three channels leave their ranges at once.
+fn pick_triple(e: [f64; 3], ranges: &[[f32; 2]]) -> [f64; 3] {
+    if ranges.len() != 3 {
+        return e;
+    }
+    let outside = |x: &[f64; 3]| -> f64 {
+        x.iter()
+            .zip(ranges)
+            .map(|(&v, &r)| outside_turns(v, r))
+            .sum()
+    };
+    let other = [e[0] + 180.0, 180.0 - e[1], e[2] + 180.0];
+    if outside(&other) <= 1e-6 && outside(&e) > TRIPLE_OUTSIDE {
+        other
+    } else {
+        e
+    }
+}
+
 /// How one joint's raw channels are rebuilt.
 #[derive(Clone, Debug)]
 struct JointInverse {
@@ -27,6 +70,8 @@ struct JointInverse {
     feat_rot: Option<usize>,
     /// (raw index, feature index) of each position channel the features keep.
     pos: Vec<(usize, usize)>,
+    /// The training range of each rotation channel (as `rot`); empty without ranges.
+    ranges: Vec<[f32; 2]>,
 }
 
 /// The inverse of a model's feature map (for maps that keep absolute poses).
@@ -58,12 +103,22 @@ impl Inverse {
                 }
             }
         }
-        Inverse::build(
+        let mut inverse = Inverse::build(
             model.features.rotation,
             &model.channels,
             &model.feature_names,
             fill,
-        )
+        );
+        if model.channel_ranges.len() == model.channels.len() {
+            for j in &mut inverse.joints {
+                j.ranges = j
+                    .rot
+                    .iter()
+                    .map(|&(i, _)| model.channel_ranges[i])
+                    .collect();
+            }
+        }
+        inverse
     }
 
     /// Built from raw channel names and the feature names a map of `rotation` made of
@@ -88,6 +143,7 @@ impl Inverse {
                         rot: Vec::new(),
                         feat_rot: None,
                         pos: Vec::new(),
+                        ranges: Vec::new(),
                     });
                     pos_raw.push(Vec::new());
                     order.len() - 1
@@ -132,6 +188,12 @@ impl Inverse {
         }
     }
 
+    /// The rest value of raw channel `i` (the skeleton's, 0 without one), what channels
+    /// no feature describes are filled with.
+    pub(super) fn rest_of(&self, i: usize) -> f32 {
+        self.fill.get(i).copied().unwrap_or(0.0)
+    }
+
     /// Raw channel frames (time-major, the model's channel order) of `frames` feature
     /// frames; rotations unwrapped along time.
     pub(super) fn raw(&self, features: &[f32], frames: usize) -> Vec<f32> {
@@ -161,7 +223,7 @@ impl Inverse {
                     }
                     Rotation::Quaternion => {
                         let q = [f[o], f[o + 1], f[o + 2], f[o + 3]].map(|v| v as f64);
-                        euler_of_quaternion(q, &j.rot)
+                        pick_triple(euler_of_quaternion(q, &j.rot), &j.ranges)
                     }
                     Rotation::Expmap => {
                         let v = [f[o], f[o + 1], f[o + 2]].map(|v| (v as f64).to_radians());
@@ -172,7 +234,7 @@ impl Inverse {
                             let s = (angle * 0.5).sin() / angle;
                             [(angle * 0.5).cos(), v[0] * s, v[1] * s, v[2] * s]
                         };
-                        euler_of_quaternion(q, &j.rot)
+                        pick_triple(euler_of_quaternion(q, &j.rot), &j.ranges)
                     }
                 };
                 for (&(i, _), a) in j.rot.iter().zip(angles) {

@@ -126,6 +126,95 @@ pub struct Generator<'a> {
     relative: Vec<usize>,
 }
 
+/// The position curves the feature map makes relative to each clip's first frame.
+pub(super) fn relative_curves(model: &Model) -> Vec<usize> {
+    if !model.features.relative_positions {
+        return Vec::new();
+    }
+    (0..model.curves())
+        .filter(|&k| {
+            model.feature_names[k]
+                .to_ascii_lowercase()
+                .ends_with("position")
+        })
+        .collect()
+}
+
+/// The share of a range, at each end, over which [`soft_limit`] bends values in.
+pub const KNEE: f32 = 0.05;
+
+/// `v` kept inside `[lo, hi]` without a corner: as it is in the middle of the range, and
+/// within [`KNEE`] × the range's width of either end bent in along a `tanh`, which meets
+/// the line with its slope (so a curve through the knee stays smooth) and reaches the end
+/// only at infinity (so every value stays strictly inside). A hard clip would hold a
+/// joint still at its limit and turn it there with a corner.
+pub fn soft_limit(v: f32, lo: f32, hi: f32) -> f32 {
+    if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
+        return lo;
+    }
+    let (v, lo, hi) = (v as f64, lo as f64, hi as f64);
+    let m = KNEE as f64 * (hi - lo);
+    let (a, b) = (lo + m, hi - m);
+    let bent = if v > b {
+        b + m * ((v - b) / m).tanh()
+    } else if v < a {
+        a - m * ((a - v) / m).tanh()
+    } else {
+        v
+    };
+    // Far out, tanh is 1 and the sum can round a hair past the end.
+    (bent as f32).clamp(lo as f32, hi as f32)
+}
+
+/// The share of a joint's largest turn per frame over which a take's turns are bent in.
+pub const TURN_KNEE: f32 = 0.2;
+
+/// A turn of `angle` degrees bent in below `most` (the training clips' largest): as it is
+/// up to `(1 − TURN_KNEE) × most`, then along a `tanh` that meets it with its slope and
+/// reaches `most` only at infinity.
+fn turn_limit(angle: f32, most: f32) -> f32 {
+    let m = TURN_KNEE * most;
+    let knee = most - m;
+    if angle <= knee || m <= 0.0 {
+        angle.min(most)
+    } else {
+        knee + m * ((angle - knee) / m).tanh()
+    }
+}
+
+/// Sets `b` to the rotation `share` of the way from `a` to `b` along the shortest arc (`b`
+/// in `a`'s hemisphere first), of [`QUATERNION_LENGTH`].
+fn slerp_into(a: &[f32; 4], b: &mut [f32], share: f32) {
+    let unit = |q: &[f32]| {
+        let n = q.iter().map(|v| (*v as f64).powi(2)).sum::<f64>().sqrt();
+        let mut u = [0.0f64; 4];
+        for (u, v) in u.iter_mut().zip(q) {
+            *u = *v as f64 / n.max(1e-12);
+        }
+        u
+    };
+    let p = unit(a);
+    let mut q = unit(b);
+    let mut d: f64 = p.iter().zip(&q).map(|(x, y)| x * y).sum();
+    if d < 0.0 {
+        q.iter_mut().for_each(|v| *v = -*v);
+        d = -d;
+    }
+    let theta = d.min(1.0).acos();
+    let s = share as f64;
+    let (wa, wb) = if theta < 1e-9 {
+        (1.0 - s, s)
+    } else {
+        (
+            ((1.0 - s) * theta).sin() / theta.sin(),
+            (s * theta).sin() / theta.sin(),
+        )
+    };
+    for (k, v) in b.iter_mut().take(4).enumerate() {
+        *v = ((wa * p[k] + wb * q[k]) * QUATERNION_LENGTH as f64) as f32;
+    }
+}
+
 /// A 64-bit mix (splitmix64's finaliser): one independent seed per (seed, cluster, take).
 fn mix(mut z: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
@@ -169,17 +258,7 @@ impl<'a> Generator<'a> {
             config,
             inverse,
             blocks: describe::quaternion_blocks(&model.feature_names),
-            relative: if model.features.relative_positions {
-                (0..model.curves())
-                    .filter(|&k| {
-                        model.feature_names[k]
-                            .to_ascii_lowercase()
-                            .ends_with("position")
-                    })
-                    .collect()
-            } else {
-                Vec::new()
-            },
+            relative: relative_curves(model),
         })
     }
 
@@ -227,7 +306,13 @@ impl<'a> Generator<'a> {
                 f[k] -= start;
             }
         }
-        self.clamp(&mut aligned, &mean);
+        self.limit(&mut aligned, &mean);
+        // q and −q are one rotation, and the means drawn around are in the trained
+        // hemisphere at some frames and the aligned one at others: made continuous, the
+        // tempo's resampling interpolates between neighbouring poses, not through the
+        // origin to a rotation neither frame has.
+        let mut continuous = aligned.clone();
+        describe::make_continuous(&mut continuous, c, &self.blocks);
         let frames = match (
             self.config.frames,
             g.member_frames.iter().min(),
@@ -237,8 +322,11 @@ impl<'a> Generator<'a> {
             (None, Some(&lo), Some(&hi)) => rng.gen_range(lo..=hi).max(2),
             _ => n.max(2),
         };
-        let timed = resample(&aligned, n, c, frames);
-        let values = self.inverse.raw(&timed, frames);
+        let mut timed = resample(&continuous, n, c, frames);
+        self.limit_turns(&mut timed);
+        self.place(&mut timed, cluster);
+        let mut values = self.inverse.raw(&timed, frames);
+        self.limit_channels(&mut values);
         let raw = Motion::new(
             m.channels.clone(),
             m.frame_time,
@@ -252,33 +340,47 @@ impl<'a> Generator<'a> {
         })
     }
 
-    /// Keeps every value inside its feature curve's training range: no value beyond what
-    /// the training clips reached. The ranges hold features in the map's hemisphere
-    /// (`w ≥ 0`) while a take's quaternions follow `mean`'s (the Gaussians' means,
-    /// continuous along time), so each quaternion is compared in the map's hemisphere and
-    /// then turned into the hemisphere of the mean's at its frame. Not back to the one it
-    /// was drawn in: a deviation that carried `w` across 0 would come back as the far side
-    /// of the sphere from its neighbours, and resampling between the two spins the joint
-    /// the long way round (a knee bent backwards for a frame or two on Bandai's `run`).
-    fn clamp(&self, aligned: &mut [f32], mean: &[f32]) {
+    /// Keeps every value inside its feature curve's training range (quaternion
+    /// components clamped, other curves [`soft_limit`]): no value beyond what the
+    /// training clips reached. The ranges hold features in the
+    /// map's hemisphere (`w ≥ 0`) while a take's quaternions follow `mean`'s (the
+    /// Gaussians' means), so each quaternion is compared in the map's hemisphere and then
+    /// turned into the hemisphere of the mean's at its frame. Not back to the one it was
+    /// drawn in: a deviation that carried `w` across 0 would come back as the far side of
+    /// the sphere from its neighbours, and resampling between the two spins the joint the
+    /// long way round (a knee bent backwards for a frame or two on Bandai's `run`).
+    fn limit(&self, aligned: &mut [f32], mean: &[f32]) {
         let ranges = &self.model.feature_ranges;
         if ranges.is_empty() {
             return;
         }
         let c = ranges.len();
+        // Quaternion components are clamped: their box is a crude stand-in for a joint's
+        // range, and bent in softly, a near-still joint's narrow box moved its component
+        // into the knee at every frame, where normalising moved the others by many
+        // standard deviations. The channels then bend them in softly
+        // ([`Generator::limit_channels`]).
+        let mut quaternion = vec![false; c];
+        for &b in &self.blocks {
+            quaternion[b..b + 4].iter_mut().for_each(|q| *q = true);
+        }
+        let limit = |f: &mut [f32]| {
+            for ((v, &[lo, hi]), &q) in f.iter_mut().zip(ranges).zip(&quaternion) {
+                *v = if q {
+                    v.clamp(lo, hi)
+                } else {
+                    soft_limit(*v, lo, hi)
+                };
+            }
+        };
         for (f, mu) in aligned.chunks_exact_mut(c).zip(mean.chunks_exact(c)) {
             for &b in &self.blocks {
                 if f[b] < 0.0 {
                     negate4(&mut f[b..]);
                 }
             }
-            let clamp = |f: &mut [f32]| {
-                for (v, &[lo, hi]) in f.iter_mut().zip(ranges) {
-                    *v = v.clamp(lo, hi);
-                }
-            };
-            clamp(f);
-            // A clamped quaternion is no longer of the map's length, and the inverse
+            limit(f);
+            // A limited quaternion is no longer of the map's length, and the inverse
             // normalises it, which can push a component back out: alternating the two
             // settles near the unit sphere inside the box.
             for _ in 0..QUATERNION_PASSES {
@@ -289,12 +391,121 @@ impl<'a> Generator<'a> {
                         q.iter_mut().for_each(|v| *v *= QUATERNION_LENGTH / n);
                     }
                 }
-                clamp(f);
+                limit(f);
             }
             for &b in &self.blocks {
                 if describe::dot4(&f[b..], &mu[b..]) < 0.0 {
                     negate4(&mut f[b..]);
                 }
+            }
+        }
+    }
+
+    /// Keeps every joint's turn from one frame of `timed` to the next below the most any
+    /// training clip turns it ([`Model::max_turns`]), bending larger turns in as
+    /// [`soft_limit`] bends values (from [`1 − TURN_KNEE`](TURN_KNEE) of the most on). A
+    /// take's Gaussians widen over its last frames where the members end in different
+    /// phases (Bandai's `run`: a knee's spread grows ninefold over three frames, and the
+    /// small clusters' variance scale doubles that), and a deviation drawn there moved the
+    /// knee by over 100° in a frame. Limited outward from the middle frame, so a take keeps
+    /// its drawn middle and lags behind its draw only where it would have turned too fast.
+    fn limit_turns(&self, timed: &mut [f32]) {
+        let limits = &self.model.max_turns;
+        let c = self.model.curves();
+        if limits.len() != self.blocks.len() || timed.len() < 2 * c {
+            return;
+        }
+        let frames = timed.len() / c;
+        let mid = frames / 2;
+        for (&b, &most) in self.blocks.iter().zip(limits) {
+            if most.is_nan() || most <= 0.0 {
+                continue;
+            }
+            let order = (mid + 1..frames)
+                .map(|t| (t - 1, t))
+                .chain((0..mid).rev().map(|t| (t + 1, t)));
+            for (from, to) in order {
+                let prev: [f32; 4] = timed[from * c + b..from * c + b + 4].try_into().unwrap();
+                let cur = &mut timed[to * c + b..to * c + b + 4];
+                let angle = describe::turn_degrees(&prev, cur);
+                let bent = turn_limit(angle, most);
+                if bent < angle {
+                    slerp_into(&prev, cur, bent / angle);
+                }
+            }
+        }
+    }
+
+    /// Moves the relative position curves of `timed` (which start at 0) to where the
+    /// cluster's members started ([`crate::model::Draw::start`]; in older models, the
+    /// channel's mean over the training clips, the skeleton's rest value), so a take's
+    /// root stands at the members' height and place rather than on the floor at the origin.
+    fn place(&self, timed: &mut [f32], cluster: usize) {
+        if self.relative.is_empty() {
+            return;
+        }
+        let c = self.model.curves();
+        let start = self.model.clusters[cluster]
+            .draw
+            .as_ref()
+            .map(|d| d.start.as_slice())
+            .filter(|s| s.len() == c);
+        for &k in &self.relative {
+            let at = match start {
+                Some(s) => s[k],
+                None => {
+                    let name = &self.model.feature_names[k];
+                    let i = self.model.channels.iter().position(|ch| ch == name);
+                    i.map_or(0.0, |i| self.inverse.rest_of(i))
+                }
+            };
+            for f in timed.chunks_exact_mut(c) {
+                f[k] += at;
+            }
+        }
+    }
+
+    /// Keeps every raw channel of `values` (time-major, the model's channels) inside its
+    /// range over the training clips ([`Model::channel_ranges`], [`soft_limit`]): the
+    /// joint ranges a BVH file of the take shows, channel by channel. A rotation channel
+    /// is first moved by the whole turns that put most of it inside its range (the
+    /// loader unwraps each clip along time from where it starts, so 190° in one clip is
+    /// −170° in another). Models from before version 6 have no channel ranges.
+    fn limit_channels(&self, values: &mut [f32]) {
+        let ranges = &self.model.channel_ranges;
+        let r = self.model.channels.len();
+        if ranges.len() != r || values.is_empty() {
+            return;
+        }
+        for (i, &[lo, hi]) in ranges.iter().enumerate() {
+            if self.model.channels[i]
+                .to_ascii_lowercase()
+                .ends_with("rotation")
+            {
+                let outside = |shift: f32| -> f32 {
+                    values
+                        .iter()
+                        .skip(i)
+                        .step_by(r)
+                        .map(|&v| (lo - (v + shift)).max(v + shift - hi).max(0.0))
+                        .sum()
+                };
+                let shift = (-2..=2)
+                    .map(|k| 360.0 * k as f32)
+                    .min_by(|&a, &b| {
+                        outside(a)
+                            .total_cmp(&outside(b))
+                            .then(a.abs().total_cmp(&b.abs()))
+                    })
+                    .unwrap_or(0.0);
+                values
+                    .iter_mut()
+                    .skip(i)
+                    .step_by(r)
+                    .for_each(|v| *v += shift);
+            }
+            for v in values.iter_mut().skip(i).step_by(r) {
+                *v = soft_limit(*v, lo, hi);
             }
         }
     }

@@ -136,7 +136,7 @@ fn takes_depart_from_the_mean_by_sigma_and_smoothly() {
             );
             assert!(w.lag1 < 0.3, "white noise is not smooth: {w:?}");
         }
-        let mean = deviation_stats(model, cluster, &model.clusters[cluster].mean);
+        let mean = deviation_stats(model, cluster, &model.clusters[cluster].draw_mean());
         assert!(mean.z2 < 1e-9, "the mean has no deviation: {mean:?}");
     }
 }
@@ -354,6 +354,9 @@ fn quaternions_of_a_joint_near_half_a_turn_are_aligned_before_they_are_averaged(
     {
         (d.aligned, d.mean, d.variance) = (Vec::new(), Vec::new(), Vec::new());
     }
+    // The channels' ranges and the turn limit would hide it: they are other rules.
+    unaligned.channel_ranges.clear();
+    unaligned.max_turns.clear();
     let off = worst(&unaligned);
     assert!(off > 30.0, "without alignment the leg stays at {off:.1}°");
 }
@@ -418,4 +421,157 @@ fn takes_of_clusters_of_few_members_are_no_copies_and_keep_their_label() {
     }
     let (least_own, _, _) = measure(&own, &mut w);
     assert!(least_own < 1.0, "without the rule: {least_own:.2}");
+}
+
+/// The largest turn, degrees, from one frame of `take` (raw channels) to the next of
+/// every joint of `model` with quaternion features, in the order of `max_turns`.
+fn largest_turns(model: &Model, take: &Motion) -> Vec<f64> {
+    use crate::quat::Quat;
+    describe::quaternion_blocks(&model.feature_names)
+        .iter()
+        .map(|&b| {
+            let joint = model.feature_names[b].strip_suffix(".qw").unwrap();
+            let cols: Vec<(usize, u8)> = model
+                .channels
+                .iter()
+                .enumerate()
+                .filter_map(|(i, ch)| {
+                    let rest = ch.strip_prefix(joint)?.strip_prefix('.')?;
+                    let axis = "XYZ".find(rest.strip_suffix("rotation")?)? as u8;
+                    Some((take.index_of(ch).unwrap_or(i), axis))
+                })
+                .collect();
+            let rotations: Vec<Quat> = (0..take.frames())
+                .map(|t| {
+                    cols.iter().fold(Quat::IDENTITY, |q, &(k, axis)| {
+                        q.mul(Quat::axis_angle(
+                            axis,
+                            (take.frame(t)[k] as f64).to_radians(),
+                        ))
+                    })
+                })
+                .collect();
+            rotations
+                .windows(2)
+                .map(|w| angle(w[0], w[1]))
+                .fold(0.0, f64::max)
+        })
+        .collect()
+}
+
+#[test]
+fn no_take_turns_a_joint_faster_than_any_training_clip_does() {
+    // Three times the members' spread: deviations that, left alone, turn joints by more
+    // in a frame than the training clips ever do (checked below, so the test cannot pass
+    // with a model whose takes never come near the limits).
+    // The channels' ranges are another rule (bending one Euler angle of three turns the
+    // joint too): left out here.
+    let (_, trained) = trained();
+    let mut model = trained.clone();
+    model.channel_ranges.clear();
+    let model = &model;
+    let config = GenerateConfig {
+        spread: 3.0,
+        ..GenerateConfig::default()
+    };
+    let mut unlimited = model.clone();
+    unlimited.max_turns.clear();
+    let free = Generator::new(&unlimited, config.clone()).unwrap();
+    let g = Generator::new(model, config).unwrap();
+    assert_eq!(
+        model.max_turns.len(),
+        describe::quaternion_blocks(&model.feature_names).len()
+    );
+    let mut over = 0;
+    for cluster in 0..model.clusters.len() {
+        for take in 0..3 {
+            let free_turns = largest_turns(model, &free.sample(cluster, take).unwrap().raw);
+            over += free_turns
+                .iter()
+                .zip(&model.max_turns)
+                .filter(|(t, &most)| **t > 1.2 * most as f64)
+                .count();
+            let turns = largest_turns(model, &g.sample(cluster, take).unwrap().raw);
+            for (j, (t, &most)) in turns.iter().zip(&model.max_turns).enumerate() {
+                // Euler angles round the turn a little; the limit itself is below `most`.
+                assert!(
+                    *t <= most as f64 * 1.02 + 0.05,
+                    "cluster {cluster} take {take} joint {j}: {t:.2}° in a frame, training at most {most:.2}°"
+                );
+            }
+        }
+    }
+    assert!(
+        over > 0,
+        "no unlimited take turns faster than training: the test proves nothing"
+    );
+}
+
+#[test]
+fn takes_stay_inside_every_channel_range() {
+    // The channels' ranges narrowed to their middle half: most takes reach past them.
+    let (_, model) = trained();
+    let mut narrow = model.clone();
+    assert_eq!(narrow.channel_ranges.len(), narrow.channels.len());
+    for r in &mut narrow.channel_ranges {
+        let w = r[1] - r[0];
+        *r = [r[0] + 0.25 * w, r[1] - 0.25 * w];
+    }
+    let mut free = narrow.clone();
+    free.channel_ranges.clear();
+    let (g, f) = (
+        Generator::new(&narrow, GenerateConfig::default()).unwrap(),
+        Generator::new(&free, GenerateConfig::default()).unwrap(),
+    );
+    let r = narrow.channels.len();
+    let mut beyond = 0;
+    for cluster in 0..narrow.clusters.len() {
+        let take = g.sample(cluster, 0).unwrap().raw;
+        let loose = f.sample(cluster, 0).unwrap().raw;
+        for (i, &[lo, hi]) in narrow.channel_ranges.iter().enumerate() {
+            let col =
+                |m: &Motion| -> Vec<f32> { m.values.iter().skip(i).step_by(r).copied().collect() };
+            let (v, u) = (col(&take), col(&loose));
+            beyond += u.iter().filter(|&&x| x < lo || x > hi).count();
+            if hi > lo {
+                assert!(
+                    v.iter().all(|&x| x >= lo && x <= hi),
+                    "cluster {cluster}, {}: outside ({lo}, {hi}): {v:?}",
+                    narrow.channels[i]
+                );
+            }
+        }
+    }
+    assert!(
+        beyond > 0,
+        "no unlimited take leaves the narrowed ranges: the test proves nothing"
+    );
+}
+
+#[test]
+fn the_soft_limit_bends_values_in_without_a_corner() {
+    let (lo, hi) = (-2.0f32, 8.0f32);
+    let f = |v: f32| super::soft_limit(v, lo, hi);
+    // The middle of the range is left as it is.
+    for v in [-1.4, 0.0, 3.0, 7.4] {
+        assert_eq!(f(v), v);
+    }
+    // Monotone, inside, and its slope continuous: no step in it anywhere, so a curve
+    // through a bound keeps no corner (a clip's slope drops from 1 to 0 at the bound).
+    let h = 1e-3f32;
+    let slope = |v: f32| (f(v + h) - f(v - h)) / (2.0 * h);
+    let mut prev = slope(-20.0);
+    let mut v = -20.0f32;
+    while v < 30.0 {
+        assert!(f(v) >= lo && f(v) <= hi && f(v + 0.01) >= f(v), "at {v}");
+        let s = slope(v);
+        assert!(
+            (s - prev).abs() < 0.05,
+            "the slope jumps at {v}: {prev} to {s}"
+        );
+        prev = s;
+        v += 0.01;
+    }
+    assert!(f(1e6) <= hi && f(-1e6) >= lo);
+    assert_eq!(super::soft_limit(5.0, 1.0, 1.0), 1.0);
 }

@@ -398,6 +398,8 @@ pub fn fit_with_trees(
         // The hierarchy is the caller's to add: training sees motions, not files.
         skeleton: None,
         feature_ranges: Vec::new(),
+        channel_ranges: Vec::new(),
+        max_turns: Vec::new(),
         // Learned afterwards from held-out models, by `rescore::learn`.
         rescore: None,
         // Learned before, by `joint_weights::learn`; the caller records them.
