@@ -3,6 +3,7 @@
 
 use crate::common::cli::succeeded;
 use crate::common::data::bandai;
+use crate::common::svg::Svg;
 use motionwarp::eval::{self, CostNorm};
 use motionwarp::measure::MeasureKind;
 use motionwarp::motion::Motion;
@@ -214,10 +215,34 @@ fn model_leave_one_performer_out_on_synthetic_clips() {
     // Three classes: chance is a third.
     let acc = v["closed_set_accuracy"].as_f64().unwrap();
     assert!(acc > 0.6, "closed-set accuracy {acc}");
-    let svg = std::fs::read_to_string(&plot).unwrap();
+    // The picture: a shaded and an outlined cell per class and column (the last column
+    // the rejections), the counts in the cells adding up to the clips, every class named
+    // on both axes.
+    let svg = Svg::read(&plot);
+    let (k, clips) = (3, 18);
+    let cells = |fill_none: bool| {
+        svg.of("rect")
+            .filter(|m| m.num("width") == 44.0 && m.num("height") == 44.0)
+            .filter(|m| (m.attr("fill") == "none") == fill_none)
+            .count()
+    };
+    assert_eq!((cells(false), cells(true)), (k * (k + 1), k * (k + 1)));
+    let texts = svg.texts();
+    let counted: usize = texts.iter().filter_map(|t| t.parse::<usize>().ok()).sum();
+    assert_eq!(counted, clips, "{texts:?}");
+    for c in ["wave", "squat", "bow"] {
+        assert_eq!(
+            texts.iter().filter(|t| **t == c).count(),
+            2,
+            "{c}: {texts:?}"
+        );
+    }
+    assert!(texts.contains(&"rejected"), "{texts:?}");
     assert!(
-        svg.starts_with("<svg") && svg.contains("squat"),
-        "not an SVG confusion plot"
+        texts
+            .iter()
+            .any(|t| t.starts_with("accuracy") && t.ends_with(&format!(" of {clips})"))),
+        "{texts:?}"
     );
     // A setting that does not exist is a clear error.
     let bad = bin()

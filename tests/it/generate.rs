@@ -2,6 +2,7 @@
 //! takes back, check them, draw them; and the errors that say what to do.
 
 use crate::common::cli::succeeded;
+use crate::common::svg::Svg;
 use assert_cmd::Command;
 use motionwarp::bvh;
 use motionwarp::model::Model;
@@ -115,24 +116,17 @@ fn generated_takes_read_back_are_labelled_novel_within_range_and_drawn() {
     );
 
     // The picture: the ± 2σ band, the mean and one curve per take of the first cluster.
-    let text = std::fs::read_to_string(&svg).unwrap();
-    let doc = roxmltree::Document::parse(&text).expect("well-formed SVG");
-    let polylines = doc
-        .descendants()
-        .filter(|n| n.tag_name().name() == "polyline")
-        .filter(|n| {
-            n.attribute("points")
-                .unwrap_or("")
-                .split_whitespace()
-                .count()
-                == model.clusters[0].frames
-        })
-        .count();
-    assert!(polylines >= 6, "mean + 5 takes, got {polylines}");
-    assert!(doc.descendants().any(|n| n.tag_name().name() == "polygon"));
-    assert!(doc
-        .descendants()
-        .filter_map(|n| n.text())
+    let pic = Svg::read(&svg);
+    let frames = model.clusters[0].frames;
+    let curves = pic.of("polyline").filter(|m| m.points() == frames).count();
+    assert_eq!(curves, 6, "the mean and the 5 takes");
+    assert!(
+        pic.of("polygon").any(|m| m.points() == 2 * frames),
+        "no band"
+    );
+    assert!(pic
+        .texts()
+        .iter()
         .any(|t| t.contains("5 generated takes of cluster 0")));
 
     // The same seed writes the same bytes; another seed other takes.

@@ -3,6 +3,7 @@
 //! cut and every clip's name.
 
 use crate::common::cli::succeeded;
+use crate::common::svg;
 use assert_cmd::Command;
 use motionwarp::bvh::{self, Selection};
 use motionwarp::model::Model;
@@ -24,7 +25,8 @@ fn dataset(dir: &Path, per_class: usize, classes: &[&str]) {
     synth::write_dataset(dir, &cfg).unwrap();
 }
 
-/// The number of points of every `polyline` and `polygon` of the SVG, and its texts.
+/// The number of points and the stroke of every `polyline`, the number of points of every
+/// `polygon`, and the texts of the SVG (parsed and its root checked by [`svg::Svg::read`]).
 struct Svg {
     polylines: Vec<(usize, String)>,
     polygons: Vec<usize>,
@@ -32,31 +34,15 @@ struct Svg {
 }
 
 fn parse(path: &Path) -> Svg {
-    let text = std::fs::read_to_string(path).unwrap();
-    let doc = roxmltree::Document::parse(&text).expect("the SVG is well-formed XML");
-    assert_eq!(doc.root_element().tag_name().name(), "svg");
-    let points = |n: &roxmltree::Node| {
-        n.attribute("points")
-            .unwrap_or("")
-            .split_whitespace()
-            .count()
-    };
-    let mut svg = Svg {
-        polylines: Vec::new(),
-        polygons: Vec::new(),
-        texts: Vec::new(),
-    };
-    for n in doc.descendants() {
-        match n.tag_name().name() {
-            "polyline" => svg
-                .polylines
-                .push((points(&n), n.attribute("stroke").unwrap_or("").to_string())),
-            "polygon" => svg.polygons.push(points(&n)),
-            "text" => svg.texts.push(n.text().unwrap_or("").trim().to_string()),
-            _ => {}
-        }
+    let svg = svg::Svg::read(path);
+    Svg {
+        polylines: svg
+            .of("polyline")
+            .map(|m| (m.points(), m.attr("stroke").to_string()))
+            .collect(),
+        polygons: svg.of("polygon").map(|m| m.points()).collect(),
+        texts: svg.texts().into_iter().map(String::from).collect(),
     }
-    svg
 }
 
 #[test]

@@ -187,6 +187,7 @@ fn the_rule_survives_the_model_file_and_old_files_load_without_one() {
 #[test]
 fn eval_stream_scores_held_out_performers_and_draws_the_timeline() {
     use crate::common::cli::succeeded;
+    use crate::common::svg::Svg;
     let dir = tempfile::tempdir().unwrap();
     let clips = dir.path().join("clips");
     synth::write_dataset(
@@ -241,26 +242,51 @@ fn eval_stream_scores_held_out_performers_and_draws_the_timeline() {
     assert!(pooled["recall"].as_f64().unwrap() >= 0.9, "{v}");
     assert!(pooled["precision"].as_f64().unwrap() >= 0.9, "{v}");
 
-    let text = std::fs::read_to_string(&svg).unwrap();
-    let doc = roxmltree::Document::parse(&text).expect("the timeline is well-formed SVG");
-    let rects = doc.descendants().filter(|n| n.has_tag_name("rect")).count();
-    // The background, a bar per clip and per event, a legend swatch per class and its box.
-    assert!(
-        rects >= 1 + 21 + events + 7,
-        "{rects} rects for 21 clips and {events} events"
-    );
-    let texts: Vec<String> = doc
-        .descendants()
-        .filter(|n| n.has_tag_name("text"))
-        .filter_map(|n| n.text().map(|t| t.trim().to_string()))
+    // The picture: a bar per clip (truth) and per event, a black tick where each event's
+    // label came out, a lane per held-out performer and a legend swatch per class.
+    let pic = Svg::read(&svg);
+    // 60 pixels a lane (one per performer held out, one gap) and 60 for the axis.
+    assert_eq!((pic.width, pic.height), (1400, 60 + 60 * 3));
+    let bars = pic
+        .of("rect")
+        .filter(|m| !matches!(m.attr("fill"), "none" | "#FFFFFF") && m.num("height") > 8.0)
+        .count();
+    assert_eq!(bars, 21 + events, "bars for 21 clips and {events} events");
+    let ticks: Vec<_> = pic
+        .of("polyline")
+        .filter(|m| m.attr("stroke") == "#000000" && m.attr("stroke-width") == "2")
         .collect();
-    for p in ["p1", "p2", "p3"] {
+    assert_eq!(ticks.len(), events);
+    for t in &ticks {
+        let xs: Vec<&str> = t
+            .attr("points")
+            .split_whitespace()
+            .map(|p| p.split(',').next().unwrap())
+            .collect();
         assert!(
+            xs.len() == 2 && xs[0] == xs[1],
+            "a tick is upright: {}",
+            t.attr("points")
+        );
+    }
+    let texts = pic.texts();
+    for p in ["p1", "p2", "p3"] {
+        assert_eq!(
             texts
                 .iter()
-                .any(|t| t.starts_with(&format!("{p} gap 1.5 s"))),
-            "no lane for {p}: {texts:?}"
+                .filter(|t| t.starts_with(&format!("{p} gap 1.5 s")))
+                .count(),
+            1,
+            "one lane for {p}: {texts:?}"
         );
+    }
+    let swatches = pic
+        .of("rect")
+        .filter(|m| m.num("width") == 12.0 && m.num("height") == 8.0)
+        .count();
+    assert_eq!(swatches, synth::CLASSES.len(), "{texts:?}");
+    for c in synth::CLASSES {
+        assert!(texts.contains(&c), "no legend entry for {c}: {texts:?}");
     }
 }
 

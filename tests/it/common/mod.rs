@@ -3,3 +3,4 @@
 pub mod cli;
 pub mod counting_alloc;
 pub mod data;
+pub mod svg;
