@@ -10,7 +10,7 @@ use super::cpu::thread_cpu_seconds;
 use anyhow::{bail, Context};
 use motionwarp::measure::MeasureKind;
 use motionwarp::warp::{self, naive, Band, Layout, Mode, Sequence, WarpConfig, Warper};
-use rand::{rngs::StdRng, Rng, SeedableRng};
+use rand::{rngs::StdRng, SeedableRng};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -82,15 +82,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 const POOL: usize = 32;
 
 fn random_walks(rng: &mut StdRng, frames: usize, curves: usize) -> Sequence {
-    let mut v = vec![0.0f32; frames * curves];
-    for c in 0..curves {
-        let mut x: f32 = rng.gen_range(-90.0..90.0);
-        for t in 0..frames {
-            x += rng.gen_range(-3.0..3.0);
-            v[t * curves + c] = x;
-        }
-    }
-    Sequence::from_values(&v, curves)
+    Sequence::from_values(
+        &motionwarp::synth::random_walk(rng, frames, curves, 90.0, 3.0),
+        curves,
+    )
 }
 
 fn bench_warp(a: WarpArgs) -> anyhow::Result<()> {

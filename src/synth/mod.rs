@@ -439,6 +439,28 @@ pub fn write_stream(path: &Path, cfg: &StreamConfig) -> io::Result<Vec<TruthSpan
     Ok(spans)
 }
 
+/// The values of a random walk of `frames` frames and `curves` curves, frame-major (as
+/// `warp::Sequence::from_values` takes them): each curve starts uniformly within `±start`
+/// and moves by a uniform step within `±step` per frame. Input of the warp benchmarks and of
+/// the tests that compare searches, where the shape of a gesture does not matter.
+pub fn random_walk(
+    rng: &mut impl Rng,
+    frames: usize,
+    curves: usize,
+    start: f32,
+    step: f32,
+) -> Vec<f32> {
+    let mut v = vec![0.0f32; frames * curves];
+    for c in 0..curves {
+        let mut x: f32 = rng.gen_range(-start..start);
+        for t in 0..frames {
+            x += rng.gen_range(-step..step);
+            v[t * curves + c] = x;
+        }
+    }
+    v
+}
+
 /// Where [`write_stream`] puts the truth of the stream at `path`: the same name
 /// with the extension `truth.csv` (`demo.bvh` → `demo.truth.csv`).
 pub fn truth_path(path: &Path) -> PathBuf {

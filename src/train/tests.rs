@@ -11,15 +11,10 @@ fn walk(rng: &mut StdRng, curves: usize) -> Sequence {
 }
 
 fn walk_of(rng: &mut StdRng, frames: usize, curves: usize) -> Sequence {
-    let mut v = vec![0.0f32; frames * curves];
-    for c in 0..curves {
-        let mut x: f32 = rng.gen_range(-5.0..5.0);
-        for t in 0..frames {
-            x += rng.gen_range(-1.0..1.0);
-            v[t * curves + c] = x;
-        }
-    }
-    Sequence::from_values(&v, curves)
+    Sequence::from_values(
+        &crate::synth::random_walk(rng, frames, curves, 5.0, 1.0),
+        curves,
+    )
 }
 
 /// Whatever the hints say (here: random, so often farthest first), the pruned search

@@ -20,6 +20,12 @@ fn clips(per_class: usize, seed: u64, classes: &[&str]) -> (Vec<Motion>, Vec<Str
 
 fn no_progress(_: usize, _: usize) {}
 
+/// A model of `clips(per_class, seed, classes)` trained with `scoring`.
+fn trained(per_class: usize, seed: u64, classes: &[&str], scoring: Scoring) -> Model {
+    let (motions, labels) = clips(per_class, seed, classes);
+    fit(&motions, Some(&labels), &config(scoring), &no_progress).unwrap()
+}
+
 fn config(scoring: Scoring) -> TrainConfig {
     TrainConfig {
         scoring,
@@ -84,30 +90,25 @@ fn unsupervised_clustering_recovers_the_synthetic_classes() {
 #[test]
 fn labelled_model_classifies_fresh_clips() {
     for scoring in SCORINGS {
-        labelled_model_classifies_fresh_clips_with(scoring);
-    }
-}
-
-fn labelled_model_classifies_fresh_clips_with(scoring: Scoring) {
-    let (motions, labels) = clips(6, 1, &[]);
-    let model = fit(&motions, Some(&labels), &config(scoring), &no_progress).unwrap();
-    let (test, truth) = clips(4, 99, &[]);
-    let mut clf = Classifier::new(&model);
-    let mut right = 0;
-    let mut report = Vec::new();
-    for (m, t) in test.iter().zip(&truth) {
-        let d = clf.classify_motion(m).unwrap();
-        if d.label.as_deref() == Some(t.as_str()) {
-            right += 1;
-        } else {
-            report.push(format!("{} → {:?} (score {})", m.source, d.label, d.score));
+        let model = trained(6, 1, &[], scoring);
+        let (test, truth) = clips(4, 99, &[]);
+        let mut clf = Classifier::new(&model);
+        let mut right = 0;
+        let mut report = Vec::new();
+        for (m, t) in test.iter().zip(&truth) {
+            let d = clf.classify_motion(m).unwrap();
+            if d.label.as_deref() == Some(t.as_str()) {
+                right += 1;
+            } else {
+                report.push(format!("{} → {:?} (score {})", m.source, d.label, d.score));
+            }
         }
+        let acc = right as f64 / test.len() as f64;
+        assert!(
+            acc >= 0.9,
+            "{scoring:?}: accuracy {acc:.3}; wrong: {report:#?}"
+        );
     }
-    let acc = right as f64 / test.len() as f64;
-    assert!(
-        acc >= 0.9,
-        "{scoring:?}: accuracy {acc:.3}; wrong: {report:#?}"
-    );
 }
 
 /// Random-walk "motion" over the same channels: no model should claim it.
@@ -189,53 +190,49 @@ fn rest_is_rejected_by_the_energy_gate() {
 #[test]
 fn unrelated_motion_is_rejected() {
     for scoring in SCORINGS {
-        unrelated_motion_is_rejected_with(scoring);
-    }
-}
+        // Train without one gesture family; its clips and noise must come back rejected.
+        let held_out = "kick";
+        let known: Vec<&str> = CLASSES.iter().copied().filter(|c| *c != held_out).collect();
+        let (motions, labels) = clips(6, 3, &known);
+        let model = fit(&motions, Some(&labels), &config(scoring), &no_progress).unwrap();
+        let mut clf = Classifier::new(&model);
 
-fn unrelated_motion_is_rejected_with(scoring: Scoring) {
-    // Train without one gesture family; its clips and noise must come back rejected.
-    let held_out = "kick";
-    let known: Vec<&str> = CLASSES.iter().copied().filter(|c| *c != held_out).collect();
-    let (motions, labels) = clips(6, 3, &known);
-    let model = fit(&motions, Some(&labels), &config(scoring), &no_progress).unwrap();
-    let mut clf = Classifier::new(&model);
-
-    let (unknown, _) = clips(6, 4, &[held_out]);
-    let taken: Vec<String> = unknown
-        .iter()
-        .filter_map(|m| {
-            let d = clf.classify_motion(m).unwrap();
-            d.label.map(|l| format!("{} → {l} ({})", m.source, d.score))
-        })
-        .collect();
-    assert!(
-        taken.len() <= 1,
-        "held-out {held_out} clips accepted: {taken:#?}"
-    );
-
-    for seed in 0..5 {
-        let d = clf
-            .classify_motion(&noise_motion(&motions[0], seed))
-            .unwrap();
+        let (unknown, _) = clips(6, 4, &[held_out]);
+        let taken: Vec<String> = unknown
+            .iter()
+            .filter_map(|m| {
+                let d = clf.classify_motion(m).unwrap();
+                d.label.map(|l| format!("{} → {l} ({})", m.source, d.score))
+            })
+            .collect();
         assert!(
-            d.rejected && d.label.is_none(),
-            "noise {seed} accepted: {d:?}"
+            taken.len() <= 1,
+            "held-out {held_out} clips accepted: {taken:#?}"
+        );
+
+        for seed in 0..5 {
+            let d = clf
+                .classify_motion(&noise_motion(&motions[0], seed))
+                .unwrap();
+            assert!(
+                d.rejected && d.label.is_none(),
+                "noise {seed} accepted: {d:?}"
+            );
+        }
+
+        // And the known families still pass (rejection is not "reject everything").
+        let (fresh, truth) = clips(2, 5, &known);
+        let ok = fresh
+            .iter()
+            .zip(&truth)
+            .filter(|(m, t)| clf.classify_motion(m).unwrap().label.as_deref() == Some(t.as_str()))
+            .count();
+        assert!(
+            ok * 10 >= fresh.len() * 9,
+            "{ok}/{} known clips accepted",
+            fresh.len()
         );
     }
-
-    // And the known families still pass (rejection is not "reject everything").
-    let (fresh, truth) = clips(2, 5, &known);
-    let ok = fresh
-        .iter()
-        .zip(&truth)
-        .filter(|(m, t)| clf.classify_motion(m).unwrap().label.as_deref() == Some(t.as_str()))
-        .count();
-    assert!(
-        ok * 10 >= fresh.len() * 9,
-        "{ok}/{} known clips accepted",
-        fresh.len()
-    );
 }
 
 /// The likelihood's thresholds are learned from the members scored as the classifier
@@ -291,76 +288,64 @@ fn likelihood_thresholds_accept_every_training_member() {
 #[test]
 fn model_file_round_trip_classifies_identically() {
     for scoring in SCORINGS {
-        model_file_round_trip_classifies_identically_with(scoring);
+        let model = trained(4, 21, &["wave", "punch", "squat"], scoring);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.json");
+        model.save(&path).unwrap();
+        let back = Model::load(&path).unwrap();
+        assert_eq!(back, model);
+        let (test, _) = clips(3, 22, &["wave", "punch", "squat", "bow"]);
+        let (mut a, mut b) = (Classifier::new(&model), Classifier::new(&back));
+        for m in &test {
+            let (da, db) = (a.classify_motion(m).unwrap(), b.classify_motion(m).unwrap());
+            assert_eq!(da, db, "{}", m.source);
+            assert_eq!(da.score.to_bits(), db.score.to_bits(), "{}", m.source);
+        }
+        // No temporary file is left next to the model.
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(left.len(), 1);
     }
-}
-
-fn model_file_round_trip_classifies_identically_with(scoring: Scoring) {
-    let (motions, labels) = clips(4, 21, &["wave", "punch", "squat"]);
-    let model = fit(&motions, Some(&labels), &config(scoring), &no_progress).unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("m.json");
-    model.save(&path).unwrap();
-    let back = Model::load(&path).unwrap();
-    assert_eq!(back, model);
-    let (test, _) = clips(3, 22, &["wave", "punch", "squat", "bow"]);
-    let (mut a, mut b) = (Classifier::new(&model), Classifier::new(&back));
-    for m in &test {
-        let (da, db) = (a.classify_motion(m).unwrap(), b.classify_motion(m).unwrap());
-        assert_eq!(da, db, "{}", m.source);
-        assert_eq!(da.score.to_bits(), db.score.to_bits(), "{}", m.source);
-    }
-    // No temporary file is left next to the model.
-    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
-    assert_eq!(left.len(), 1);
 }
 
 #[test]
 fn pruning_never_changes_a_decision() {
     for scoring in SCORINGS {
-        pruning_never_changes_a_decision_with(scoring);
+        let model = trained(5, 31, &[], scoring);
+        let (test, _) = clips(3, 32, &[]);
+        let mut fast = Classifier::new(&model);
+        let mut slow = Classifier::new(&model);
+        slow.set_pruning(false);
+        let mut inputs: Vec<Motion> = test.clone();
+        inputs.extend((0..3).map(|s| noise_motion(&test[0], s)));
+        // Truncated clips exercise the gates near their edges.
+        inputs.extend(test.iter().map(|m| m.slice(0, m.frames() * 2 / 3)));
+        for m in &inputs {
+            let (a, b) = (
+                fast.classify_motion(m).unwrap(),
+                slow.classify_motion(m).unwrap(),
+            );
+            assert_eq!(a, b, "{}", m.source);
+            assert_eq!(a.score.to_bits(), b.score.to_bits(), "{}", m.source);
+        }
+        // The likelihood has no lower bound: every cluster is scored, nothing to prune.
+        if scoring == Scoring::Cost {
+            assert!(
+                fast.pruned() > 0,
+                "pruning never skipped anything: the test proves nothing"
+            );
+        }
+        assert_eq!(slow.pruned(), 0);
     }
-}
-
-fn pruning_never_changes_a_decision_with(scoring: Scoring) {
-    let (motions, labels) = clips(5, 31, &[]);
-    let model = fit(&motions, Some(&labels), &config(scoring), &no_progress).unwrap();
-    let (test, _) = clips(3, 32, &[]);
-    let mut fast = Classifier::new(&model);
-    let mut slow = Classifier::new(&model);
-    slow.set_pruning(false);
-    let mut inputs: Vec<Motion> = test.clone();
-    inputs.extend((0..3).map(|s| noise_motion(&test[0], s)));
-    // Truncated clips exercise the gates near their edges.
-    inputs.extend(test.iter().map(|m| m.slice(0, m.frames() * 2 / 3)));
-    for m in &inputs {
-        let (a, b) = (
-            fast.classify_motion(m).unwrap(),
-            slow.classify_motion(m).unwrap(),
-        );
-        assert_eq!(a, b, "{}", m.source);
-        assert_eq!(a.score.to_bits(), b.score.to_bits(), "{}", m.source);
-    }
-    // The likelihood has no lower bound: every cluster is scored, nothing to prune.
-    if scoring == Scoring::Cost {
-        assert!(
-            fast.pruned() > 0,
-            "pruning never skipped anything: the test proves nothing"
-        );
-    }
-    assert_eq!(slow.pruned(), 0);
 }
 
 #[test]
 fn closed_set_never_rejects_and_agrees_with_open_set_winners() {
-    let (motions, labels) = clips(4, 41, &["wave", "clap", "bow"]);
-    let model = fit(
-        &motions,
-        Some(&labels),
-        &TrainConfig::default(),
-        &no_progress,
-    )
-    .unwrap();
+    let model = trained(
+        4,
+        41,
+        &["wave", "clap", "bow"],
+        TrainConfig::default().scoring,
+    );
     let mut open = Classifier::new(&model);
     let mut closed = Classifier::new(&model);
     closed.set_open_set(false);
