@@ -18,7 +18,11 @@
 //!
 //! The rule is a logistic model over [`FEATURES`] (a handful of dimensionless numbers, so
 //! it stays explainable: each weight says how much a feature counts), standardised, with a
-//! threshold chosen to maximise F1 over the inner folds' candidates. It is stored in the
+//! threshold chosen to maximise F1 over the inner folds' candidates. The candidates are cut
+//! at each of [`LearnConfig::rest_scales`] × the segmenter's stillness threshold, a rule is
+//! fitted to each set, the segmenter's decisions are replayed with it on the inner folds'
+//! streams, and the scale whose events score the best F1 is kept with its rule
+//! ([`AcceptRule::rest_scale`]): how slow an unseen style may move and still be cut. It is stored in the
 //! model file ([`crate::model::Model::accept`]); a model without one spots with its gates
 //! only.
 
@@ -31,7 +35,7 @@ use serde::{Deserialize, Serialize};
 /// measures of the decision, then how the spotter cut the candidate (from
 /// [`CUT_FEATURES`] on). A rule reads any of them, by name, so a rule stays readable when
 /// features are added.
-pub const N_FEATURES: usize = 7;
+pub const N_FEATURES: usize = 9;
 
 /// The features, in order: what [`crate::classify::Classifier::evidence`] measures of a
 /// decision, then (from [`CUT_FEATURES`] on) what the segmenter knows of how it cut the
@@ -51,6 +55,12 @@ pub const FEATURES: [&str; N_FEATURES] = [
     "joined",
     // How many earlier segments were joined to it (0–3).
     "pieces_joined",
+    // |last − first| / path length by the segmenter's steady speed (over 0.2 s, so sensor
+    // noise counts little): a drift between poses goes straight even under noise.
+    "steady_directness",
+    // ln(the candidate's peak steady speed / the stillness threshold): noise and slow
+    // drifts barely cross the threshold, gestures peak well above it.
+    "log_peak_over_threshold",
 ];
 
 /// Where the segmenter's own features start in [`FEATURES`]: how it cut the candidate,
@@ -77,6 +87,21 @@ pub struct AcceptRule {
     pub positives: usize,
     /// See `positives`.
     pub negatives: usize,
+    /// The segmenter's stillness threshold the rule was learned with, as a multiple of the
+    /// configured one ([`crate::segment::SegmentConfig::rest_fraction`] and `noise_factor`):
+    /// chosen among [`LearnConfig::rest_scales`] by the F1 of the inner folds, so how slow a
+    /// movement may be and still count as one is learned from styles the held-out models
+    /// never saw. A segmenter using the rule cuts with it. 1 in models older than version 7.
+    #[serde(default = "one")]
+    pub rest_scale: f32,
+    /// The F1 the rule reaches over the inner folds' candidates (precision over what it
+    /// accepts, recall over every clip); 0 in models older than version 7.
+    #[serde(default)]
+    pub f1: f32,
+}
+
+fn one() -> f32 {
+    1.0
 }
 
 impl AcceptRule {
@@ -122,6 +147,9 @@ impl AcceptRule {
         }
         if !self.bias.is_finite() || !(0.0..=1.0).contains(&self.threshold) {
             return Err("accept.bias must be finite and accept.threshold in [0, 1]".into());
+        }
+        if !(self.rest_scale.is_finite() && self.rest_scale > 0.0) {
+            return Err("accept.rest_scale must be a positive number".into());
         }
         Ok(())
     }
@@ -198,6 +226,8 @@ impl AcceptRule {
             threshold: 0.5,
             positives,
             negatives: n - positives,
+            rest_scale: 1.0,
+            f1: 0.0,
         };
         // The threshold with the best F1 over the candidates: precision over what it
         // accepts, recall over every clip.
@@ -221,6 +251,7 @@ impl AcceptRule {
             }
         }
         rule.threshold = best.1.clamp(0.0, 1.0);
+        rule.f1 = best.0 as f32;
         Some(rule)
     }
 }
@@ -271,9 +302,9 @@ mod tests {
             let t = i as f32 / 40.0;
             // How the candidate was cut, alike in both: it says nothing here.
             let (j, k) = ((i % 2) as f32, (i % 3) as f32);
-            x.push([-1.0 + 0.3 * t, 0.0, 0.2, 0.0 + 0.1 * t, 0.5, j, k]);
+            x.push([-1.0 + 0.3 * t, 0.0, 0.2, 0.0 + 0.1 * t, 0.5, j, k, j, k]);
             y.push(true);
-            x.push([-0.8 + 0.3 * t, -0.5, 0.2, -0.9 + 0.1 * t, 0.3, j, k]);
+            x.push([-0.8 + 0.3 * t, -0.5, 0.2, -0.9 + 0.1 * t, 0.3, j, k, j, k]);
             y.push(false);
         }
         let rule = AcceptRule::fit(&x, &y, 40).expect("both classes");
@@ -292,7 +323,7 @@ mod tests {
         // Features are read by name: the same rule written in another order, or reading
         // fewer features, decides the same.
         let mut shuffled = rule.clone();
-        let order = [4, 2, 0, 6, 3, 1, 5];
+        let order = [4, 2, 0, 6, 8, 3, 1, 7, 5];
         for v in [
             &mut shuffled.mean,
             &mut shuffled.scale,
@@ -318,6 +349,66 @@ mod tests {
         let mut twice = rule.clone();
         twice.features[1] = twice.features[0].clone();
         assert!(twice.validate().unwrap_err().contains("repeated"));
+    }
+
+    /// The decisions replayed from collected candidates are a live segmenter's: the first
+    /// accepted candidate of a closing segment is its event, a rejected segment is held
+    /// for the next to join, and a joined candidate over a segment no longer held (it was
+    /// part of an event) is never met.
+    #[test]
+    fn replayed_decisions_follow_the_segmenter() {
+        // A rule that accepts when the margin (feature 4) is positive.
+        let mut rule = AcceptRule::fit(
+            &[[0.0; N_FEATURES], {
+                let mut x = [0.0; N_FEATURES];
+                x[4] = 1.0;
+                x
+            }],
+            &[false, true],
+            1,
+        )
+        .unwrap();
+        rule.threshold = 0.5;
+        let sure = |yes: bool| {
+            let mut x = [0.0; N_FEATURES];
+            x[4] = if yes { 1.0 } else { -1.0 };
+            x
+        };
+        assert!(rule.accepts(&sure(true)) && !rule.accepts(&sure(false)));
+        let c = |start, end, emitted| crate::score::Spotted {
+            label: "g".into(),
+            start,
+            end,
+            emitted,
+        };
+        // Segment A (0–9) rejected; B (12–20) rejected alone, accepted joined to A; C
+        // (25–30) rejected alone, and its join to B (collected, as if B had been
+        // rejected) is not met live: B went into the event; C joined to nothing held.
+        let found = vec![
+            c(0, 9, 10),
+            c(12, 20, 21),
+            c(0, 20, 21),
+            c(25, 30, 31),
+            c(12, 30, 31),
+            c(40, 50, 51),
+        ];
+        let joined = vec![0, 0, 1, 0, 1, 0];
+        let x = vec![
+            sure(false),
+            sure(false),
+            sure(true),
+            sure(false),
+            sure(true),
+            sure(true),
+        ];
+        let tried = Tried {
+            first: 0,
+            found,
+            joined,
+            truth: Vec::new(),
+        };
+        let events = tried.events(&x, &rule);
+        assert_eq!(events, vec![c(0, 20, 21), c(40, 50, 51)]);
     }
 
     #[test]
@@ -349,6 +440,12 @@ pub struct LearnConfig {
     pub tolerance: i64,
     /// Follow every clip of the streams by a piece of another (see [`learn`]).
     pub pieces: bool,
+    /// Stillness thresholds to learn among, as multiples of `segment`'s: the candidates are
+    /// cut at each, a rule is fitted to each set, and the one with the best F1 over the
+    /// inner folds is kept ([`AcceptRule::rest_scale`]). A slow style (an elderly
+    /// performer's wave) moves below the default threshold and is never cut at all; a
+    /// low one lets drifts and noise through for the rule to reject.
+    pub rest_scales: Vec<f32>,
 }
 
 /// Whether candidate `e` covers clip `t`: at least [`COVER_CLIP`] of the clip lies inside
@@ -379,12 +476,96 @@ impl Default for LearnConfig {
             segment: crate::segment::SegmentConfig::default(),
             tolerance: 15,
             pieces: true,
+            rest_scales: vec![0.55, 0.3],
         }
     }
 }
 
-/// The candidates of one inner fold: features, labels, clips.
-type FoldCandidates = (Vec<[f32; N_FEATURES]>, Vec<bool>, usize);
+/// The candidates of one inner fold's streams: features, labels, clips, and each stream's
+/// candidates as the segmenter tried them with the stream's truth, to replay its decisions.
+#[derive(Default)]
+struct FoldCandidates {
+    x: Vec<[f32; N_FEATURES]>,
+    y: Vec<bool>,
+    clips: usize,
+    streams: Vec<Tried>,
+}
+
+/// One stream's candidates: features, labels, clips, and what replays its decisions.
+type StreamCut = (Vec<[f32; N_FEATURES]>, Vec<bool>, usize, Tried);
+
+/// One stream's candidates in the order the segmenter tried them (from `first` in the
+/// fold's `x`), and its clips (pieces left out: an event on one is a false positive).
+struct Tried {
+    first: usize,
+    found: Vec<crate::score::Spotted>,
+    joined: Vec<usize>,
+    truth: Vec<crate::score::Truth>,
+}
+
+impl Tried {
+    /// The candidates `found` on a stream of `model` whose clips are `truth`.
+    fn of(
+        found: &[crate::segment::Collected],
+        model: &crate::model::Model,
+        truth: Vec<crate::score::Truth>,
+    ) -> Tried {
+        Tried {
+            first: 0,
+            joined: found
+                .iter()
+                .map(|c| c.features[CUT_FEATURES + 1] as usize)
+                .collect(),
+            found: found
+                .iter()
+                .map(|c| crate::score::Spotted {
+                    label: model.clusters[c.cluster].label.clone(),
+                    start: c.start,
+                    end: c.end,
+                    emitted: c.emitted,
+                })
+                .collect(),
+            truth,
+        }
+    }
+
+    /// The events a segmenter applying `rule` emits on this stream. The candidates were
+    /// collected as if every one was rejected; a live segmenter stops at the first one it
+    /// accepts and forgets the segments it held, so the joined candidates it would not
+    /// meet are skipped.
+    fn events(&self, x: &[[f32; N_FEATURES]], rule: &AcceptRule) -> Vec<crate::score::Spotted> {
+        let mut out = Vec::new();
+        let mut held: Vec<i64> = Vec::new();
+        let mut i = 0;
+        while i < self.found.len() {
+            let now = self.found[i].emitted;
+            let mut j = i;
+            while j < self.found.len() && self.found[j].emitted == now {
+                j += 1;
+            }
+            let mut alone = None;
+            let mut hit = false;
+            for k in i..j {
+                let available = self.joined[k] == 0 || held.contains(&self.found[k].start);
+                if self.joined[k] == 0 {
+                    alone = Some(self.found[k].start);
+                }
+                if available && rule.accepts(&x[self.first + k]) {
+                    out.push(self.found[k].clone());
+                    hit = true;
+                    break;
+                }
+            }
+            if hit {
+                held.clear();
+            } else if let Some(a) = alone {
+                held.push(a);
+            }
+            i = j;
+        }
+        out
+    }
+}
 
 /// Learns the acceptance rule for models trained with `cfg` on `clips` (labelled, with a
 /// group each, e.g. the performer style): for every group, a model trained on the others
@@ -411,148 +592,186 @@ pub fn learn_from(
     lc: &LearnConfig,
 ) -> Result<Option<AcceptRule>, String> {
     use crate::compose::{self, Clip, ComposeConfig};
-    use crate::score::Spotted;
     use rand::seq::SliceRandom;
     use rand::SeedableRng;
     use rayon::prelude::*;
 
-    let folds: Vec<FoldCandidates> = held_out
-        .par_iter()
-        .map(|f| -> Result<FoldCandidates, String> {
-            let model = &f.model;
-            let index: Vec<usize> = model
-                .channels
-                .iter()
-                .map(|c| clips[0].names.iter().position(|n| n == c))
-                .collect::<Option<_>>()
-                .ok_or("a training clip lacks a channel of its own model")?;
-            let raw: Vec<(Vec<f32>, &str)> = f
-                .test
-                .iter()
-                .map(|&i| (&clips[i], &labels[i]))
-                .map(|(c, l)| {
-                    let w = c.curves();
-                    let v = c
-                        .values
-                        .chunks_exact(w)
-                        .flat_map(|f| index.iter().map(move |&i| f[i]))
-                        .collect();
-                    (v, l.as_str())
-                })
-                .collect();
-            let mut order: Vec<usize> = (0..raw.len()).collect();
-            order.shuffle(&mut rand::rngs::StdRng::seed_from_u64(lc.seed));
-            let angles = compose::channel_kinds(&model.channels);
-            let fps = 1.0 / model.frame_time;
-            let mut seg_cfg = lc.segment.clone();
-            seg_cfg.learned = false;
-            let run = |v: &[f32]| -> Result<Vec<crate::segment::Collected>, String> {
-                let mut s = crate::segment::Segmenter::new(model, &seg_cfg)?;
-                s.collect(true);
-                let w = model.channels.len();
-                for (i, f) in v.chunks_exact(w).enumerate() {
-                    s.push_indexed(f, i as i64);
-                }
-                while s.flush().is_some() {}
-                Ok(s.take_collected())
-            };
-            let (mut x, mut y, mut n_clips) = (Vec::new(), Vec::new(), 0);
-            // Each clip is followed by a piece of another (its first 40 %): pieces are
-            // what a spotter most often takes for a whole gesture. Their label is no class's.
-            let w = model.channels.len();
-            let pieces: Vec<&[f32]> = raw
-                .iter()
-                .map(|(v, _)| &v[..(v.len() / w * 2 / 5).max(1) * w])
-                .collect();
-            // Each clip goes into one gap's stream, dealt in turn: every kind of rest is
-            // met and every clip cut once (cutting each in every stream cost one more
-            // pass over all candidates, the dearest part of training, for no better rule).
-            let streams: Vec<Result<FoldCandidates, String>> = lc
-                .gaps
-                .par_iter()
-                .enumerate()
-                .map(|(g, &gap)| {
-                    let mut mine: Vec<Clip> = Vec::with_capacity(2 * order.len());
-                    for (k, &i) in order.iter().enumerate() {
-                        if k % lc.gaps.len() != g {
-                            continue;
-                        }
-                        mine.push(Clip {
-                            values: &raw[i].0,
-                            label: raw[i].1,
-                        });
-                        if lc.pieces && order.len() > 1 {
-                            mine.push(Clip {
-                                values: pieces[order[(k + 1) % order.len()]],
-                                label: PIECE,
-                            });
-                        }
+    // The candidates of every inner fold, cut at `scale` × the configured stillness.
+    let cut_at = |scale: f32| -> Result<Vec<FoldCandidates>, String> {
+        held_out
+            .par_iter()
+            .map(|f| -> Result<FoldCandidates, String> {
+                let model = &f.model;
+                let index: Vec<usize> = model
+                    .channels
+                    .iter()
+                    .map(|c| clips[0].names.iter().position(|n| n == c))
+                    .collect::<Option<_>>()
+                    .ok_or("a training clip lacks a channel of its own model")?;
+                let raw: Vec<(Vec<f32>, &str)> = f
+                    .test
+                    .iter()
+                    .map(|&i| (&clips[i], &labels[i]))
+                    .map(|(c, l)| {
+                        let w = c.curves();
+                        let v = c
+                            .values
+                            .chunks_exact(w)
+                            .flat_map(|f| index.iter().map(move |&i| f[i]))
+                            .collect();
+                        (v, l.as_str())
+                    })
+                    .collect();
+                let mut order: Vec<usize> = (0..raw.len()).collect();
+                order.shuffle(&mut rand::rngs::StdRng::seed_from_u64(lc.seed));
+                let angles = compose::channel_kinds(&model.channels);
+                let fps = 1.0 / model.frame_time;
+                let mut seg_cfg = lc.segment.clone();
+                seg_cfg.learned = false;
+                seg_cfg.rest_fraction *= scale;
+                seg_cfg.noise_factor *= scale;
+                let run = |v: &[f32]| -> Result<Vec<crate::segment::Collected>, String> {
+                    let mut s = crate::segment::Segmenter::new(model, &seg_cfg)?;
+                    s.collect(true);
+                    let w = model.channels.len();
+                    for (i, f) in v.chunks_exact(w).enumerate() {
+                        s.push_indexed(f, i as i64);
                     }
-                    let s = compose::compose(
-                        &mine,
+                    while s.flush().is_some() {}
+                    Ok(s.take_collected())
+                };
+                let (mut x, mut y, mut n_clips) = (Vec::new(), Vec::new(), 0);
+                // Each clip is followed by a piece of another (its first 40 %): pieces are
+                // what a spotter most often takes for a whole gesture. Their label is no class's.
+                let w = model.channels.len();
+                let pieces: Vec<&[f32]> = raw
+                    .iter()
+                    .map(|(v, _)| &v[..(v.len() / w * 2 / 5).max(1) * w])
+                    .collect();
+                // Each clip goes into one gap's stream, dealt in turn: every kind of rest is
+                // met and every clip cut once (cutting each in every stream cost one more
+                // pass over all candidates, the dearest part of training, for no better rule).
+                let streams: Vec<Result<StreamCut, String>> = lc
+                    .gaps
+                    .par_iter()
+                    .enumerate()
+                    .map(|(g, &gap)| {
+                        let mut mine: Vec<Clip> = Vec::with_capacity(2 * order.len());
+                        for (k, &i) in order.iter().enumerate() {
+                            if k % lc.gaps.len() != g {
+                                continue;
+                            }
+                            mine.push(Clip {
+                                values: &raw[i].0,
+                                label: raw[i].1,
+                            });
+                            if lc.pieces && order.len() > 1 {
+                                mine.push(Clip {
+                                    values: pieces[order[(k + 1) % order.len()]],
+                                    label: PIECE,
+                                });
+                            }
+                        }
+                        let s = compose::compose(
+                            &mine,
+                            &angles,
+                            fps,
+                            &ComposeConfig {
+                                gap,
+                                seed: lc.seed,
+                                ..ComposeConfig::default()
+                            },
+                        );
+                        let n_clips = s.truth.iter().filter(|t| t.label != PIECE).count();
+                        let found = run(&s.values)?;
+                        let clips = s.truth.iter().filter(|t| t.label != PIECE).cloned();
+                        let tried = Tried::of(&found, model, clips.collect());
+                        // Positive when it has a clip's label and covers that clip: a piece of
+                        // it, or the clip with much of a rest or of another clip, is negative.
+                        let x = found.iter().map(|c| c.features).collect();
+                        let y = tried
+                            .found
+                            .iter()
+                            .map(|e| s.truth.iter().any(|t| t.label == e.label && covers(e, t)))
+                            .collect();
+                        Ok((x, y, n_clips, tried))
+                    })
+                    .collect();
+                let mut tried = Vec::new();
+                for r in streams {
+                    let (sx, sy, sn, mut st) = r?;
+                    st.first = x.len();
+                    x.extend(sx);
+                    y.extend(sy);
+                    n_clips += sn;
+                    tried.push(st);
+                }
+                if lc.idle_seconds > 0.0 {
+                    let w = model.channels.len();
+                    let poses: Vec<&[f32]> = raw
+                        .iter()
+                        .flat_map(|(v, _)| [&v[..w], &v[v.len() - w..]])
+                        .collect();
+                    let v = compose::idle(
+                        &poses,
                         &angles,
                         fps,
-                        &ComposeConfig {
-                            gap,
-                            seed: lc.seed,
-                            ..ComposeConfig::default()
-                        },
+                        lc.idle_seconds,
+                        lc.drift,
+                        lc.idle_noise,
+                        lc.seed,
                     );
-                    let n_clips = s.truth.iter().filter(|t| t.label != PIECE).count();
-                    let found = run(&s.values)?;
-                    let spotted: Vec<Spotted> = found
-                        .iter()
-                        .map(|c| Spotted {
-                            label: model.clusters[c.cluster].label.clone(),
-                            start: c.start,
-                            end: c.end,
-                            emitted: c.emitted,
-                        })
-                        .collect();
-                    // Positive when it has a clip's label and covers that clip: a piece of
-                    // it, or the clip with much of a rest or of another clip, is negative.
-                    let x = found.iter().map(|c| c.features).collect();
-                    let y = spotted
-                        .iter()
-                        .map(|e| s.truth.iter().any(|t| t.label == e.label && covers(e, t)))
-                        .collect();
-                    Ok((x, y, n_clips))
-                })
-                .collect();
-            for r in streams {
-                let (sx, sy, sn) = r?;
-                x.extend(sx);
-                y.extend(sy);
-                n_clips += sn;
-            }
-            if lc.idle_seconds > 0.0 {
-                let w = model.channels.len();
-                let poses: Vec<&[f32]> = raw
-                    .iter()
-                    .flat_map(|(v, _)| [&v[..w], &v[v.len() - w..]])
-                    .collect();
-                let v = compose::idle(
-                    &poses,
-                    &angles,
-                    fps,
-                    lc.idle_seconds,
-                    lc.drift,
-                    lc.idle_noise,
-                    lc.seed,
-                );
-                for c in run(&v)? {
-                    x.push(c.features);
-                    y.push(false);
+                    let found = run(&v)?;
+                    let mut idle = Tried::of(&found, model, Vec::new());
+                    idle.first = x.len();
+                    tried.push(idle);
+                    for c in found {
+                        x.push(c.features);
+                        y.push(false);
+                    }
                 }
+                Ok(FoldCandidates {
+                    x,
+                    y,
+                    clips: n_clips,
+                    streams: tried,
+                })
+            })
+            .collect()
+    };
+    let mut best: Option<AcceptRule> = None;
+    let scales = if lc.rest_scales.is_empty() {
+        &[1.0][..]
+    } else {
+        &lc.rest_scales[..]
+    };
+    for &scale in scales {
+        let folds = cut_at(scale)?;
+        let (mut x, mut y, mut n) = (Vec::new(), Vec::new(), 0);
+        for f in &folds {
+            x.extend_from_slice(&f.x);
+            y.extend_from_slice(&f.y);
+            n += f.clips;
+        }
+        let Some(mut rule) = AcceptRule::fit(&x, &y, n) else {
+            continue;
+        };
+        rule.rest_scale = scale;
+        // What the scale is chosen by: the events a segmenter cutting at it and applying
+        // the rule emits on the inner folds' streams, scored as `eval --stream` scores
+        // (every label on the idle performer a false positive). Candidates alone cannot
+        // say it: a gesture a high threshold never cuts leaves no candidate to miss.
+        let mut score = crate::score::StreamScore::default();
+        for f in &folds {
+            for t in &f.streams {
+                let events = t.events(&f.x, &rule);
+                score.merge(&crate::score::score_stream(&events, &t.truth, lc.tolerance));
             }
-            Ok((x, y, n_clips))
-        })
-        .collect::<Result<_, _>>()?;
-    let (mut x, mut y, mut n) = (Vec::new(), Vec::new(), 0);
-    for (fx, fy, fc) in folds {
-        x.extend(fx);
-        y.extend(fy);
-        n += fc;
+        }
+        rule.f1 = score.f1() as f32;
+        if best.as_ref().is_none_or(|b| rule.f1 > b.f1) {
+            best = Some(rule);
+        }
     }
-    Ok(AcceptRule::fit(&x, &y, n))
+    Ok(best)
 }

@@ -855,9 +855,11 @@ impl Classifier {
         } else {
             ln(MARGIN)
         };
-        // How the candidate was cut (joined across pauses or not) is the spotter's to
-        // fill in: a classifier sees frames, not segments.
-        Some((v, [gate, energy, direct, length, margin, 0.0, 0.0]))
+        // How the candidate was cut (joined across pauses or not, how the stream's speed
+        // went) is the spotter's to fill in: a classifier sees frames, not segments.
+        let mut x = [0.0; crate::accept::N_FEATURES];
+        x[..crate::accept::CUT_FEATURES].copy_from_slice(&[gate, energy, direct, length, margin]);
+        Some((v, x))
     }
 
     /// Each label's nearest (cluster, normalised cost) of the candidate `seq` of `m`

@@ -38,8 +38,10 @@ use std::path::{Path, PathBuf};
 /// generated takes are kept in, and [`Draw::start`], where a cluster's members started
 /// (older files generate without the channel limit, and takes of their relative-position
 /// models start at the channels' training means), and [`Model::max_turns`], how far any
-/// training clip turns each joint in one frame.
-pub const SCHEMA_VERSION: u32 = 6;
+/// training clip turns each joint in one frame. Version 7 added
+/// [`crate::accept::AcceptRule::rest_scale`], the stillness threshold the rule was learned
+/// with, and its inner-fold F1 (older rules cut at the configured threshold, as before).
+pub const SCHEMA_VERSION: u32 = 7;
 
 /// The oldest model file format this build reads.
 pub const OLDEST_SCHEMA_VERSION: u32 = 1;

@@ -20,7 +20,11 @@
 //! add up, counts less than motion), still for `min_rest`; "still" is below
 //! `rest_fraction` × the 90th percentile of the speeds along the model's prototypes and
 //! below `noise_factor` × their 5th percentile (the prototypes' own rest: the noise of the
-//! capture), so the threshold follows the model's features, frame rate and sensor. A segment longer than
+//! capture), so the threshold follows the model's features, frame rate and sensor; a model's
+//! learned rule scales it by the factor it was learned at ([`crate::accept::AcceptRule::rest_scale`]).
+//! A third floor is the stream's own: below `live_noise` × the smallest one-frame step of
+//! the last `noise_window` seconds, over the lag, a pose is still (white noise moves a pose
+//! as far in one frame as over the lag, motion farther). A segment longer than
 //! `max_len` × the longest prototype is classified and restarted (continuous motion without
 //! rest still yields labels, and memory is bounded). Pushing a frame allocates nothing, the
 //! classification at a segment's end included (the classifier is sized for the longest
@@ -79,6 +83,14 @@ pub struct SegmentConfig {
     pub quick_rest: usize,
     /// Apply the model's learned acceptance rule ([`crate::accept`]) when it has one.
     pub learned: bool,
+    /// The stream's own sensor noise, measured live: a pose is also still while its
+    /// steady speed is below this × the smallest one-frame step of the last
+    /// `noise_window` seconds, over `lag`. White noise moves a pose as far in one frame
+    /// as over `lag` frames, motion `lag` times farther, so a performer holding still
+    /// under any sensor's noise is still, while slow motion still moves. 0: off.
+    pub live_noise: f32,
+    /// Seconds over which the smallest one-frame step is taken (see `live_noise`).
+    pub noise_window: f32,
 }
 
 impl Default for SegmentConfig {
@@ -96,6 +108,8 @@ impl Default for SegmentConfig {
             quick_fraction: 0.02,
             quick_rest: 3,
             learned: true,
+            live_noise: 2.0,
+            noise_window: 2.0,
         }
     }
 }
@@ -122,6 +136,16 @@ pub struct Segmenter {
     max_len: usize,
     max_gap: usize,
     ring: FrameRing,
+    /// The steady speed of every frame in `ring` (one value a frame), for what the learned
+    /// rule reads of how a candidate moved.
+    speeds: FrameRing,
+    /// A candidate's first and last raw frames, and their features (sized once).
+    ends_raw: Vec<f32>,
+    ends: Vec<f32>,
+    /// The one-frame steps of the last `noise_window` seconds (circular, by `seen`), and
+    /// the factor over their smallest that is still ([`SegmentConfig::live_noise`]).
+    steps: Vec<f32>,
+    live_noise: f32,
     /// Features of the current frame, and of the last `lag + 1` frames (circular).
     feat: Vec<f32>,
     hist: Vec<f32>,
@@ -236,7 +260,11 @@ impl Segmenter {
         })?;
         // The prototypes are recorded clips: their slowest frames are rest, so their speed is
         // the sensor's noise; their fast ones are what a gesture looks like.
-        let threshold = (config.rest_fraction * q90).max(config.noise_factor * q5);
+        let rule = model.accept.clone().filter(|_| config.learned);
+        // A learned rule was learned from candidates cut at its own stillness threshold
+        // (how slow a movement of an unseen style may be): cut as it was learned.
+        let scale = rule.as_ref().map_or(1.0, |r| r.rest_scale);
+        let threshold = scale * (config.rest_fraction * q90).max(config.noise_factor * q5);
         let shortest = model.clusters.iter().map(|g| g.frames).min().unwrap_or(1);
         let longest = model.clusters.iter().map(|g| g.frames).max().unwrap_or(1);
         let min_rest = frames(config.min_rest);
@@ -269,8 +297,13 @@ impl Segmenter {
             // The open segment, the rest that closes it, the padding before it; a joined
             // pair spans at most max_len frames, so it fits too.
             ring: FrameRing::new(ch, max_len + min_rest + pad + 1),
+            speeds: FrameRing::new(1, max_len + min_rest + pad + 1),
+            ends_raw: vec![0.0; 2 * ch],
+            ends: Vec::with_capacity(2 * curves),
             feat: Vec::with_capacity(2 * curves),
             hist: vec![0.0; (lag + 1) * curves],
+            steps: vec![0.0; frames(config.noise_window)],
+            live_noise: config.live_noise,
             lag,
             seen: 0,
             newest: None,
@@ -279,7 +312,7 @@ impl Segmenter {
             join: frames(config.join),
             segments: 0,
             last_us: 0,
-            rule: model.accept.clone().filter(|_| config.learned),
+            rule,
             collected: None,
             tried: None,
         })
@@ -298,8 +331,12 @@ impl Segmenter {
             speed_map: self.speed_map.clone(),
             weights: self.weights.clone(),
             ring: FrameRing::new(self.ring.channels(), self.ring.capacity()),
+            speeds: FrameRing::new(1, self.speeds.capacity()),
+            ends_raw: self.ends_raw.clone(),
+            ends: Vec::with_capacity(self.ends.capacity()),
             feat: Vec::with_capacity(self.feat.capacity()),
             hist: vec![0.0; self.hist.len()],
+            steps: vec![0.0; self.steps.len()],
             seen: 0,
             newest: None,
             open: None,
@@ -353,10 +390,12 @@ impl Segmenter {
     /// Forgets the stream (a new take, a broken connection).
     pub fn reset(&mut self) {
         self.ring.clear();
+        self.speeds.clear();
         self.newest = None;
         self.open = None;
         self.held = Held::default();
         self.seen = 0;
+        self.steps.iter_mut().for_each(|s| *s = 0.0);
     }
 
     /// Pushes the next frame (numbered one after the previous).
@@ -384,12 +423,13 @@ impl Segmenter {
             }
         }
         let (steady, quick) = self.step_speed(frame);
-        let steady_moving = steady > self.threshold;
+        let steady_moving = steady > self.threshold.max(self.noise_floor());
         let quick_moving = self.quick_lag == 0 || quick > self.quick;
         if quick_moving {
             self.quick_last = index;
         }
         self.ring.push(frame, index);
+        self.speeds.push(&[steady], index);
         self.newest = Some(index);
         match self.open {
             None if steady_moving && quick_moving => {
@@ -505,6 +545,22 @@ impl Segmenter {
             let cut = crate::accept::CUT_FEATURES;
             x[cut] = (joined > 0) as u8 as f32;
             x[cut + 1] = joined as f32;
+            // How it moved, by the steady speed (over `lag`, so the sensor's noise, which
+            // makes a slow drift's frame-to-frame path long and crooked, counts little):
+            // a drift between poses goes straight at an even pace, a gesture turns back
+            // and peaks well above the stillness threshold.
+            let speeds = self.speeds.window(len, back);
+            let path: f32 = speeds.iter().sum();
+            let peak = speeds.iter().fold(0f32, |a, &b| a.max(b));
+            let ch = self.ring.channels();
+            self.ends_raw[..ch].copy_from_slice(&window[..ch]);
+            self.ends_raw[ch..].copy_from_slice(&window[window.len() - ch..]);
+            self.speed_map
+                .apply_frames(&self.ends_raw, 2, &mut self.ends);
+            let c = self.weights.len();
+            let moved = speed(&self.ends[c..], &self.ends[..c], &self.weights, 1);
+            x[cut + 2] = (moved / path.max(1e-6)).min(10.0);
+            x[cut + 3] = (peak.max(1e-6) / self.threshold.max(1e-6)).ln();
             // The learned rule stands in for the gates: it reads the quantities they
             // test (cost against the gate, energy, directness) and learned from
             // streams how far a whole gesture of an unseen style strays.
@@ -575,7 +631,29 @@ impl Segmenter {
         } else {
             0.0
         };
+        let step = over(1);
+        let n = self.steps.len();
+        if n > 0 {
+            self.steps[(self.seen - self.lag - 1) % n] = step;
+        }
         (over(self.lag), quick)
+    }
+
+    /// The live noise floor of the steady speed: `live_noise` × the smallest one-frame
+    /// step of the last `noise_window` seconds, over `lag` (0 until there is a step).
+    fn noise_floor(&self) -> f32 {
+        if self.live_noise <= 0.0 || self.seen <= self.lag {
+            return 0.0;
+        }
+        let filled = (self.seen - self.lag).min(self.steps.len());
+        let smallest = self.steps[..filled]
+            .iter()
+            .fold(f32::INFINITY, |a, &b| a.min(b));
+        if smallest.is_finite() {
+            self.live_noise * smallest / self.lag as f32
+        } else {
+            0.0
+        }
     }
 }
 

@@ -31,7 +31,8 @@ pub struct SpotArgs {
     #[arg(long, value_parser = seconds_arg)]
     pub min_rest: Option<f32>,
     /// Segments: a pose is still below this fraction of the 90th percentile of the
-    /// prototypes' speeds [default: 0.1].
+    /// prototypes' speeds, times the factor the model's learned rule was learned at
+    /// [default: 0.1].
     #[arg(long)]
     pub rest_fraction: Option<f32>,
     /// Segments: … and below this many times their 5th percentile (the capture's noise;
@@ -51,6 +52,11 @@ pub struct SpotArgs {
     /// Segments: frames the quick test must hold [default: 3].
     #[arg(long, value_parser = small_frames_arg)]
     pub quick_rest: Option<usize>,
+    /// Segments: a pose is also still below this many times the stream's smallest
+    /// one-frame step of the last 2 s, over the speed lag (the sensor's own noise; 0: off)
+    /// [default: 2].
+    #[arg(long)]
+    pub live_noise: Option<f32>,
     /// Segments: do not apply the model's learned acceptance rule (gates only).
     #[arg(long)]
     pub no_accept_rule: bool,
@@ -91,6 +97,7 @@ impl SpotArgs {
                     quick_lag: self.quick_lag.unwrap_or(d.quick_lag),
                     quick_fraction: self.quick_fraction.unwrap_or(d.quick_fraction),
                     quick_rest: self.quick_rest.unwrap_or(d.quick_rest),
+                    live_noise: self.live_noise.unwrap_or(d.live_noise),
                     learned: !self.no_accept_rule,
                     ..d
                 })

@@ -398,9 +398,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if !args.no_accept_rule {
             match &model.accept {
                 Some(r) => println!(
-                    "spotting acceptance rule: learned from {} candidates ({} whole gestures)",
+                    "spotting acceptance rule: learned from {} candidates ({} whole gestures), stillness threshold × {} (inner-fold F1 {:.3})",
                     r.positives + r.negatives,
-                    r.positives
+                    r.positives,
+                    r.rest_scale,
+                    r.f1
                 ),
                 None => println!("spotting acceptance rule: nothing to learn from (no rule)"),
             }

@@ -132,6 +132,8 @@ fn segmenter_push_allocates_nothing_after_construction() {
         threshold: 0.5,
         positives: 1,
         negatives: 1,
+        rest_scale: 0.5,
+        f1: 0.0,
     });
     let take = take(&model, 6, 4);
     let template = Segmenter::new(&model, &SegmentConfig::default()).unwrap();

@@ -171,6 +171,25 @@ fn the_rule_survives_the_model_file_and_old_files_load_without_one() {
     v.as_object_mut().unwrap().remove("accept");
     let old = Model::from_json(&v.to_string(), &path).unwrap();
     assert!(old.accept.is_none());
+    // A version 6 rule (before the learned stillness threshold) cuts at the configured one.
+    let mut v6 = v.clone();
+    v6["schema_version"] = 6.into();
+    let mut rule = serde_json::to_value(model.accept.as_ref().unwrap()).unwrap();
+    rule.as_object_mut().unwrap().remove("rest_scale");
+    rule.as_object_mut().unwrap().remove("f1");
+    v6["accept"] = rule;
+    let older = Model::from_json(&v6.to_string(), &path).unwrap();
+    assert_eq!(older.accept.as_ref().unwrap().rest_scale, 1.0);
+    let cfg = SegmentConfig::default();
+    let (a, b) = (
+        Segmenter::new(&older, &cfg).unwrap().threshold(),
+        Segmenter::new(&back, &cfg).unwrap().threshold(),
+    );
+    let scale = back.accept.as_ref().unwrap().rest_scale;
+    assert!(
+        (b - scale * a).abs() <= 1e-6 * a,
+        "the learned scale {scale} cuts at {b}, the configured threshold is {a}"
+    );
     // A rule that reads other features is refused with a message naming it.
     v["schema_version"] = 2.into();
     let mut rule = serde_json::to_value(model.accept.as_ref().unwrap()).unwrap();
@@ -424,5 +443,87 @@ fn collected_candidates_say_how_many_pieces_were_joined() {
             && c.end >= end - slack
             && c.features[cut + 1] == 2.0),
         "the whole gesture, joined across both pauses: {got:?}"
+    );
+}
+
+/// The cut features of how a candidate moved are filled in: every candidate peaked above
+/// the stillness threshold (that is what opened it), and its steady directness is a ratio.
+#[test]
+fn collected_candidates_say_how_they_moved() {
+    let (mut model, _, v, _, _) = three_pieces();
+    model.accept = None;
+    let m = model.channels.len();
+    let mut s = Segmenter::new(&model, &SegmentConfig::default()).unwrap();
+    s.collect(true);
+    for (i, f) in v.chunks_exact(m).enumerate() {
+        s.push_indexed(f, i as i64);
+    }
+    while s.flush().is_some() {}
+    let got = s.take_collected();
+    assert!(!got.is_empty());
+    let cut = accept::CUT_FEATURES;
+    assert_eq!(
+        (accept::FEATURES[cut + 2], accept::FEATURES[cut + 3]),
+        ("steady_directness", "log_peak_over_threshold")
+    );
+    for c in &got {
+        let (direct, peak) = (c.features[cut + 2], c.features[cut + 3]);
+        assert!(peak > 0.0, "{c:?} opened, so it peaked above the threshold");
+        assert!(direct > 0.0 && direct <= 10.0, "{c:?}");
+    }
+}
+
+/// A performer holding a pose under sensor noise is still, whatever the model's threshold:
+/// the live noise floor measures the stream's own one-frame jitter. With the floor off and
+/// a threshold under the noise, the same hold is cut into candidates; with it on, the
+/// noisy stream's gesture is still found.
+#[test]
+fn sensor_noise_on_a_hold_opens_no_segment_but_motion_under_it_does() {
+    let (mut model, _, v, start, end) = three_pieces();
+    model.accept = None;
+    let m = model.channels.len();
+    let kinds = compose::channel_kinds(&model.channels);
+    let fps = 1.0 / model.frame_time;
+    let pose = &v[..m];
+    // 20 s of one held pose with 0.5° of noise on every rotation channel.
+    let hold = compose::idle(&[pose], &kinds, fps, 20.0, 1.5, 0.5, 3);
+    // A threshold far under the noise, as a slow style's threshold is.
+    let low = SegmentConfig {
+        rest_fraction: 0.002,
+        noise_factor: 0.0,
+        min_len: 0.0,
+        ..SegmentConfig::default()
+    };
+    let tried = |cfg: &SegmentConfig, values: &[f32]| {
+        let mut s = Segmenter::new(&model, cfg).unwrap();
+        s.trace(true);
+        for (i, f) in values.chunks_exact(m).enumerate() {
+            s.push_indexed(f, i as i64);
+        }
+        while s.flush().is_some() {}
+        s.take_tried()
+    };
+    let off = SegmentConfig {
+        live_noise: 0.0,
+        ..low.clone()
+    };
+    assert!(
+        !tried(&off, &hold).is_empty(),
+        "without the floor the noise is motion"
+    );
+    assert_eq!(tried(&low, &hold), vec![], "with it, a noisy hold is still");
+    // The gesture after 4 s of the noisy hold, the same noise on it: still cut, and
+    // tried whole.
+    let lead = 120;
+    let mut noisy = hold[..lead * m].to_vec();
+    for (t, f) in v.chunks_exact(m).enumerate() {
+        let n = &hold[(lead + t) * m..(lead + t + 1) * m];
+        noisy.extend(f.iter().zip(n).zip(pose).map(|((x, n), p)| x + (n - p)));
+    }
+    let got = tried(&low, &noisy);
+    let (s0, e0) = (start + lead as i64, end + lead as i64);
+    assert!(
+        got.iter().any(|t| t.start <= s0 + 10 && t.end >= e0 - 10),
+        "the gesture {s0}–{e0} under noise: {got:?}"
     );
 }
