@@ -745,8 +745,11 @@ pub fn learn_from(
     } else {
         &lc.rest_scales[..]
     };
-    for &scale in scales {
-        let folds = cut_at(scale)?;
+    // Every scale's cutting at once: five inner folds alone keep two cores unevenly busy.
+    let cuts: Vec<Result<Vec<FoldCandidates>, String>> =
+        scales.par_iter().map(|&scale| cut_at(scale)).collect();
+    for (&scale, folds) in scales.iter().zip(cuts) {
+        let folds = folds?;
         let (mut x, mut y, mut n) = (Vec::new(), Vec::new(), 0);
         for f in &folds {
             x.extend_from_slice(&f.x);
