@@ -19,8 +19,9 @@
 //! distance to the pose `lag` (0.2 s) before, per frame (over a lag, so noise, which does not
 //! add up, counts less than motion), still for `min_rest`; "still" is below
 //! `rest_fraction` × the 90th percentile of the speeds along the model's prototypes and
-//! below `noise_factor` × their 5th percentile (the prototypes' own rest: the noise of the
-//! capture), so the threshold follows the model's features, frame rate and sensor; a model's
+//! below `noise_factor` × their 5th percentile (their slowest frames; on clean capture that
+//! is slow motion rather than noise, as slow over one frame as over the lag), so the
+//! threshold follows the model's features and frame rate; a model's
 //! learned rule scales it by the factor it was learned at ([`crate::accept::AcceptRule::rest_scale`]).
 //! A third floor is the stream's own: below `live_noise` × the smallest one-frame step of
 //! the last `noise_window` seconds, over the lag, a pose is still (white noise moves a pose
@@ -258,8 +259,9 @@ impl Segmenter {
                 "the model's prototypes are all shorter than {lag} frames: too short to tell motion from rest"
             )
         })?;
-        // The prototypes are recorded clips: their slowest frames are rest, so their speed is
-        // the sensor's noise; their fast ones are what a gesture looks like.
+        // The prototypes are recorded clips: their fast frames are what a gesture looks like,
+        // their slowest the slowest a known gesture moves (clean capture holds little noise;
+        // the stream's own noise is measured live, `noise_floor`).
         let rule = model.accept.clone().filter(|_| config.learned);
         // A learned rule was learned from candidates cut at its own stillness threshold
         // (how slow a movement of an unseen style may be): cut as it was learned.
