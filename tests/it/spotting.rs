@@ -7,7 +7,7 @@ use motionwarp::bvh::Selection;
 use motionwarp::compose::{self, Clip, ComposeConfig};
 use motionwarp::model::Model;
 use motionwarp::score::{score_stream, Spotted, StreamScore, Truth};
-use motionwarp::segment::{SegmentConfig, Segmenter};
+use motionwarp::segment::{Collected, SegmentConfig, Segmenter, Tried};
 use motionwarp::synth::{self, SynthConfig};
 use motionwarp::train::{self, TrainConfig};
 
@@ -347,6 +347,31 @@ fn three_pieces() -> (Model, String, Vec<f32>, i64, i64) {
     (model, takes[0].label.clone(), v, start, end)
 }
 
+/// Every candidate a segmenter with `cfg` classified on `values` (model order), with its
+/// features ([`Segmenter::collect`]).
+fn collected(model: &Model, cfg: &SegmentConfig, values: &[f32]) -> Vec<Collected> {
+    let mut s = Segmenter::new(model, cfg).unwrap();
+    s.collect(true);
+    push_all(&mut s, model, values);
+    s.take_collected()
+}
+
+/// Every candidate a segmenter with `cfg` tried on `values`, and what became of it
+/// ([`Segmenter::trace`]).
+fn tried(model: &Model, cfg: &SegmentConfig, values: &[f32]) -> Vec<Tried> {
+    let mut s = Segmenter::new(model, cfg).unwrap();
+    s.trace(true);
+    push_all(&mut s, model, values);
+    s.take_tried()
+}
+
+fn push_all(s: &mut Segmenter, model: &Model, values: &[f32]) {
+    for (i, f) in values.chunks_exact(model.channels.len()).enumerate() {
+        s.push_indexed(f, i as i64);
+    }
+    while s.flush().is_some() {}
+}
+
 /// A gesture that stops twice on its way (a slow wave stopping at each turn) comes to the
 /// segmenter in three pieces; it is tried joined across all of them and labelled once, as
 /// a whole, with the span of the whole gesture. (Joining only the last two pieces fails
@@ -403,18 +428,11 @@ fn collected_candidates_say_how_many_pieces_were_joined() {
     // No rule: the segmenter then tries every candidate alone and joined (what the rule
     // learns from).
     model.accept = None;
-    let m = model.channels.len();
     let cfg = SegmentConfig {
         min_len: 0.0,
         ..SegmentConfig::default()
     };
-    let mut s = Segmenter::new(&model, &cfg).unwrap();
-    s.collect(true);
-    for (i, f) in v.chunks_exact(m).enumerate() {
-        s.push_indexed(f, i as i64);
-    }
-    while s.flush().is_some() {}
-    let got = s.take_collected();
+    let got = collected(&model, &cfg, &v);
     let cut = accept::CUT_FEATURES;
     assert_eq!(
         (accept::FEATURES[cut], accept::FEATURES[cut + 1]),
@@ -452,14 +470,7 @@ fn collected_candidates_say_how_many_pieces_were_joined() {
 fn collected_candidates_say_how_they_moved() {
     let (mut model, _, v, _, _) = three_pieces();
     model.accept = None;
-    let m = model.channels.len();
-    let mut s = Segmenter::new(&model, &SegmentConfig::default()).unwrap();
-    s.collect(true);
-    for (i, f) in v.chunks_exact(m).enumerate() {
-        s.push_indexed(f, i as i64);
-    }
-    while s.flush().is_some() {}
-    let got = s.take_collected();
+    let got = collected(&model, &SegmentConfig::default(), &v);
     assert!(!got.is_empty());
     let cut = accept::CUT_FEATURES;
     assert_eq!(
@@ -494,24 +505,19 @@ fn sensor_noise_on_a_hold_opens_no_segment_but_motion_under_it_does() {
         min_len: 0.0,
         ..SegmentConfig::default()
     };
-    let tried = |cfg: &SegmentConfig, values: &[f32]| {
-        let mut s = Segmenter::new(&model, cfg).unwrap();
-        s.trace(true);
-        for (i, f) in values.chunks_exact(m).enumerate() {
-            s.push_indexed(f, i as i64);
-        }
-        while s.flush().is_some() {}
-        s.take_tried()
-    };
     let off = SegmentConfig {
         live_noise: 0.0,
         ..low.clone()
     };
     assert!(
-        !tried(&off, &hold).is_empty(),
+        !tried(&model, &off, &hold).is_empty(),
         "without the floor the noise is motion"
     );
-    assert_eq!(tried(&low, &hold), vec![], "with it, a noisy hold is still");
+    assert_eq!(
+        tried(&model, &low, &hold),
+        vec![],
+        "with it, a noisy hold is still"
+    );
     // The gesture after 4 s of the noisy hold, the same noise on it: still cut, and
     // tried whole.
     let lead = 120;
@@ -520,7 +526,7 @@ fn sensor_noise_on_a_hold_opens_no_segment_but_motion_under_it_does() {
         let n = &hold[(lead + t) * m..(lead + t + 1) * m];
         noisy.extend(f.iter().zip(n).zip(pose).map(|((x, n), p)| x + (n - p)));
     }
-    let got = tried(&low, &noisy);
+    let got = tried(&model, &low, &noisy);
     let (s0, e0) = (start + lead as i64, end + lead as i64);
     assert!(
         got.iter().any(|t| t.start <= s0 + 10 && t.end >= e0 - 10),
