@@ -425,7 +425,8 @@ impl Segmenter {
             }
         }
         let (steady, quick) = self.step_speed(frame);
-        let steady_moving = steady > self.threshold.max(self.noise_floor());
+        // The noise floor scans its window: only asked when the threshold is passed.
+        let steady_moving = steady > self.threshold && steady > self.noise_floor();
         let quick_moving = self.quick_lag == 0 || quick > self.quick;
         if quick_moving {
             self.quick_last = index;
