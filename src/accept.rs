@@ -18,13 +18,15 @@
 //!
 //! The rule is a logistic model over [`FEATURES`] (a handful of dimensionless numbers, so
 //! it stays explainable: each weight says how much a feature counts), standardised, with a
-//! threshold chosen to maximise F1 over the inner folds' candidates. The candidates are cut
-//! at each of [`LearnConfig::rest_scales`] × the segmenter's stillness threshold, a rule is
-//! fitted to each set, the segmenter's decisions are replayed with it on the inner folds'
-//! streams, and the scale whose events score the best F1 is kept with its rule
-//! ([`AcceptRule::rest_scale`]): how slow an unseen style may move and still be cut. It is stored in the
-//! model file ([`crate::model::Model::accept`]); a model without one spots with its gates
-//! only.
+//! threshold on its probability. The candidates are cut at each of
+//! [`LearnConfig::rest_scales`] × the segmenter's stillness threshold, a rule is fitted to
+//! each set, the segmenter's decisions are replayed with it on the inner folds' streams at
+//! each of [`LearnConfig::thresholds`] (and the threshold best for the candidates alone),
+//! and the scale and threshold whose events score the best F1 (events on the pieces left
+//! out; at most [`LearnConfig::idle_budget`] false labels a minute of the idle performers)
+//! are kept with the rule ([`AcceptRule::rest_scale`]): how slow an unseen style may move
+//! and still be cut, and how sure the rule must be. It is stored in the model file
+//! ([`crate::model::Model::accept`]); a model without one spots with its gates only.
 
 // The fitting is small dense linear algebra: indices read like the formulas.
 #![allow(clippy::needless_range_loop)]
@@ -94,8 +96,8 @@ pub struct AcceptRule {
     /// never saw. A segmenter using the rule cuts with it. 1 in models older than version 7.
     #[serde(default = "one")]
     pub rest_scale: f32,
-    /// The F1 the rule reaches over the inner folds' candidates (precision over what it
-    /// accepts, recall over every clip); 0 in models older than version 7.
+    /// The event F1 the rule reaches on the inner folds' streams, its decisions replayed as
+    /// a segmenter makes them (see [`learn`]); 0 in models older than version 7.
     #[serde(default)]
     pub f1: f32,
 }
@@ -406,9 +408,55 @@ mod tests {
             found,
             joined,
             truth: Vec::new(),
+            pieces: Vec::new(),
         };
         let events = tried.events(&x, &rule);
         assert_eq!(events, vec![c(0, 20, 21), c(40, 50, 51)]);
+    }
+
+    #[test]
+    fn events_on_pieces_count_neither_way_and_the_idle_budget_comes_first() {
+        let t = |label: &str, start, end| crate::score::Truth {
+            label: label.into(),
+            start,
+            end,
+        };
+        let c = |label: &str, start, end| crate::score::Spotted {
+            label: label.into(),
+            start,
+            end,
+            emitted: end + 1,
+        };
+        // A clip, a piece after it, and a rest: the rule accepts all three candidates.
+        let tried = Tried {
+            first: 0,
+            found: vec![
+                c("wave", 0, 100),
+                c("raise", 130, 170),
+                c("raise", 300, 320),
+            ],
+            joined: vec![0, 0, 0],
+            truth: vec![t("wave", 0, 99)],
+            pieces: vec![t(PIECE, 125, 165)],
+        };
+        let mut rule =
+            AcceptRule::fit(&[[0.0; N_FEATURES], [1.0; N_FEATURES]], &[false, true], 1).unwrap();
+        rule.threshold = 0.0;
+        let x = vec![[0.0; N_FEATURES]; 3];
+        let s = tried.score(&x, &rule, 15);
+        // The wave is right, the event in the rest wrong, the one on the piece left out.
+        assert_eq!((s.events, s.truths, s.true_positives), (2, 1, 1));
+        // Without its pieces the same stream counts the piece's event as wrong.
+        let bare = Tried {
+            pieces: Vec::new(),
+            ..tried
+        };
+        assert_eq!(bare.score(&x, &rule, 15).events, 3);
+
+        // Within the budget the F1 decides; over it, only fewer false triggers help.
+        assert!(choice_key(0.5, 0.2, 0.25) > choice_key(0.9, 0.3, 0.25));
+        assert!(choice_key(0.9, 0.1, 0.25) > choice_key(0.5, 0.0, 0.25));
+        assert!(choice_key(0.1, 0.5, 0.25) > choice_key(0.9, 1.0, 0.25));
     }
 
     #[test]
@@ -432,6 +480,11 @@ pub struct LearnConfig {
     pub idle_noise: f32,
     /// Seconds of each drift between idle poses.
     pub drift: f32,
+    /// False triggers a minute the inner folds' idle performers may give: the threshold
+    /// and scale are chosen for the best F1 among those that keep to it. A quarter of the
+    /// one a minute a live performer may give, because a style the rule never saw
+    /// triggers more often than the inner folds' styles.
+    pub idle_budget: f32,
     /// Seed of the clip order and the noise.
     pub seed: u64,
     /// The cutter whose candidates are learned from (its `learned` flag is ignored).
@@ -446,6 +499,9 @@ pub struct LearnConfig {
     /// performer's wave) moves below the default threshold and is never cut at all; a
     /// low one lets drifts and noise through for the rule to reject.
     pub rest_scales: Vec<f32>,
+    /// Acceptance thresholds to choose among, beside the one that maximises the candidates'
+    /// F1: the one whose replayed events score the best F1 over the inner folds is kept.
+    pub thresholds: Vec<f32>,
 }
 
 /// Whether candidate `e` covers clip `t`: at least [`COVER_CLIP`] of the clip lies inside
@@ -477,7 +533,19 @@ impl Default for LearnConfig {
             tolerance: 15,
             pieces: true,
             rest_scales: vec![0.55, 0.3],
+            idle_budget: 0.25,
+            thresholds: (1..20).map(|k| k as f32 * 0.05).collect(),
         }
+    }
+}
+
+/// How a threshold ranks: the best F1 among those whose idle performers keep to the
+/// budget of false triggers a minute; where none keeps to it, the fewest false triggers.
+fn choice_key(f1: f32, per_minute: f32, budget: f32) -> (u8, f32) {
+    if per_minute <= budget {
+        (1, f1)
+    } else {
+        (0, -per_minute)
     }
 }
 
@@ -495,23 +563,26 @@ struct FoldCandidates {
 type StreamCut = (Vec<[f32; N_FEATURES]>, Vec<bool>, usize, Tried);
 
 /// One stream's candidates in the order the segmenter tried them (from `first` in the
-/// fold's `x`), and its clips (pieces left out: an event on one is a false positive).
+/// fold's `x`), its clips, and the pieces of clips between them.
 struct Tried {
     first: usize,
     found: Vec<crate::score::Spotted>,
     joined: Vec<usize>,
     truth: Vec<crate::score::Truth>,
+    pieces: Vec<crate::score::Truth>,
 }
 
 impl Tried {
-    /// The candidates `found` on a stream of `model` whose clips are `truth`.
+    /// The candidates `found` on a stream of `model` whose clips and pieces are `truth`.
     fn of(
         found: &[crate::segment::Collected],
         model: &crate::model::Model,
-        truth: Vec<crate::score::Truth>,
+        truth: &[crate::score::Truth],
     ) -> Tried {
+        let (pieces, truth) = truth.iter().cloned().partition(|t| t.label == PIECE);
         Tried {
             first: 0,
+            pieces,
             joined: found
                 .iter()
                 .map(|c| c.features[CUT_FEATURES + 1] as usize)
@@ -527,6 +598,30 @@ impl Tried {
                 .collect(),
             truth,
         }
+    }
+
+    /// How the events of a segmenter applying `rule` score on this stream, as the streams
+    /// it will meet are scored: whole gestures, rests and idle. An event on a piece is
+    /// left out, neither right nor wrong: the pieces are there to teach the rule what a
+    /// piece looks like (they are its negatives), and counting their events too chose
+    /// thresholds that turned away whole gestures of unseen styles.
+    fn score(
+        &self,
+        x: &[[f32; N_FEATURES]],
+        rule: &AcceptRule,
+        tolerance: i64,
+    ) -> crate::score::StreamScore {
+        let mut events = self.events(x, rule);
+        if !self.pieces.is_empty() {
+            let all: Vec<crate::score::Truth> =
+                self.truth.iter().chain(&self.pieces).cloned().collect();
+            let judged = crate::score::judge_stream(&events, &all, tolerance);
+            let mut on_piece = judged
+                .iter()
+                .map(|j| j.clip.is_some_and(|i| i >= self.truth.len()));
+            events.retain(|_| !on_piece.next().unwrap_or(false));
+        }
+        crate::score::score_stream(&events, &self.truth, tolerance)
     }
 
     /// The events a segmenter applying `rule` emits on this stream. The candidates were
@@ -684,8 +779,7 @@ pub fn learn_from(
                         );
                         let n_clips = s.truth.iter().filter(|t| t.label != PIECE).count();
                         let found = run(&s.values)?;
-                        let clips = s.truth.iter().filter(|t| t.label != PIECE).cloned();
-                        let tried = Tried::of(&found, model, clips.collect());
+                        let tried = Tried::of(&found, model, &s.truth);
                         // Positive when it has a clip's label and covers that clip: a piece of
                         // it, or the clip with much of a rest or of another clip, is negative.
                         let x = found.iter().map(|c| c.features).collect();
@@ -722,7 +816,7 @@ pub fn learn_from(
                         lc.seed,
                     );
                     let found = run(&v)?;
-                    let mut idle = Tried::of(&found, model, Vec::new());
+                    let mut idle = Tried::of(&found, model, &[]);
                     idle.first = x.len();
                     tried.push(idle);
                     for c in found {
@@ -739,7 +833,7 @@ pub fn learn_from(
             })
             .collect()
     };
-    let mut best: Option<AcceptRule> = None;
+    let mut best: Option<((u8, f32), AcceptRule)> = None;
     let scales = if lc.rest_scales.is_empty() {
         &[1.0][..]
     } else {
@@ -760,21 +854,43 @@ pub fn learn_from(
             continue;
         };
         rule.rest_scale = scale;
-        // What the scale is chosen by: the events a segmenter cutting at it and applying
-        // the rule emits on the inner folds' streams, scored as `eval --stream` scores
-        // (every label on the idle performer a false positive). Candidates alone cannot
-        // say it: a gesture a high threshold never cuts leaves no candidate to miss.
-        let mut score = crate::score::StreamScore::default();
-        for f in &folds {
-            for t in &f.streams {
-                let events = t.events(&f.x, &rule);
-                score.merge(&crate::score::score_stream(&events, &t.truth, lc.tolerance));
+        // What the scale and the threshold are chosen by: the events a segmenter cutting at
+        // the scale and applying the rule emits on the inner folds' streams, scored as
+        // `eval --stream` scores (every label on the idle performer a false positive).
+        // Candidates alone cannot say it: a gesture a high threshold never cuts leaves no
+        // candidate to miss, and a live segmenter stops at the first candidate of a pause
+        // it accepts, so a candidate's own F1 counts joined candidates it never meets.
+        // Each threshold's event F1 and false triggers a minute on the idle performers.
+        let judge = |rule: &AcceptRule| {
+            let mut score = crate::score::StreamScore::default();
+            let (mut idle_events, mut idle_streams) = (0, 0);
+            for f in &folds {
+                for t in &f.streams {
+                    let s = t.score(&f.x, rule, lc.tolerance);
+                    if t.truth.is_empty() && t.pieces.is_empty() {
+                        idle_events += s.events;
+                        idle_streams += 1;
+                    }
+                    score.merge(&s);
+                }
+            }
+            let minutes = idle_streams as f32 * lc.idle_seconds / 60.0;
+            let per_minute = if minutes > 0.0 {
+                idle_events as f32 / minutes
+            } else {
+                0.0
+            };
+            (score.f1() as f32, per_minute)
+        };
+        for t in std::iter::once(rule.threshold).chain(lc.thresholds.iter().copied()) {
+            rule.threshold = t;
+            let (f1, per_minute) = judge(&rule);
+            let key = choice_key(f1, per_minute, lc.idle_budget);
+            if best.as_ref().is_none_or(|b| key > b.0) {
+                rule.f1 = f1;
+                best = Some((key, rule.clone()));
             }
         }
-        rule.f1 = score.f1() as f32;
-        if best.as_ref().is_none_or(|b| rule.f1 > b.f1) {
-            best = Some(rule);
-        }
     }
-    Ok(best)
+    Ok(best.map(|b| b.1))
 }

@@ -300,6 +300,9 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
         idle_events: usize,
         idle_minutes: f64,
         clusters: usize,
+        /// What the fold's training learned in its inner folds: the stillness scale, the
+        /// threshold and the inner event F1 (no rule: `None`).
+        rule: Option<(f32, f32, f32)>,
     }
     let folds: Vec<FoldOut> = groups
         .par_iter()
@@ -439,6 +442,10 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
                 idle_events,
                 idle_minutes,
                 clusters: fold_model.clusters.len(),
+                rule: fold_model
+                    .accept
+                    .as_ref()
+                    .map(|r| (r.rest_scale, r.threshold, r.f1)),
             })
         })
         .collect::<Result<_>>()?;
@@ -458,6 +465,11 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
             "streams": f.rows,
             "idle_events": f.idle_events,
             "idle_per_minute": per_minute(f.idle_events, f.idle_minutes),
+            "rule": f.rule.map(|(scale, threshold, f1)| serde_json::json!({
+                "rest_scale": scale,
+                "threshold": threshold,
+                "inner_f1": f1,
+            })),
         }));
     }
     let pooled_rows: Vec<serde_json::Value> = stream
@@ -530,6 +542,13 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
     }
     for (&gap, s) in stream.gap.iter().zip(&pooled) {
         line("pooled", gap, &Figures::of(s, frame_ms));
+    }
+    for (g, f) in groups.iter().zip(&folds) {
+        if let Some((scale, threshold, f1)) = f.rule {
+            println!(
+                "rule {g}: stillness × {scale}, threshold {threshold:.2} (inner folds' event F1 {f1:.2})"
+            );
+        }
     }
     if stream.idle > 0.0 {
         for (g, f) in groups.iter().zip(&folds) {
