@@ -8,10 +8,8 @@
 //! offline tools and a game that embeds the library.
 #![warn(missing_docs)]
 
-// The engine: motions and warping.
-pub mod measure;
-pub mod motion;
-pub mod warp;
+// The engine: motions and warping (the `motionwarp-engine` package in `engine/`).
+pub use motionwarp_engine::{measure, motion, warp, with_measure};
 
 // Motions in and out.
 pub mod bvh;

@@ -356,32 +356,36 @@ fn readme_is_short_and_holds_both_commands() {
 fn architecture_names_every_module() {
     let arch = read("ARCHITECTURE.md");
     let mut missing = Vec::new();
-    let mut stack = vec![root().join("src")];
-    while let Some(dir) = stack.pop() {
-        for e in std::fs::read_dir(&dir).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-                continue;
-            }
-            if p.extension().is_none_or(|e| e != "rs") {
-                continue;
-            }
-            let rel = p.strip_prefix(root().join("src")).unwrap();
-            let rel = rel.to_string_lossy().replace('\\', "/");
-            let file = p.file_name().unwrap().to_string_lossy().into_owned();
-            let named = match rel.split_once('/') {
-                // src/x.rs: the module `x` (lib.rs and main.rs by path).
-                None if file == "lib.rs" || file == "main.rs" => {
-                    arch.contains(&format!("src/{file}"))
+    // The library's modules and the engine package's (`engine/src/`, re-exported by the library).
+    for top in ["src", "engine/src"] {
+        let base = root().join(top);
+        let mut stack = vec![base.clone()];
+        while let Some(dir) = stack.pop() {
+            for e in std::fs::read_dir(&dir).unwrap() {
+                let p = e.unwrap().path();
+                if p.is_dir() {
+                    stack.push(p);
+                    continue;
                 }
-                None => arch.contains(&format!("`{}`", file.trim_end_matches(".rs"))),
-                // src/dir/…/mod.rs by its folder, other files by name.
-                Some(_) if file == "mod.rs" => arch.contains(&rel),
-                Some(_) => arch.contains(&format!("`{file}`")) || arch.contains(&rel),
-            };
-            if !named {
-                missing.push(rel);
+                if p.extension().is_none_or(|e| e != "rs") {
+                    continue;
+                }
+                let rel = p.strip_prefix(&base).unwrap();
+                let rel = rel.to_string_lossy().replace('\\', "/");
+                let file = p.file_name().unwrap().to_string_lossy().into_owned();
+                let named = match rel.split_once('/') {
+                    // src/x.rs: the module `x` (lib.rs and main.rs by path).
+                    None if file == "lib.rs" || file == "main.rs" => {
+                        arch.contains(&format!("{top}/{file}"))
+                    }
+                    None => arch.contains(&format!("`{}`", file.trim_end_matches(".rs"))),
+                    // src/dir/…/mod.rs by its folder, other files by name.
+                    Some(_) if file == "mod.rs" => arch.contains(&rel),
+                    Some(_) => arch.contains(&format!("`{file}`")) || arch.contains(&rel),
+                };
+                if !named {
+                    missing.push(format!("{top}/{rel}"));
+                }
             }
         }
     }
@@ -548,6 +552,7 @@ fn every_repository_path_the_pages_name_exists() {
     // still be there when files move.
     let roots = [
         "src/",
+        "engine/",
         "tests/",
         "examples/",
         "tools/",

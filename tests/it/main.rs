@@ -12,6 +12,7 @@ mod classify_real;
 mod daemon_e2e;
 mod daemon_udp;
 mod docs_check;
+mod engine;
 mod eval;
 mod features;
 mod fuzz_stable;

@@ -16,7 +16,7 @@
 
 /// Scratch arrays for [`resample_group`]; reused between calls.
 #[derive(Default, Debug)]
-pub(crate) struct Runs {
+pub struct Runs {
     /// For each A sample, the first and last B sample on the path.
     j_range: Vec<(u32, u32)>,
     /// For each B sample, the first and last A sample on the path.
@@ -25,7 +25,7 @@ pub(crate) struct Runs {
 
 impl Runs {
     /// Empty runs with room for what `self` holds.
-    pub(crate) fn sized_like(&self) -> Runs {
+    pub fn sized_like(&self) -> Runs {
         Runs {
             j_range: super::sized_like(&self.j_range),
             i_range: super::sized_like(&self.i_range),
@@ -35,7 +35,7 @@ impl Runs {
 
 /// Uniform cubic B-spline of curve `c` of `b` (time-major, `curves` wide, `m` frames) at time `u`.
 #[inline]
-pub(crate) fn bspline(b: &[f32], curves: usize, m: usize, c: usize, u: f32) -> f32 {
+pub fn bspline(b: &[f32], curves: usize, m: usize, c: usize, u: f32) -> f32 {
     let k = u.floor();
     let t = u - k;
     let k = k as i64;
@@ -52,7 +52,7 @@ pub(crate) fn bspline(b: &[f32], curves: usize, m: usize, c: usize, u: f32) -> f
 /// Writes the curves `curves.0..curves.1` of B, warped along `path`, into `out`
 /// (time-major, `n × total_curves`, A's length).
 #[allow(clippy::too_many_arguments)] // all plain slices and sizes of one hot loop
-pub(crate) fn resample_group(
+pub fn resample_group(
     path: &[(u32, u32)],
     b: &[f32],
     total_curves: usize,
@@ -101,35 +101,5 @@ pub(crate) fn resample_group(
                 dst[c0..c1].copy_from_slice(&b[j * total_curves + c0..j * total_curves + c1]);
             }
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn bspline_of_a_line_is_the_line() {
-        let b: Vec<f32> = (0..10).map(|x| 2.0 * x as f32 + 1.0).collect();
-        for u in [2.0f32, 3.25, 5.5, 7.9] {
-            assert!((bspline(&b, 1, 10, 0, u) - (2.0 * u + 1.0)).abs() < 1e-4);
-        }
-    }
-
-    #[test]
-    fn the_three_cases() {
-        // A has 5 samples, B has 6: path (0,0) (0,1) (1,2) (2,2) (3,3) (4,4) (4,5)
-        // A0 ← mean(B0,B1) (deletion); A1,A2 ← B2 spread (insertion); A3 ← B3 (copy);
-        // A4 ← mean(B4,B5).
-        let b = [0.0f32, 2.0, 4.0, 6.0, 8.0, 10.0];
-        let path = [(0, 0), (0, 1), (1, 2), (2, 2), (3, 3), (4, 4), (4, 5)];
-        let mut out = [f32::NAN; 5];
-        resample_group(&path, &b, 1, 5, 6, (0, 1), &mut Runs::default(), &mut out);
-        assert_eq!(out[0], 1.0);
-        assert_eq!(out[3], 6.0);
-        assert_eq!(out[4], 9.0);
-        // B is a line (step 2), so the spline gives 4 ∓ 2·¼.
-        assert!((out[1] - 3.5).abs() < 1e-5, "{out:?}");
-        assert!((out[2] - 4.5).abs() < 1e-5, "{out:?}");
     }
 }

@@ -45,7 +45,11 @@
 //! - `isa.rs`: CPU detection and the [`isa::Kernel`] trait, one implementation per
 //!   instruction set in `base.rs` and `x86.rs`;
 //! - `trace.rs`: reading a traced run (group costs, backtracking);
-//! - `tests.rs`: the kernel against [`super::naive`] and against itself.
+//! - its tests, `tests/it/engine/kernel.rs`: the kernel against [`super::naive`] and against itself.
+
+// Hidden from the docs (public for the engine's tests only): its links name private items
+// for readers of the source.
+#![allow(rustdoc::private_intra_doc_links)]
 
 mod base;
 mod columns;
@@ -54,8 +58,6 @@ mod isa;
 mod lanes;
 mod prepare;
 mod simd;
-#[cfg(test)]
-mod tests;
 mod trace;
 #[cfg(target_arch = "x86_64")]
 mod x86;
@@ -68,11 +70,12 @@ pub(crate) use trace::{backtrack, group_costs};
 use super::band::Band;
 use super::Layout;
 use super::Sequence;
-use crate::measure::Measure;
+use crate::measure::{Measure, MeasureKind};
 use isa::Kernel;
 use std::ops::Range;
 
-const INF: f32 = f32::INFINITY;
+/// The cost of a cell no path reaches.
+pub const INF: f32 = f32::INFINITY;
 
 /// How a run walks the matrix (see the module docs).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -86,10 +89,10 @@ enum Schedule {
 
 /// Buffers reused across calls, so a warmed-up [`super::Warper`] never allocates.
 #[derive(Default, Debug)]
-pub(crate) struct Scratch {
-    pub band: Band,
+pub struct Scratch {
+    pub(crate) band: Band,
     /// Whether `dp` holds every row (needed for backtracking).
-    pub traced: bool,
+    pub(crate) traced: bool,
     schedule: Schedule,
     /// Slots per stored row (slot `s` is column `lo_i − 1 + s`).
     slots: usize,
@@ -264,9 +267,52 @@ pub(crate) fn run<M: Measure>(
     }
 }
 
+/// [`run_rows`], untraced and with no bound of the rows to come, for the measure named at run
+/// time: the engine's tests call the kernel through this (and [`portable_rows`]) so that their
+/// crate does not compile it again.
+#[doc(hidden)]
+pub fn untraced_rows(
+    kind: MeasureKind,
+    (a, b, layout): (&Sequence, &Sequence, &Layout),
+    radius: usize,
+    scratch: &mut Scratch,
+    abandon_above: f32,
+    rows: Range<usize>,
+) -> Rows {
+    crate::with_measure!(kind, M => run_rows::<M>(a, b, layout, radius, scratch, false, abandon_above, &[], rows))
+}
+
+/// The portable kernel ([`base::Base`]) on every row, whatever instruction set [`isa`] chose
+/// for this process, with values and derivatives packed: the tests compare it with the
+/// dispatched kernel.
+#[doc(hidden)]
+pub fn portable_rows(
+    kind: MeasureKind,
+    a: &Sequence,
+    b: &Sequence,
+    layout: &Layout,
+    radius: usize,
+) -> Rows {
+    let mut s = Scratch::default();
+    s.band.compute(a.frames(), b.frames(), radius);
+    prepare::prepare(a, b, layout, &mut s, false, 8, (true, true));
+    let job = Job {
+        a,
+        b,
+        layout,
+        radius,
+        trace: false,
+        limit: INF,
+        rest: &[],
+        rows: 0..usize::MAX,
+    };
+    // SAFETY: the baseline kernel runs on every CPU of its target.
+    crate::with_measure!(kind, M => unsafe { <base::Base as Kernel>::dp::<M>(&job, &mut s) })
+}
+
 /// Where a dynamic program run a few rows at a time ([`run_rows`]) stands.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) enum Rows {
+pub enum Rows {
     /// Rows up to the range's end are done; the next call goes on from there.
     Paused,
     /// Finished: [`run`]'s result.

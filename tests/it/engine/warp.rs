@@ -1,5 +1,8 @@
-use super::*;
-use crate::measure::{Measure, MeasureKind};
+//! (From `engine/src/warp/tests.rs`: in `tests/it` so that they link the engine instead of compiling it
+//! once more with its unit tests.)
+use motionwarp_engine::measure::{Measure, MeasureKind};
+use motionwarp_engine::motion::Motion;
+use motionwarp_engine::warp::*;
 use proptest::prelude::*;
 
 fn names(c: usize) -> Vec<String> {
@@ -20,7 +23,7 @@ fn reference(a: &Sequence, b: &Sequence, layout: &Layout, radius: usize, kind: M
             for j in band.lo[i] as usize..=band.hi[i] as usize {
                 let mut cost = 0.0f64;
                 for k in s as usize..e as usize {
-                    let el = crate::with_measure!(kind, M => M::elem(
+                    let el = motionwarp_engine::with_measure!(kind, M => M::elem(
                         a.values[i * c + k], a.derivs[i * c + k], b.values[j * c + k], b.derivs[j * c + k]));
                     cost += (layout.weights[k] * el) as f64;
                 }

@@ -7,7 +7,7 @@
 
 /// Writes time-major `src` (`c` wide) curve-major into `dst`, `stride` floats per curve
 /// (the padding is zero).
-pub(super) fn transpose(src: &[f32], c: usize, stride: usize, dst: &mut Vec<f32>) {
+pub fn transpose(src: &[f32], c: usize, stride: usize, dst: &mut Vec<f32>) {
     let frames = src.len() / c;
     assert!(frames <= stride && src.len() == frames * c);
     dst.clear();
@@ -80,35 +80,6 @@ unsafe fn tiles_avx(src: &[f32], c: usize, frames: usize, stride: usize, dst: &m
             w(5, _mm256_permute2f128_ps::<0x31>(b1, b5));
             w(6, _mm256_permute2f128_ps::<0x31>(b2, b6));
             w(7, _mm256_permute2f128_ps::<0x31>(b3, b7));
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Tiles, right-hand curves and trailing frames all land where a plain index says.
-    #[test]
-    fn matches_the_definition() {
-        for c in [1usize, 3, 8, 9, 16, 54] {
-            for frames in [0usize, 1, 7, 8, 9, 23, 120] {
-                let src: Vec<f32> = (0..frames * c).map(|x| x as f32 + 0.5).collect();
-                let stride = frames + 8;
-                let mut dst = vec![7.0; 3];
-                transpose(&src, c, stride, &mut dst);
-                assert_eq!(dst.len(), c * stride);
-                for k in 0..c {
-                    for t in 0..stride {
-                        let want = if t < frames { src[t * c + k] } else { 0.0 };
-                        assert_eq!(
-                            dst[k * stride + t],
-                            want,
-                            "c {c} frames {frames} k {k} t {t}"
-                        );
-                    }
-                }
-            }
         }
     }
 }

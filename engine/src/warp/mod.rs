@@ -13,16 +13,24 @@
 //! The engine is pure and synchronous: no I/O, no threads, no allocation once a
 //! [`Warper`] and its output buffers have warmed up.
 
-mod band;
+// Public but hidden for the engine's tests, which live in the `motionwarp` package's
+// `tests/it/engine/` so that `cargo test` compiles the engine once; not part of the API.
+#[doc(hidden)]
+pub mod band;
 pub mod bounds;
-mod candidate;
-mod kernel;
-pub(crate) use kernel::Rows;
-pub(crate) use kernel::Scratch as KernelScratch;
+#[doc(hidden)]
+pub mod candidate;
+#[doc(hidden)]
+pub mod kernel;
+pub use kernel::Rows;
+pub use kernel::Scratch as KernelScratch;
 pub mod naive;
-mod pairwise;
-mod resample;
-mod transpose;
+#[doc(hidden)]
+pub mod pairwise;
+#[doc(hidden)]
+pub mod resample;
+#[doc(hidden)]
+pub mod transpose;
 
 pub use band::Band;
 pub use kernel::isa_name;
@@ -132,7 +140,7 @@ impl Sequence {
 /// buffer costs neither the time to fill it nor resident memory it does not use, and it
 /// never needs to grow where `v` did not. Only for buffers whose cells are written before
 /// they are read (scratch), never for ones whose contents mean something.
-pub(crate) fn sized_like<T: Clone + Default>(v: &Vec<T>) -> Vec<T> {
+pub fn sized_like<T: Clone + Default>(v: &Vec<T>) -> Vec<T> {
     let mut x = vec![T::default(); v.capacity()];
     x.truncate(v.len());
     x
@@ -140,7 +148,7 @@ pub(crate) fn sized_like<T: Clone + Default>(v: &Vec<T>) -> Vec<T> {
 
 impl Sequence {
     /// An empty sequence with room for what `self` holds (see [`sized_like`]).
-    pub(crate) fn sized_like(&self) -> Sequence {
+    pub fn sized_like(&self) -> Sequence {
         Sequence {
             curves: self.curves,
             values: sized_like(&self.values),
@@ -151,7 +159,7 @@ impl Sequence {
 
 impl Warp {
     /// An empty result with room for what `self` holds (see [`sized_like`]).
-    pub(crate) fn sized_like(&self) -> Warp {
+    pub fn sized_like(&self) -> Warp {
         Warp {
             cost: 0.0,
             group_costs: sized_like(&self.group_costs),
@@ -220,7 +228,7 @@ impl Layout {
     }
 
     /// Whether every group is a single curve (independent warping).
-    pub(crate) fn identity_groups(&self) -> bool {
+    pub fn identity_groups(&self) -> bool {
         self.identity
     }
 }
@@ -243,9 +251,9 @@ pub struct Warp {
 /// A reusable warping engine for one [`WarpConfig`] and [`Layout`].
 ///
 /// ```
-/// use motionwarp::motion::Motion;
-/// use motionwarp::warp::{Layout, Mode, Sequence, WarpConfig, Warper};
-/// use motionwarp::measure::MeasureKind;
+/// use motionwarp_engine::motion::Motion;
+/// use motionwarp_engine::warp::{Layout, Mode, Sequence, WarpConfig, Warper};
+/// use motionwarp_engine::measure::MeasureKind;
 /// let names = vec!["Hips.Xrotation".to_string()];
 /// let a = Motion::from_curves(names.clone(), 1.0 / 30.0, "a".into(), &[vec![0., 1., 2., 1., 0.]]);
 /// let b = Motion::from_curves(names.clone(), 1.0 / 30.0, "b".into(), &[vec![0., 0., 1., 2., 1., 0.]]);
@@ -292,17 +300,17 @@ impl Warper {
     }
 
     /// Exchanges the dynamic program's buffers with `scratch` (a thread's, lent for one
-    /// classification: [`crate::scratch`]). Every run lays them out again for its inputs
+    /// classification: `motionwarp`'s `scratch` module). Every run lays them out again for its inputs
     /// (what it reuses, the band and a transposed B, it checks first), so any warper's
     /// buffers serve; only a run in rows ([`Warper::cost_below_rest_rows`]) must not be
     /// split by a swap.
-    pub(crate) fn swap_scratch(&mut self, scratch: &mut KernelScratch) {
+    pub fn swap_scratch(&mut self, scratch: &mut KernelScratch) {
         std::mem::swap(&mut self.scratch, scratch);
     }
 
     /// Dynamic-program buffers as large as this warper's, holding nothing (zeroed,
     /// untouched): the size a thread's lent buffers must reach.
-    pub(crate) fn scratch_sized_like(&self) -> KernelScratch {
+    pub fn scratch_sized_like(&self) -> KernelScratch {
         self.scratch.sized_like()
     }
 
@@ -366,7 +374,7 @@ impl Warper {
     /// budget: call it with `rows` `0..r1`, then `r1..r2`, … with the same inputs and no other
     /// use of this warper in between, until it is [`kernel::Rows::Done`] (whose result is
     /// `cost_below_rest`'s, bit for bit).
-    pub(crate) fn cost_below_rest_rows(
+    pub fn cost_below_rest_rows(
         &mut self,
         a: &Sequence,
         b: &Sequence,
@@ -438,6 +446,3 @@ pub fn warp_motion(a: &Motion, b: &Motion, config: WarpConfig) -> (f32, Motion) 
     );
     (r.cost, m)
 }
-
-#[cfg(test)]
-mod tests;

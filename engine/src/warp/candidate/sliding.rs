@@ -6,7 +6,7 @@ use crate::warp::kernel::{isa, Isa};
 
 /// `out[..m·c]` = min and `out[m·c..]` = max of `x` over columns `[t − r, t + r] ∩ [0, m)`
 /// for every `t`, per curve. Exact (no wider than the clipped window).
-pub(super) fn envelope(
+pub fn envelope(
     x: &[f32],
     m: usize,
     c: usize,

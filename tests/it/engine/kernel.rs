@@ -1,11 +1,13 @@
 //! The kernel against the scalar reference, and its schedules and instruction sets
 //! against each other.
+//!
+//! (From `engine/src/warp/kernel/tests.rs`: in `tests/it` so that they link the engine instead of compiling it
+//! once more with its unit tests.)
 
-use super::dp::dp;
-use super::prepare::prepare;
-use super::*;
-use crate::measure::MeasureKind;
-use crate::warp::{Mode, WarpConfig, Warper};
+use motionwarp_engine::measure::MeasureKind;
+use motionwarp_engine::warp::kernel::*;
+use motionwarp_engine::warp::*;
+use motionwarp_engine::warp::{Mode, WarpConfig, Warper};
 
 fn walk(frames: usize, c: usize, seed: u64) -> Sequence {
     // A deterministic pseudo-random walk (an LCG: no shrinking needed here).
@@ -42,7 +44,7 @@ proptest::proptest! {
             let cfg = WarpConfig { measure: kind, band: k, mode };
             let mut wp = Warper::new(cfg, layout.clone());
             let got = wp.cost(&a, &b);
-            let want = crate::warp::naive::cost(&a, &b, &layout, k, kind, &mut Default::default());
+            let want = motionwarp_engine::warp::naive::cost(&a, &b, &layout, k, kind, &mut Default::default());
             proptest::prop_assert!((got - want).abs() <= 1e-4 * want.max(1.0), "{} {}: {} vs {}", kind, mode, got, want);
             let full = wp.warp(&a, &b);
             proptest::prop_assert!((full.cost - got).abs() <= 1e-4 * got.max(1.0));
@@ -117,20 +119,7 @@ fn portable_body_matches_dispatched() {
             let mut wp = Warper::for_names(cfg, &names);
             let want = wp.cost(&a, &b);
             let layout = Layout::new(&names, mode, None);
-            let mut s = Scratch::default();
-            s.band.compute(a.frames(), b.frames(), 6);
-            prepare(&a, &b, &layout, &mut s, false, 8, (true, true));
-            let job = Job {
-                a: &a,
-                b: &b,
-                layout: &layout,
-                radius: 6,
-                trace: false,
-                limit: INF,
-                rest: &[],
-                rows: 0..usize::MAX,
-            };
-            let got = crate::with_measure!(kind, M => dp::<M, 8, 4, false>(&job, &mut s));
+            let got = portable_rows(kind, &a, &b, &layout, 6);
             let Rows::Done(Some(got)) = got else {
                 panic!("{kind} {mode}: {got:?}")
             };
@@ -139,6 +128,19 @@ fn portable_body_matches_dispatched() {
                 "{kind} {mode}: {got} vs {want}"
             );
         }
+    }
+}
+
+/// The kernel's `run` (its `run_rows` over every row) at radius 5, untraced, with no rest bound.
+fn run(
+    kind: MeasureKind,
+    ab: (&Sequence, &Sequence, &Layout),
+    s: &mut Scratch,
+    limit: f32,
+) -> Option<f32> {
+    match untraced_rows(kind, ab, 5, s, limit, 0..usize::MAX) {
+        Rows::Done(c) => c,
+        Rows::Paused => unreachable!("every row was run"),
     }
 }
 
@@ -162,15 +164,21 @@ fn rows_in_pieces_are_the_whole_run() {
         for mode in Mode::ALL {
             let layout = Layout::new(&names, mode, None);
             let mut whole = Scratch::default();
-            let full = crate::with_measure!(kind, M => run::<M>(&a, &b, &layout, 5, &mut whole, false, INF, &[]))
-                .expect("no limit");
+            let full = run(kind, (&a, &b, &layout), &mut whole, INF).expect("no limit");
             for limit in [INF, full * 1.01, full * 0.6, full * 0.2] {
-                let want = crate::with_measure!(kind, M => run::<M>(&a, &b, &layout, 5, &mut whole, false, limit, &[]));
+                let want = run(kind, (&a, &b, &layout), &mut whole, limit);
                 for step in [1, 3, 8, 40] {
                     let mut s = Scratch::default();
                     let mut row = 0;
                     let got = loop {
-                        let r = crate::with_measure!(kind, M => run_rows::<M>(&a, &b, &layout, 5, &mut s, false, limit, &[], row..row + step));
+                        let r = untraced_rows(
+                            kind,
+                            (&a, &b, &layout),
+                            5,
+                            &mut s,
+                            limit,
+                            row..row + step,
+                        );
                         match r {
                             Rows::Paused => row += step,
                             Rows::Done(c) => break c,

@@ -1,10 +1,13 @@
 //! The candidate-side bounds against the warping cost and against brute force.
+//!
+//! (From `engine/src/warp/candidate/tests.rs`: in `tests/it` so that they link the engine instead of compiling it
+//! once more with its unit tests.)
 
-use super::sliding::envelope;
-use super::*;
-use crate::measure::MeasureKind;
-use crate::warp::Layout;
-use crate::warp::{Mode, WarpConfig, Warper};
+use motionwarp_engine::measure::MeasureKind;
+use motionwarp_engine::warp::candidate::*;
+use motionwarp_engine::warp::Layout;
+use motionwarp_engine::warp::*;
+use motionwarp_engine::warp::{Mode, WarpConfig, Warper};
 use proptest::prelude::*;
 
 fn names(c: usize) -> Vec<String> {

@@ -29,7 +29,7 @@
 //!   of the rows after each row;
 //! - `blocks.rs`: the block bound ([`RowBlocks`], [`lb_keogh_blocks_below`]);
 //! - `sum.rs`: the summing loop both bounds share, portable; `avx2.rs`: its AVX2 form;
-//! - `tests.rs`: the bounds against the warping cost and against brute force.
+//! - its tests, `tests/it/engine/candidate.rs`: the bounds against the warping cost and against brute force.
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
@@ -38,8 +38,6 @@ mod geometry;
 mod rows;
 mod sliding;
 mod sum;
-#[cfg(test)]
-mod tests;
 
 pub use blocks::{lb_keogh_blocks_below, RowBlocks};
 pub use rows::{lb_keogh_rows, lb_keogh_rows_below};
@@ -49,7 +47,7 @@ use super::kernel::uses;
 use super::Sequence;
 use crate::measure::Measure;
 use geometry::{covering, covering_into, Geometry};
-use sliding::envelope;
+pub use sliding::envelope;
 
 /// Tables kept at once: one for the row bound and one for the block bound. A table is
 /// `4 × m × curves` values (1 MiB for a 700-frame candidate of 91 curves), and a daemon keeps
@@ -201,9 +199,9 @@ impl CandidateEnvelope {
 
     /// Exchanges the storage of the envelope tables and of the sliding min/max that builds
     /// them with `[tables, g, h]` (a thread's buffers, lent for one classification:
-    /// [`crate::scratch`]) and forgets the candidate: the tables are built again after the
+    /// `motionwarp`'s `scratch` module) and forgets the candidate: the tables are built again after the
     /// next [`CandidateEnvelope::reset`], whatever the buffers hold.
-    pub(crate) fn swap_buffers(&mut self, [tables, g, h]: [&mut Vec<f32>; 3]) {
+    pub fn swap_buffers(&mut self, [tables, g, h]: [&mut Vec<f32>; 3]) {
         std::mem::swap(&mut self.tables, tables);
         std::mem::swap(&mut self.g, g);
         std::mem::swap(&mut self.h, h);
@@ -212,7 +210,7 @@ impl CandidateEnvelope {
     }
 
     /// Floats the buffers of [`CandidateEnvelope::swap_buffers`] hold room for.
-    pub(crate) fn buffer_capacities(&self) -> [usize; 3] {
+    pub fn buffer_capacities(&self) -> [usize; 3] {
         [self.tables.capacity(), self.g.capacity(), self.h.capacity()]
     }
 
