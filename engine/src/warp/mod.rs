@@ -22,7 +22,9 @@ pub mod bounds;
 pub mod candidate;
 #[doc(hidden)]
 pub mod kernel;
+#[doc(hidden)] // for the rest of the library, not API
 pub use kernel::Rows;
+#[doc(hidden)] // for the rest of the library, not API
 pub use kernel::Scratch as KernelScratch;
 pub mod naive;
 #[doc(hidden)]
@@ -140,6 +142,7 @@ impl Sequence {
 /// buffer costs neither the time to fill it nor resident memory it does not use, and it
 /// never needs to grow where `v` did not. Only for buffers whose cells are written before
 /// they are read (scratch), never for ones whose contents mean something.
+#[doc(hidden)] // for the rest of the library, not API
 pub fn sized_like<T: Clone + Default>(v: &Vec<T>) -> Vec<T> {
     let mut x = vec![T::default(); v.capacity()];
     x.truncate(v.len());
@@ -148,6 +151,7 @@ pub fn sized_like<T: Clone + Default>(v: &Vec<T>) -> Vec<T> {
 
 impl Sequence {
     /// An empty sequence with room for what `self` holds (see [`sized_like`]).
+    #[doc(hidden)] // for the rest of the library, not API
     pub fn sized_like(&self) -> Sequence {
         Sequence {
             curves: self.curves,
@@ -159,6 +163,7 @@ impl Sequence {
 
 impl Warp {
     /// An empty result with room for what `self` holds (see [`sized_like`]).
+    #[doc(hidden)] // for the rest of the library, not API
     pub fn sized_like(&self) -> Warp {
         Warp {
             cost: 0.0,
@@ -228,6 +233,7 @@ impl Layout {
     }
 
     /// Whether every group is a single curve (independent warping).
+    #[doc(hidden)] // for the rest of the library, not API
     pub fn identity_groups(&self) -> bool {
         self.identity
     }
@@ -304,12 +310,14 @@ impl Warper {
     /// (what it reuses, the band and a transposed B, it checks first), so any warper's
     /// buffers serve; only a run in rows ([`Warper::cost_below_rest_rows`]) must not be
     /// split by a swap.
+    #[doc(hidden)] // for the rest of the library, not API
     pub fn swap_scratch(&mut self, scratch: &mut KernelScratch) {
         std::mem::swap(&mut self.scratch, scratch);
     }
 
     /// Dynamic-program buffers as large as this warper's, holding nothing (zeroed,
     /// untouched): the size a thread's lent buffers must reach.
+    #[doc(hidden)] // for the rest of the library, not API
     pub fn scratch_sized_like(&self) -> KernelScratch {
         self.scratch.sized_like()
     }
@@ -374,6 +382,7 @@ impl Warper {
     /// budget: call it with `rows` `0..r1`, then `r1..r2`, … with the same inputs and no other
     /// use of this warper in between, until it is [`kernel::Rows::Done`] (whose result is
     /// `cost_below_rest`'s, bit for bit).
+    #[doc(hidden)] // for the rest of the library, not API
     pub fn cost_below_rest_rows(
         &mut self,
         a: &Sequence,

@@ -201,6 +201,7 @@ impl CandidateEnvelope {
     /// them with `[tables, g, h]` (a thread's buffers, lent for one classification:
     /// `motionwarp`'s `scratch` module) and forgets the candidate: the tables are built again after the
     /// next [`CandidateEnvelope::reset`], whatever the buffers hold.
+    #[doc(hidden)] // for the rest of the library, not API
     pub fn swap_buffers(&mut self, [tables, g, h]: [&mut Vec<f32>; 3]) {
         std::mem::swap(&mut self.tables, tables);
         std::mem::swap(&mut self.g, g);
@@ -210,6 +211,7 @@ impl CandidateEnvelope {
     }
 
     /// Floats the buffers of [`CandidateEnvelope::swap_buffers`] hold room for.
+    #[doc(hidden)] // for the rest of the library, not API
     pub fn buffer_capacities(&self) -> [usize; 3] {
         [self.tables.capacity(), self.g.capacity(), self.h.capacity()]
     }
