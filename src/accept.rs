@@ -409,6 +409,7 @@ mod tests {
             joined,
             truth: Vec::new(),
             pieces: Vec::new(),
+            idle: false,
         };
         let events = tried.events(&x, &rule);
         assert_eq!(events, vec![c(0, 20, 21), c(40, 50, 51)]);
@@ -438,6 +439,7 @@ mod tests {
             joined: vec![0, 0, 0],
             truth: vec![t("wave", 0, 99)],
             pieces: vec![t(PIECE, 125, 165)],
+            idle: false,
         };
         let mut rule =
             AcceptRule::fit(&[[0.0; N_FEATURES], [1.0; N_FEATURES]], &[false, true], 1).unwrap();
@@ -563,13 +565,15 @@ struct FoldCandidates {
 type StreamCut = (Vec<[f32; N_FEATURES]>, Vec<bool>, usize, Tried);
 
 /// One stream's candidates in the order the segmenter tried them (from `first` in the
-/// fold's `x`), its clips, and the pieces of clips between them.
+/// fold's `x`), its clips, and the pieces of clips between them; `idle`: the stream of an
+/// idle performer, whose labels are the false triggers the idle budget counts.
 struct Tried {
     first: usize,
     found: Vec<crate::score::Spotted>,
     joined: Vec<usize>,
     truth: Vec<crate::score::Truth>,
     pieces: Vec<crate::score::Truth>,
+    idle: bool,
 }
 
 impl Tried {
@@ -583,6 +587,7 @@ impl Tried {
         Tried {
             first: 0,
             pieces,
+            idle: false,
             joined: found
                 .iter()
                 .map(|c| c.features[CUT_FEATURES + 1] as usize)
@@ -818,6 +823,7 @@ pub fn learn_from(
                     let found = run(&v)?;
                     let mut idle = Tried::of(&found, model, &[]);
                     idle.first = x.len();
+                    idle.idle = true;
                     tried.push(idle);
                     for c in found {
                         x.push(c.features);
@@ -856,7 +862,8 @@ pub fn learn_from(
         rule.rest_scale = scale;
         // What the scale and the threshold are chosen by: the events a segmenter cutting at
         // the scale and applying the rule emits on the inner folds' streams, scored as
-        // `eval --stream` scores (every label on the idle performer a false positive).
+        // `eval --stream` scores (every label on the idle performer a false positive), with
+        // the events on the training streams' pieces left out (see `Tried::score`).
         // Candidates alone cannot say it: a gesture a high threshold never cuts leaves no
         // candidate to miss, and a live segmenter stops at the first candidate of a pause
         // it accepts, so a candidate's own F1 counts joined candidates it never meets.
@@ -867,7 +874,7 @@ pub fn learn_from(
             for f in &folds {
                 for t in &f.streams {
                     let s = t.score(&f.x, rule, lc.tolerance);
-                    if t.truth.is_empty() && t.pieces.is_empty() {
+                    if t.idle {
                         idle_events += s.events;
                         idle_streams += 1;
                     }
