@@ -395,7 +395,7 @@ mod tests {
             c(40, 50, 51),
         ];
         let joined = vec![0, 0, 1, 0, 1, 0];
-        let x = vec![
+        let x = [
             sure(false),
             sure(false),
             sure(true),
@@ -411,7 +411,8 @@ mod tests {
             pieces: Vec::new(),
             idle: false,
         };
-        let events = tried.events(&x, &rule);
+        let p: Vec<f32> = x.iter().map(|x| rule.probability(x)).collect();
+        let events = tried.events(&p, rule.threshold);
         assert_eq!(events, vec![c(0, 20, 21), c(40, 50, 51)]);
     }
 
@@ -444,8 +445,9 @@ mod tests {
         let mut rule =
             AcceptRule::fit(&[[0.0; N_FEATURES], [1.0; N_FEATURES]], &[false, true], 1).unwrap();
         rule.threshold = 0.0;
-        let x = vec![[0.0; N_FEATURES]; 3];
-        let s = tried.score(&x, &rule, 15);
+        let x = [[0.0; N_FEATURES]; 3];
+        let p: Vec<f32> = x.iter().map(|x| rule.probability(x)).collect();
+        let s = tried.score(&p, rule.threshold, 15);
         // The wave is right, the event in the rest wrong, the one on the piece left out.
         assert_eq!((s.events, s.truths, s.true_positives), (2, 1, 1));
         // Without its pieces the same stream counts the piece's event as wrong.
@@ -453,7 +455,7 @@ mod tests {
             pieces: Vec::new(),
             ..tried
         };
-        assert_eq!(bare.score(&x, &rule, 15).events, 3);
+        assert_eq!(bare.score(&p, rule.threshold, 15).events, 3);
 
         // Within the budget the F1 decides; over it, only fewer false triggers help.
         assert!(choice_key(0.5, 0.2, 0.25) > choice_key(0.9, 0.3, 0.25));
@@ -605,18 +607,14 @@ impl Tried {
         }
     }
 
-    /// How the events of a segmenter applying `rule` score on this stream, as the streams
-    /// it will meet are scored: whole gestures, rests and idle. An event on a piece is
+    /// How the events of a segmenter accepting at `threshold` (see [`Tried::events`]) score
+    /// on this stream, as the streams it will meet are scored: whole gestures, rests and
+    /// idle. An event on a piece is
     /// left out, neither right nor wrong: the pieces are there to teach the rule what a
     /// piece looks like (they are its negatives), and counting their events too chose
     /// thresholds that turned away whole gestures of unseen styles.
-    fn score(
-        &self,
-        x: &[[f32; N_FEATURES]],
-        rule: &AcceptRule,
-        tolerance: i64,
-    ) -> crate::score::StreamScore {
-        let mut events = self.events(x, rule);
+    fn score(&self, p: &[f32], threshold: f32, tolerance: i64) -> crate::score::StreamScore {
+        let mut events = self.events(p, threshold);
         if !self.pieces.is_empty() {
             let all: Vec<crate::score::Truth> =
                 self.truth.iter().chain(&self.pieces).cloned().collect();
@@ -629,11 +627,12 @@ impl Tried {
         crate::score::score_stream(&events, &self.truth, tolerance)
     }
 
-    /// The events a segmenter applying `rule` emits on this stream. The candidates were
-    /// collected as if every one was rejected; a live segmenter stops at the first one it
+    /// The events a segmenter emits on this stream when it accepts the candidates whose
+    /// probability in `p` (the fold's, indexed as its `x`) reaches `threshold`. The
+    /// candidates were collected as if every one was rejected; a live segmenter stops at the first one it
     /// accepts and forgets the segments it held, so the joined candidates it would not
     /// meet are skipped.
-    fn events(&self, x: &[[f32; N_FEATURES]], rule: &AcceptRule) -> Vec<crate::score::Spotted> {
+    fn events(&self, p: &[f32], threshold: f32) -> Vec<crate::score::Spotted> {
         let mut out = Vec::new();
         let mut held: Vec<i64> = Vec::new();
         let mut i = 0;
@@ -650,7 +649,7 @@ impl Tried {
                 if self.joined[k] == 0 {
                     alone = Some(self.found[k].start);
                 }
-                if available && rule.accepts(&x[self.first + k]) {
+                if available && p[self.first + k] >= threshold {
                     out.push(self.found[k].clone());
                     hit = true;
                     break;
@@ -868,12 +867,17 @@ pub fn learn_from(
         // candidate to miss, and a live segmenter stops at the first candidate of a pause
         // it accepts, so a candidate's own F1 counts joined candidates it never meets.
         // Each threshold's event F1 and false triggers a minute on the idle performers.
-        let judge = |rule: &AcceptRule| {
+        // The probabilities do not depend on the threshold: computed once per scale.
+        let probs: Vec<Vec<f32>> = folds
+            .iter()
+            .map(|f| f.x.iter().map(|x| rule.probability(x)).collect())
+            .collect();
+        let judge = |threshold: f32| {
             let mut score = crate::score::StreamScore::default();
             let (mut idle_events, mut idle_streams) = (0, 0);
-            for f in &folds {
+            for (f, p) in folds.iter().zip(&probs) {
                 for t in &f.streams {
-                    let s = t.score(&f.x, rule, lc.tolerance);
+                    let s = t.score(p, threshold, lc.tolerance);
                     if t.idle {
                         idle_events += s.events;
                         idle_streams += 1;
@@ -891,7 +895,7 @@ pub fn learn_from(
         };
         for t in std::iter::once(rule.threshold).chain(lc.thresholds.iter().copied()) {
             rule.threshold = t;
-            let (f1, per_minute) = judge(&rule);
+            let (f1, per_minute) = judge(t);
             let key = choice_key(f1, per_minute, lc.idle_budget);
             if best.as_ref().is_none_or(|b| key > b.0) {
                 rule.f1 = f1;
