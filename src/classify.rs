@@ -327,6 +327,8 @@ pub struct Classifier {
 struct Rescoring {
     rescorer: Rescorer,
     class_of: Vec<usize>,
+    /// The feature curve of the root's height, when the layer reads the step rate.
+    height: Option<usize>,
 }
 
 /// What the first pass of a bounded search proved about one cluster's normalised cost.
@@ -473,9 +475,23 @@ impl Classifier {
                 .map(|g| r.classes.iter().position(|c| *c == g.label))
                 .collect::<Option<Vec<usize>>>()
                 .ok_or("rescore: a cluster's label is not one of its classes")?;
+            let height = if r.cues.is_empty() {
+                None
+            } else if r.cues.iter().map(String::as_str).ne(crate::cadence::CUES) {
+                return Err(format!(
+                    "rescore.cues is {:?}; this motionwarp computes {:?}: retrain the model",
+                    r.cues,
+                    crate::cadence::CUES
+                ));
+            } else {
+                Some(c.height().ok_or(
+                    "rescore reads the step rate, but the features hold no root height (`…Yposition`): retrain the model",
+                )?)
+            };
             c.set_rescore(Some(Arc::new(Rescoring {
                 rescorer: r.clone(),
                 class_of,
+                height,
             })));
         }
         Ok(c)
@@ -483,8 +499,9 @@ impl Classifier {
 
     fn set_rescore(&mut self, r: Option<Arc<Rescoring>>) {
         let k = r.as_ref().map_or(0, |r| r.rescorer.classes.len());
+        let e = r.as_ref().map_or(0, |r| r.rescorer.cues.len());
         self.class_best = vec![(NO_CLUSTER, f32::INFINITY); k];
-        self.class_x = vec![0.0; k];
+        self.class_x = vec![0.0; k + e];
         self.rescoring = r.is_some();
         self.rescore = r;
     }
@@ -992,6 +1009,11 @@ impl Classifier {
         for (x, b) in self.class_x.iter_mut().zip(&self.class_best) {
             *x = Rescorer::feature(if b.1.is_finite() { b.1 } else { far });
         }
+        if let Some(h) = r.height {
+            let k = self.class_best.len();
+            let cues = self.mapped_cues(h, m);
+            self.class_x[k..].copy_from_slice(&cues);
+        }
         let (cluster, cost) = self.class_best[r.rescorer.best(&self.class_x)];
         if cluster == NO_CLUSTER {
             return self.nearest(m);
@@ -1463,6 +1485,22 @@ impl Classifier {
             }
         }
         best
+    }
+
+    /// The feature curve of the root's height (the first `…Yposition`), if the features
+    /// hold one: what the step rate is read from ([`crate::cadence`]).
+    pub(crate) fn height(&self) -> Option<usize> {
+        self.map
+            .names()
+            .iter()
+            .position(|n| n.ends_with(".Yposition"))
+    }
+
+    /// The step-rate cues ([`crate::cadence::CUES`]) of the `m` frames mapped last, read
+    /// from feature curve `height`.
+    pub(crate) fn mapped_cues(&self, height: usize, m: usize) -> [f32; 2] {
+        let curves = self.weights.len();
+        crate::cadence::cues(&self.feat, curves, height, m, 1.0 / self.frame_time)
     }
 
     /// Every cluster's normalised warp cost to a whole motion (no pruning, no gates): what

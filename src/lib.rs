@@ -17,6 +17,7 @@ pub mod synth;
 
 // Learning and labelling.
 pub mod accept;
+pub mod cadence;
 pub mod classify;
 pub mod cluster;
 pub mod compose;

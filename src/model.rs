@@ -41,7 +41,10 @@ use std::path::{Path, PathBuf};
 /// training clip turns each joint in one frame. Version 7 added
 /// [`crate::accept::AcceptRule::rest_scale`], the stillness threshold the rule was learned
 /// with, and its inner-fold F1 (older rules cut at the configured threshold, as before).
-pub const SCHEMA_VERSION: u32 = 7;
+/// Version 8 added the step-rate cues of the discriminative layer
+/// ([`crate::rescore::Rescorer::cues`], [`crate::cadence`]); older layers read the costs
+/// alone and decide as before.
+pub const SCHEMA_VERSION: u32 = 8;
 
 /// The oldest model file format this build reads.
 pub const OLDEST_SCHEMA_VERSION: u32 = 1;

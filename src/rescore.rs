@@ -15,6 +15,10 @@
 //! ([`crate::train::held_out`]): costs of a model's own members to its prototypes are far
 //! smaller than any new performer's.
 //!
+//! Beside the costs it reads the candidate's step rate ([`crate::cadence`]) where the model's
+//! features hold the root's height: warping takes tempo away, and tempo is what tells an
+//! elderly run from a walk.
+//!
 //! It decides between classes only. The cost gates, the motion gates and the acceptance
 //! rule still judge the winning class's nearest cluster, so rejection means what it did.
 
@@ -50,9 +54,19 @@ impl Default for FitConfig {
 pub struct Rescorer {
     /// The classes, in the order of the features and of the scores.
     pub classes: Vec<String>,
-    /// `K × K` weights, row-major: `weights[k·K + j]` weighs class `j`'s log cost in
-    /// class `k`'s score.
+    /// `K × (K + E)` weights, row-major: `weights[k·(K + E) + j]` weighs class `j`'s log
+    /// cost in class `k`'s score for `j < K`, cue `j − K` after that.
     pub weights: Vec<f32>,
+    /// The `E` cues read beside the costs, by name ([`crate::cadence::CUES`]); none in
+    /// models older than version 8, and none where the features hold no root height.
+    #[serde(default)]
+    pub cues: Vec<String>,
+    /// Each cue's mean over the examples: cues are standardised before they are weighed.
+    #[serde(default)]
+    pub cue_mean: Vec<f32>,
+    /// Each cue's standard deviation over the examples (floored).
+    #[serde(default)]
+    pub cue_scale: Vec<f32>,
     /// One intercept per class.
     pub bias: Vec<f32>,
     /// Held-out examples it was learned from.
@@ -65,18 +79,36 @@ impl Rescorer {
     /// What is wrong with it, if anything, for a model with these cluster labels.
     pub fn validate(&self, labels: &[String]) -> Result<(), String> {
         let k = self.classes.len();
-        if self.weights.len() != k * k || self.bias.len() != k {
+        let e = self.cues.len();
+        if self.weights.len() != k * (k + e) || self.bias.len() != k {
             return Err(format!(
-                "rescore: {k} classes need {} weights and {k} intercepts, found {} and {}",
-                k * k,
+                "rescore: {k} classes and {e} cues need {} weights and {k} intercepts, found {} and {}",
+                k * (k + e),
                 self.weights.len(),
                 self.bias.len()
             ));
+        }
+        if self.cue_mean.len() != e || self.cue_scale.len() != e {
+            return Err(format!(
+                "rescore: {e} cues need {e} means and {e} scales: retrain the model"
+            ));
+        }
+        for c in &self.cues {
+            if !crate::cadence::CUES.contains(&c.as_str()) {
+                return Err(format!(
+                    "rescore: unknown cue `{c}` (this motionwarp reads {:?}): retrain the model",
+                    crate::cadence::CUES
+                ));
+            }
+        }
+        if self.cue_scale.iter().any(|&s| s.is_nan() || s <= 0.0) {
+            return Err("rescore: a cue scale is not positive".into());
         }
         if let Some(v) = self
             .weights
             .iter()
             .chain(&self.bias)
+            .chain(&self.cue_mean)
             .find(|v| !v.is_finite())
         {
             return Err(format!("rescore: a weight is {v}"));
@@ -95,7 +127,7 @@ impl Rescorer {
     }
 
     /// The index of the class of largest score for the features `x` (one per class, from
-    /// [`Rescorer::feature`]).
+    /// [`Rescorer::feature`], then the cues [`Rescorer::cues`] names, as measured).
     pub fn best(&self, x: &[f32]) -> usize {
         let k = self.classes.len();
         let mut best = (0, f32::NEG_INFINITY);
@@ -108,28 +140,58 @@ impl Rescorer {
         best.0
     }
 
-    /// Class `c`'s score for the features `x`.
+    /// Class `c`'s score for the features `x` (see [`Rescorer::best`]).
     pub fn score(&self, x: &[f32], c: usize) -> f32 {
         let k = self.classes.len();
-        self.bias[c]
-            + self.weights[c * k..(c + 1) * k]
-                .iter()
-                .zip(x)
-                .map(|(w, x)| w * x)
-                .sum::<f32>()
+        let w = k + self.cues.len();
+        let row = &self.weights[c * w..(c + 1) * w];
+        let costs: f32 = row[..k].iter().zip(x).map(|(w, x)| w * x).sum();
+        let cues: f32 = (0..self.cues.len())
+            .map(|e| row[k + e] * (x[k + e] - self.cue_mean[e]) / self.cue_scale[e])
+            .sum();
+        self.bias[c] + costs + cues
     }
 
-    /// Fits the weights to examples `x` (`y.len()` rows of one feature per class) of
-    /// classes `y` by gradient descent on the mean log loss plus [`FitConfig::l2`].
-    /// Deterministic. Starts from "the nearest class wins" (a negative diagonal).
-    pub fn fit(classes: Vec<String>, x: &[f32], y: &[usize], cfg: &FitConfig) -> Rescorer {
+    /// Fits the weights to examples `x` (`y.len()` rows of one feature per class, then
+    /// one per cue of `cues`) of classes `y` by gradient descent on the mean log loss plus
+    /// [`FitConfig::l2`]. Deterministic. Starts from "the nearest class wins" (a negative
+    /// diagonal, the cues unweighed).
+    pub fn fit(
+        classes: Vec<String>,
+        cues: Vec<String>,
+        x: &[f32],
+        y: &[usize],
+        cfg: &FitConfig,
+    ) -> Rescorer {
         let k = classes.len();
+        let e = cues.len();
+        let wd = k + e;
         let n = y.len();
-        assert_eq!(x.len(), n * k, "one feature per class and example");
-        let dims = k * k + k;
+        assert_eq!(x.len(), n * wd, "one feature per class and cue and example");
+        let mut cue_mean = vec![0f32; e];
+        let mut cue_scale = vec![0f32; e];
+        for j in 0..e {
+            let col = || x.chunks_exact(wd).map(|r| r[k + j] as f64);
+            let mean = col().sum::<f64>() / n.max(1) as f64;
+            let var = col().map(|v| (v - mean).powi(2)).sum::<f64>() / n.max(1) as f64;
+            cue_mean[j] = mean as f32;
+            cue_scale[j] = (var.sqrt() as f32).max(1e-3);
+        }
+        let x: Vec<f32> = x
+            .chunks_exact(wd)
+            .flat_map(|r| {
+                let (cost, cue) = r.split_at(k);
+                let z = cue
+                    .iter()
+                    .enumerate()
+                    .map(|(j, &v)| (v - cue_mean[j]) / cue_scale[j]);
+                cost.iter().copied().chain(z).collect::<Vec<_>>()
+            })
+            .collect();
+        let dims = k * wd + k;
         let mut p = vec![0f64; dims];
         for c in 0..k {
-            p[c * k + c] = -5.0;
+            p[c * wd + c] = -5.0;
         }
         let (mut m1, mut m2) = (vec![0f64; dims], vec![0f64; dims]);
         let mut g = vec![0f64; dims];
@@ -137,22 +199,23 @@ impl Rescorer {
         let (b1, b2) = (0.9f64, 0.999f64);
         for t in 1..=cfg.steps {
             g.iter_mut().for_each(|v| *v = 0.0);
-            for (row, &yi) in x.chunks_exact(k).zip(y) {
+            for (row, &yi) in x.chunks_exact(wd).zip(y) {
                 for (c, zc) in z.iter_mut().enumerate() {
-                    *zc = p[k * k + c] + (0..k).map(|j| p[c * k + j] * row[j] as f64).sum::<f64>();
+                    *zc =
+                        p[k * wd + c] + (0..wd).map(|j| p[c * wd + j] * row[j] as f64).sum::<f64>();
                 }
                 let top = z.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
                 let sum: f64 = z.iter().map(|v| (v - top).exp()).sum();
                 for c in 0..k {
                     let d = (z[c] - top).exp() / sum - if c == yi { 1.0 } else { 0.0 };
                     let d = d / n as f64;
-                    for j in 0..k {
-                        g[c * k + j] += d * row[j] as f64;
+                    for j in 0..wd {
+                        g[c * wd + j] += d * row[j] as f64;
                     }
-                    g[k * k + c] += d;
+                    g[k * wd + c] += d;
                 }
             }
-            for i in 0..k * k {
+            for i in 0..k * wd {
                 g[i] += 2.0 * cfg.l2 as f64 * p[i];
             }
             for i in 0..dims {
@@ -165,15 +228,32 @@ impl Rescorer {
         }
         let mut r = Rescorer {
             classes,
-            weights: p[..k * k].iter().map(|&v| v as f32).collect(),
-            bias: p[k * k..].iter().map(|&v| v as f32).collect(),
+            weights: p[..k * wd].iter().map(|&v| v as f32).collect(),
+            bias: p[k * wd..].iter().map(|&v| v as f32).collect(),
+            cues,
+            cue_mean,
+            cue_scale,
             examples: n,
             fit_accuracy: 0.0,
         };
+        // `best` standardises the cues itself: undo it for the fit's accuracy.
         let right = x
-            .chunks_exact(k)
+            .chunks_exact(wd)
             .zip(y)
-            .filter(|(row, &yi)| r.best(row) == yi)
+            .filter(|(row, &yi)| {
+                let raw: Vec<f32> = row
+                    .iter()
+                    .enumerate()
+                    .map(|(j, &v)| {
+                        if j < k {
+                            v
+                        } else {
+                            v * r.cue_scale[j - k] + r.cue_mean[j - k]
+                        }
+                    })
+                    .collect();
+                r.best(&raw) == yi
+            })
             .count();
         r.fit_accuracy = right as f32 / n.max(1) as f32;
         r
@@ -201,9 +281,11 @@ pub fn learn(
         .par_iter()
         .map(|f| -> Result<Vec<(Vec<f32>, usize)>, String> {
             let mut c = crate::classify::Classifier::try_new(&f.model)?;
+            let height = c.height();
             let mut out = Vec::with_capacity(f.test.len());
             for &i in &f.test {
                 let costs = c.cluster_costs(&clips[i]).map_err(|e| e.to_string())?;
+                let cues = height.map(|h| c.mapped_cues(h, clips[i].frames()));
                 let mut best = vec![f32::INFINITY; k];
                 for (cost, label) in costs.iter().zip(c.labels()) {
                     let j = classes.binary_search(label).expect("a training label");
@@ -219,6 +301,7 @@ pub fn learn(
                 let x = best
                     .iter()
                     .map(|&v| Rescorer::feature(if v.is_finite() { v } else { far }))
+                    .chain(cues.into_iter().flatten())
                     .collect();
                 let y = classes.binary_search(&labels[i]).expect("a training label");
                 out.push((x, y));
@@ -230,7 +313,13 @@ pub fn learn(
     if y.is_empty() {
         return Ok(None);
     }
-    Ok(Some(Rescorer::fit(classes, &x.concat(), &y, cfg)))
+    // Every fold's features are the same: either all rows carry the cues or none does.
+    let cues = if x[0].len() > k {
+        crate::cadence::CUES.map(String::from).to_vec()
+    } else {
+        Vec::new()
+    };
+    Ok(Some(Rescorer::fit(classes, cues, &x.concat(), &y, cfg)))
 }
 
 #[cfg(test)]
@@ -271,7 +360,7 @@ mod tests {
                 m == c
             })
             .count();
-        let r = Rescorer::fit(names(3), &x, &y, &FitConfig::default());
+        let r = Rescorer::fit(names(3), Vec::new(), &x, &y, &FitConfig::default());
         let learned = x
             .chunks_exact(3)
             .zip(&y)
@@ -285,13 +374,60 @@ mod tests {
         assert_eq!(r.fit_accuracy, 1.0);
         r.validate(&names(3)).unwrap();
         // Deterministic.
-        assert_eq!(r, Rescorer::fit(names(3), &x, &y, &FitConfig::default()));
+        assert_eq!(
+            r,
+            Rescorer::fit(names(3), Vec::new(), &x, &y, &FitConfig::default())
+        );
+    }
+
+    #[test]
+    fn a_cue_tells_apart_classes_the_costs_do_not() {
+        // Walks and runs as near to both prototypes, in any order; the step rate (a cue
+        // around 2 Hz, far from 0 and of small spread, as measured) tells them apart.
+        let cues = vec!["periodicity".to_string(), "step_rate".to_string()];
+        let mut x = Vec::new();
+        let mut y = Vec::new();
+        for i in 0..80 {
+            let e = (i % 5) as f32 * 0.02;
+            let run = i % 2 == 1;
+            let (a, b) = if i % 4 < 2 {
+                (0.3 + e, 0.32)
+            } else {
+                (0.32, 0.3 + e)
+            };
+            let rate = if run { 0.25 } else { -0.12 } + e * 0.3;
+            x.extend([a.ln(), b.ln(), 0.9, 0.9 * rate]);
+            y.push(run as usize);
+        }
+        let with = Rescorer::fit(names(2), cues, &x, &y, &FitConfig::default());
+        with.validate(&names(2)).unwrap();
+        assert_eq!(with.fit_accuracy, 1.0, "the cue decides");
+        // Without the cues the same costs are a coin toss.
+        let costs: Vec<f32> = x.chunks_exact(4).flat_map(|r| [r[0], r[1]]).collect();
+        let without = Rescorer::fit(names(2), Vec::new(), &costs, &y, &FitConfig::default());
+        assert!(without.fit_accuracy <= 0.75, "{}", without.fit_accuracy);
+        // The cues come back from a model file; a layer written before them (version 7)
+        // reads the costs alone.
+        let back: Rescorer = serde_json::from_str(&serde_json::to_string(&with).unwrap()).unwrap();
+        assert_eq!(back, with);
+        let mut old = serde_json::to_value(&without).unwrap();
+        for f in ["cues", "cue_mean", "cue_scale"] {
+            old.as_object_mut().unwrap().remove(f);
+        }
+        let old: Rescorer = serde_json::from_value(old).unwrap();
+        assert_eq!(old, without);
+        old.validate(&names(2)).unwrap();
+        // A cue the program does not compute is refused by name.
+        let mut odd = with.clone();
+        odd.cues[1] = "tempo".into();
+        assert!(odd.validate(&names(2)).unwrap_err().contains("tempo"));
     }
 
     #[test]
     fn validate_names_what_is_wrong() {
         let mut r = Rescorer::fit(
             names(2),
+            Vec::new(),
             &[0.0, 1.0, 1.0, 0.0],
             &[0, 1],
             &FitConfig::default(),

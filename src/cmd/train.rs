@@ -389,8 +389,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .map_err(anyhow::Error::msg)?;
         if let Some(r) = &model.rescore {
             println!(
-                "discriminative layer: {} classes from {} held-out clips (fits {:.3} of them)",
+                "discriminative layer: {} classes{} from {} held-out clips (fits {:.3} of them)",
                 r.classes.len(),
+                if r.cues.is_empty() {
+                    ""
+                } else {
+                    " and the step rate"
+                },
                 r.examples,
                 r.fit_accuracy
             );

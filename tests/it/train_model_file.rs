@@ -194,6 +194,7 @@ fn version_3_fields_round_trip_and_older_files_load() {
     let x = [0.0, 1.0, 1.0, 0.0, 0.1, 0.9, 0.8, 0.2];
     m.rescore = Some(Rescorer::fit(
         classes,
+        Vec::new(),
         &x,
         &[0, 1, 0, 1],
         &FitConfig::default(),

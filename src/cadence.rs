@@ -1,0 +1,161 @@
+//! The step rate of a candidate: how often the root bobs up and down.
+//!
+//! Warping takes tempo away on purpose: a slow and a quick performance of one gesture should
+//! cost alike. Between walking and running that is the one thing that tells them apart for a
+//! style training never saw. An elderly run travels no faster than a vigorous walk and
+//! swings the legs as little, but every runner takes more steps a second than any walker:
+//! on the 300 Bandai clips the root's height bobs at 1.7–2.1 Hz in every walk of every style
+//! and at 2.2–2.8 Hz in every run (docs/evaluation.md). The discriminative layer
+//! ([`crate::rescore`]) reads the rate as two cues beside the classes' costs.
+//!
+//! The rate is the period of the first peak of the root height's autocorrelation (after
+//! removing its linear trend) between 1.2 and 5 Hz that reaches 0.7 × the highest peak
+//! there: the highest alone is often the stride (two steps, when the left and right steps
+//! differ), an octave too low. How high that peak is says how periodic the height is: near
+//! 1 while walking or running, near 0 for a wave or a raise of the hands, whose rate then
+//! counts for nothing.
+
+/// Names of the cues [`cues`] returns, in order.
+pub const CUES: [&str; 2] = [
+    // The autocorrelation's peak, floored at 0: how periodic the root's height is.
+    "periodicity",
+    // periodicity × log2(rate / 2 Hz): the step rate in octaves from 2 steps a second,
+    // counted as far as the height is periodic.
+    "step_rate",
+];
+
+/// Slowest and quickest step rates looked for, in Hz.
+const SLOWEST: f32 = 1.2;
+const QUICKEST: f32 = 5.0;
+/// A peak this close to the highest counts as the period (see the module docs).
+const NEAR_TOP: f32 = 0.7;
+
+/// The cues ([`CUES`]) of the series `values[offset + t·stride]` for `t` in `0..frames`,
+/// sampled at `fps`. Allocation-free; `[0, 0]` when the series is too short to hold two
+/// periods of the slowest rate or does not move.
+pub fn cues(values: &[f32], stride: usize, offset: usize, frames: usize, fps: f32) -> [f32; 2] {
+    let Some((peak, hz)) = rate(values, stride, offset, frames, fps) else {
+        return [0.0; 2];
+    };
+    let r = peak.max(0.0);
+    [r, r * (hz / 2.0).log2()]
+}
+
+/// The autocorrelation peak and the step rate in Hz (see the module docs).
+fn rate(values: &[f32], stride: usize, offset: usize, n: usize, fps: f32) -> Option<(f32, f32)> {
+    let lo = ((fps / QUICKEST).floor() as usize).max(2);
+    let hi = (fps / SLOWEST).ceil() as usize;
+    if n < 2 * hi || stride == 0 || offset >= stride {
+        return None;
+    }
+    let y = |t: usize| values[offset + t * stride] as f64;
+    // The least-squares line through the series, so a drift up or down is no period.
+    let nf = n as f64;
+    let tm = (nf - 1.0) / 2.0;
+    let (mut sy, mut sty, mut stt) = (0f64, 0f64, 0f64);
+    for t in 0..n {
+        sy += y(t);
+    }
+    let ym = sy / nf;
+    for t in 0..n {
+        let dt = t as f64 - tm;
+        sty += dt * (y(t) - ym);
+        stt += dt * dt;
+    }
+    let slope = sty / stt;
+    let d = |t: usize| y(t) - ym - slope * (t as f64 - tm);
+    let den: f64 = (0..n).map(|t| d(t) * d(t)).sum();
+    if den <= 1e-12 {
+        return None;
+    }
+    // Normalised autocorrelation at `lag`, corrected for the shrinking overlap.
+    let ac = |lag: usize| {
+        let s: f64 = (0..n - lag).map(|t| d(t) * d(t + lag)).sum();
+        s / den * nf / (n - lag) as f64
+    };
+    // Peaks: lags whose autocorrelation is positive and at least both neighbours'.
+    let peaks = |visit: &mut dyn FnMut(usize, f64, f64, f64) -> bool| {
+        let (mut a, mut b) = (ac(lo - 1), ac(lo));
+        for lag in lo..=hi {
+            let c = ac(lag + 1);
+            if b > 0.0 && b > a && b >= c && visit(lag, a, b, c) {
+                return;
+            }
+            (a, b) = (b, c);
+        }
+    };
+    let mut top = 0f64;
+    peaks(&mut |_, _, b, _| {
+        top = top.max(b);
+        false
+    });
+    if top <= 0.0 {
+        return None;
+    }
+    let mut found = None;
+    peaks(&mut |lag, a, b, c| {
+        if b < NEAR_TOP as f64 * top {
+            return false;
+        }
+        // The vertex of the parabola through the three: the period between frames.
+        let curve = a - 2.0 * b + c;
+        let shift = if curve != 0.0 {
+            0.5 * (a - c) / curve
+        } else {
+            0.0
+        };
+        found = Some((b as f32, fps / (lag as f64 + shift) as f32));
+        true
+    });
+    found
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bob(hz: f32, frames: usize, fps: f32, stride_bias: f32) -> Vec<f32> {
+        // Steps at `hz`, every other one a little higher (a left and a right step), on a
+        // slow rise.
+        (0..frames)
+            .map(|t| {
+                let s = t as f32 / fps;
+                (std::f32::consts::TAU * hz * s).cos()
+                    + stride_bias * (std::f32::consts::PI * hz * s).cos()
+                    + 0.3 * s
+            })
+            .collect()
+    }
+
+    #[test]
+    fn finds_the_step_not_the_stride() {
+        for (hz, fps) in [(1.8, 30.0), (2.5, 30.0), (2.5, 120.0)] {
+            let y = bob(hz, (6.0 * fps) as usize, fps, 0.4);
+            let (peak, found) = rate(&y, 1, 0, y.len(), fps).unwrap();
+            assert!((found - hz).abs() < 0.05, "{hz} Hz at {fps} fps: {found}");
+            assert!(peak > 0.5, "{peak}");
+        }
+        // Walk below 2 Hz, run above, read as octaves.
+        let walk = cues(&bob(1.8, 180, 30.0, 0.4), 1, 0, 180, 30.0);
+        let run = cues(&bob(2.5, 180, 30.0, 0.4), 1, 0, 180, 30.0);
+        assert!(walk[1] < 0.0 && run[1] > 0.0, "{walk:?} {run:?}");
+    }
+
+    #[test]
+    fn a_still_or_aperiodic_height_counts_for_nothing() {
+        assert_eq!(cues(&[1.0; 200], 1, 0, 200, 30.0), [0.0, 0.0]);
+        assert_eq!(cues(&[0.0; 20], 1, 0, 20, 30.0), [0.0, 0.0], "too short");
+        // One raise and lowering of the body: no period, a low peak at most.
+        let once: Vec<f32> = (0..150)
+            .map(|t| (std::f32::consts::PI * t as f32 / 150.0).sin())
+            .collect();
+        assert!(cues(&once, 1, 0, 150, 30.0)[0] < 0.3);
+    }
+
+    #[test]
+    fn reads_one_channel_of_interleaved_frames() {
+        let y = bob(2.2, 150, 30.0, 0.0);
+        let frames: Vec<f32> = y.iter().flat_map(|&v| [7.0, v, -3.0]).collect();
+        assert_eq!(cues(&frames, 3, 1, 150, 30.0), cues(&y, 1, 0, 150, 30.0));
+    }
+}
