@@ -646,7 +646,7 @@ impl Tried {
             let mut hit = false;
             for k in i..j {
                 let available = self.joined[k] == 0 || held.contains(&self.found[k].start);
-                if self.joined[k] == 0 {
+                if self.joined[k] == 0 && alone.is_none() {
                     alone = Some(self.found[k].start);
                 }
                 if available && p[self.first + k] >= threshold {

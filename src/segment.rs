@@ -32,6 +32,10 @@
 //! segment when the segmenter is made; only the diagnostics [`Segmenter::collect`] and
 //! [`Segmenter::trace`] allocate); the push that ends a movement pays one whole
 //! classification ([`crate::spotter`] is how a game embeds it).
+//! A rejected segment is tried again without its lead-in, when its speed dips in its first
+//! half ([`SegmentConfig::lead_in`]: a transition into the gesture's first pose the
+//! performer did not rest after), then joined to the rejected segments before it
+//! ([`SegmentConfig::join`]); the first candidate accepted is the event.
 //! Latency: `quick_rest` frames after a sharp stop (100 ms at 30 fps), `min_rest` + `lag`
 //! under noise, plus one classification.
 
@@ -92,6 +96,14 @@ pub struct SegmentConfig {
     pub live_noise: f32,
     /// Seconds over which the smallest one-frame step is taken (see `live_noise`).
     pub noise_window: f32,
+    /// A performer who moves into a gesture's first pose and starts the gesture without
+    /// resting there (from the last pose of the one before, or from wherever they stood)
+    /// makes one segment of both, and the transition in front of a short gesture (a
+    /// raise of the hand) is enough to have it rejected. A rejected segment is tried again
+    /// from the deepest dip of its steady speed in its first half, when that speed is
+    /// below this × the highest speed before the dip and × the highest after it: the
+    /// moment the transition reached the pose. 0: off.
+    pub lead_in: f32,
 }
 
 impl Default for SegmentConfig {
@@ -111,6 +123,7 @@ impl Default for SegmentConfig {
             learned: true,
             live_noise: 2.0,
             noise_window: 2.0,
+            lead_in: 0.5,
         }
     }
 }
@@ -140,6 +153,10 @@ pub struct Segmenter {
     /// The steady speed of every frame in `ring` (one value a frame), for what the learned
     /// rule reads of how a candidate moved.
     speeds: FrameRing,
+    /// [`SegmentConfig::lead_in`], and room for the running peaks of the steady speed
+    /// over a segment (sized once, as `speeds`).
+    lead_in: f32,
+    peaks: Vec<f32>,
     /// A candidate's first and last raw frames, and their features (sized once).
     ends_raw: Vec<f32>,
     ends: Vec<f32>,
@@ -300,6 +317,8 @@ impl Segmenter {
             // pair spans at most max_len frames, so it fits too.
             ring: FrameRing::new(ch, max_len + min_rest + pad + 1),
             speeds: FrameRing::new(1, max_len + min_rest + pad + 1),
+            lead_in: config.lead_in,
+            peaks: vec![0.0; max_len + min_rest + pad + 1],
             ends_raw: vec![0.0; 2 * ch],
             ends: Vec::with_capacity(2 * curves),
             feat: Vec::with_capacity(2 * curves),
@@ -334,6 +353,7 @@ impl Segmenter {
             weights: self.weights.clone(),
             ring: FrameRing::new(self.ring.channels(), self.ring.capacity()),
             speeds: FrameRing::new(1, self.speeds.capacity()),
+            peaks: vec![0.0; self.peaks.len()],
             ends_raw: self.ends_raw.clone(),
             ends: Vec::with_capacity(self.ends.capacity()),
             feat: Vec::with_capacity(self.feat.capacity()),
@@ -476,7 +496,8 @@ impl Segmenter {
     }
 
     /// Closes the open segment at frame `now` and classifies it: alone, and when rejected,
-    /// joined to the rejected segments before it that ended at most `join` frames before
+    /// without its lead-in ([`SegmentConfig::lead_in`]), then joined to the rejected
+    /// segments before it that ended at most `join` frames before
     /// one another (a gesture that pauses: raise both hands, hold, lower them; a slow wave
     /// that stops at every turn) — first to the most recent, last to the earliest, so the
     /// shortest whole candidate wins. Joins are bounded by `max_len`.
@@ -498,9 +519,17 @@ impl Segmenter {
         let max_len = self.max_len;
         self.held.keep(|hs| ((end - hs + 1) as usize) <= max_len);
         let mut out = None;
+        // Alone, then without its lead-in, then joined to the segments held before it.
+        let trimmed = self.lead_in(start, end, now);
         for (joined, from) in std::iter::once(start)
-            .chain(self.held.newest_first())
-            .enumerate()
+            .chain(trimmed)
+            .map(|from| (0, from))
+            .chain(
+                self.held
+                    .newest_first()
+                    .enumerate()
+                    .map(|(j, f)| (j + 1, f)),
+            )
         {
             if let Some(e) = self.classify(from, end, now, joined) {
                 out = out.or(Some(e));
@@ -512,6 +541,25 @@ impl Segmenter {
         }
         self.held.add(start, end);
         out
+    }
+
+    /// Where the lead-in of the segment `start..=end` (closed at `now`) ends, when it has
+    /// one: the frame to try the segment again from (see [`SegmentConfig::lead_in`]).
+    fn lead_in(&mut self, start: i64, end: i64, now: i64) -> Option<i64> {
+        if self.lead_in <= 0.0 {
+            return None;
+        }
+        let len = (end - start + 1) as usize;
+        let back = (now - end) as usize;
+        if back + len > self.speeds.len() {
+            return None;
+        }
+        let speeds = self.speeds.window(len, back);
+        // The dip must come after the padding and the first speed measured over a whole
+        // lag, and leave a segment long enough to classify.
+        let from = self.pad + self.lag;
+        let to = (len / 2).min(len.saturating_sub(self.min_len));
+        deepest_dip(speeds, from, to, self.lead_in, &mut self.peaks).map(|t| start + t as i64)
     }
 
     /// Classifies frames `start..=end` (the segment closed at `now`), `joined` earlier
@@ -706,6 +754,43 @@ impl Held {
     }
 }
 
+/// The frame in `from..to` of `speeds` where the speed is lowest against the highest
+/// speeds before and after it, when that is below `ratio` × both (a movement that slowed
+/// down to a near stop and set off again); `peaks` holds at least `speeds.len()` values
+/// of scratch.
+fn deepest_dip(
+    speeds: &[f32],
+    from: usize,
+    to: usize,
+    ratio: f32,
+    peaks: &mut [f32],
+) -> Option<usize> {
+    let to = to.min(speeds.len());
+    if from >= to {
+        return None;
+    }
+    // The highest speed from each frame on, so every frame's "after" costs nothing.
+    let mut high = 0f32;
+    for t in (from..speeds.len()).rev() {
+        high = high.max(speeds[t]);
+        peaks[t] = high;
+    }
+    let mut before = speeds[..from].iter().fold(0f32, |a, &b| a.max(b));
+    let mut best: Option<(f32, usize)> = None;
+    for t in from..to {
+        let slower = before.min(peaks[t]);
+        // Written as a product, so a frame with nothing faster around it is no dip.
+        if speeds[t] < ratio * slower {
+            let q = speeds[t] / slower;
+            if best.is_none_or(|(b, _)| q < b) {
+                best = Some((q, t));
+            }
+        }
+        before = before.max(speeds[t]);
+    }
+    best.map(|(_, t)| t)
+}
+
 /// The 5th and 90th percentiles of the speeds over `lag` frames along `model`'s prototypes.
 fn speed_quantiles(model: &Model, lag: usize) -> Option<(f32, f32)> {
     let curves = model.curves();
@@ -737,4 +822,30 @@ fn speed(now: &[f32], before: &[f32], weights: &[f32], lag: usize) -> f32 {
         .map(|k| weights[k] * (now[k] - before[k]).abs())
         .sum();
     d / lag as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::deepest_dip;
+
+    #[test]
+    fn a_lead_in_ends_where_the_speed_dips_between_two_movements() {
+        // An even transition (speed 1), a near stop at frames 10–11, the gesture (speed 3).
+        let mut s = vec![0.0; 4];
+        s.extend([1.0; 6]);
+        s.extend([0.2, 0.1]);
+        s.extend([3.0; 20]);
+        let mut scratch = vec![0.0; s.len()];
+        assert_eq!(deepest_dip(&s, 2, s.len() / 2, 0.5, &mut scratch), Some(11));
+        // Not deep enough against the slower side, or outside the frames looked at.
+        assert_eq!(deepest_dip(&s, 2, s.len() / 2, 0.05, &mut scratch), None);
+        assert_eq!(deepest_dip(&s, 2, 10, 0.5, &mut scratch), None);
+        // Still frames before the movement are no dip either.
+        assert_eq!(deepest_dip(&s, 1, 4, 0.5, &mut scratch), None);
+        // One movement that only slows a little: no lead-in.
+        let even: Vec<f32> = (0..30)
+            .map(|t| 2.0 + 0.5 * (t as f32 * 0.5).sin())
+            .collect();
+        assert_eq!(deepest_dip(&even, 2, 15, 0.5, &mut scratch), None);
+    }
 }

@@ -57,6 +57,11 @@ pub struct SpotArgs {
     /// [default: 2].
     #[arg(long)]
     pub live_noise: Option<f32>,
+    /// Segments: a rejected segment is tried again from the deepest dip of its speed in
+    /// its first half, when that speed is below this many times the highest before and
+    /// after it (a transition into the gesture that did not rest; 0: off) [default: 0.5].
+    #[arg(long)]
+    pub lead_in: Option<f32>,
     /// Segments: do not apply the model's learned acceptance rule (gates only).
     #[arg(long)]
     pub no_accept_rule: bool,
@@ -98,6 +103,7 @@ impl SpotArgs {
                     quick_fraction: self.quick_fraction.unwrap_or(d.quick_fraction),
                     quick_rest: self.quick_rest.unwrap_or(d.quick_rest),
                     live_noise: self.live_noise.unwrap_or(d.live_noise),
+                    lead_in: self.lead_in.unwrap_or(d.lead_in),
                     learned: !self.no_accept_rule,
                     ..d
                 })

@@ -428,8 +428,11 @@ fn collected_candidates_say_how_many_pieces_were_joined() {
     // No rule: the segmenter then tries every candidate alone and joined (what the rule
     // learns from).
     model.accept = None;
+    // Without the lead-in retries, whose candidates are alone too but start inside a
+    // segment: here every candidate alone starts a piece.
     let cfg = SegmentConfig {
         min_len: 0.0,
+        lead_in: 0.0,
         ..SegmentConfig::default()
     };
     let got = collected(&model, &cfg, &v);
