@@ -138,6 +138,7 @@ fn segmenter_push_allocates_nothing_after_construction() {
     let take = take(&model, 6, 4);
     let template = Segmenter::new(&model, &SegmentConfig::default()).unwrap();
     let another = template.another();
+    let mut accepting = 0;
     for (who, mut seg) in [("template", template), ("another", another)] {
         let (allocated, events) = allocations_pushing(&model, &take, &mut seg);
         assert_eq!(allocated, 0, "{who}: allocations on the push path");
@@ -145,7 +146,20 @@ fn segmenter_push_allocates_nothing_after_construction() {
             seg.rounds().0 >= 4 && !events.is_empty(),
             "{who}: {events:?}"
         );
+        accepting = seg.rounds().0;
     }
+    // A rule that accepts nothing: every segment is tried again without its lead-in and
+    // joined to the ones before it, and that allocates nothing either.
+    model.accept.as_mut().unwrap().threshold = 1.0;
+    let mut seg = Segmenter::new(&model, &SegmentConfig::default()).unwrap();
+    let (allocated, events) = allocations_pushing(&model, &take, &mut seg);
+    assert_eq!(allocated, 0, "retries: allocations on the push path");
+    assert!(events.is_empty(), "{events:?}");
+    assert!(
+        seg.rounds().0 > accepting,
+        "the retries must run: {} classifications against {accepting}",
+        seg.rounds().0
+    );
 }
 
 /// The embeddable spotter with the default spotting and with windows, on a model trained
@@ -164,8 +178,27 @@ fn spotter_push_allocates_nothing_with_either_spotting() {
     let sel = Selection::rotations().with_root_position();
     let clips: Vec<_> = takes.iter().map(|t| t.data.motion(&sel).unwrap()).collect();
     let labels: Vec<String> = takes.iter().map(|t| t.label.clone()).collect();
-    let model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
+    let mut model = train::fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
     assert!(model.features.relative_positions);
+    // The discriminative layer, which reads the root height's step rate beside the costs.
+    let layers = train::Layers {
+        rescore: Some(Default::default()),
+        accept: None,
+    };
+    train::fit_layers(
+        &mut model,
+        &clips,
+        &labels,
+        &[],
+        &TrainConfig::default(),
+        &layers,
+    )
+    .unwrap();
+    assert_eq!(
+        model.rescore.as_ref().unwrap().cues.len(),
+        2,
+        "the step rate"
+    );
     let take = take(&model, 6, 4);
     for how in [
         Spotting::default(),
