@@ -177,7 +177,8 @@ impl Rescorer {
             cue_mean[j] = mean as f32;
             cue_scale[j] = (var.sqrt() as f32).max(1e-3);
         }
-        let x: Vec<f32> = x
+        // The rows with their cues standardised, as `score` reads them.
+        let z_rows: Vec<f32> = x
             .chunks_exact(wd)
             .flat_map(|r| {
                 let (cost, cue) = r.split_at(k);
@@ -199,7 +200,7 @@ impl Rescorer {
         let (b1, b2) = (0.9f64, 0.999f64);
         for t in 1..=cfg.steps {
             g.iter_mut().for_each(|v| *v = 0.0);
-            for (row, &yi) in x.chunks_exact(wd).zip(y) {
+            for (row, &yi) in z_rows.chunks_exact(wd).zip(y) {
                 for (c, zc) in z.iter_mut().enumerate() {
                     *zc =
                         p[k * wd + c] + (0..wd).map(|j| p[c * wd + j] * row[j] as f64).sum::<f64>();
@@ -236,24 +237,10 @@ impl Rescorer {
             examples: n,
             fit_accuracy: 0.0,
         };
-        // `best` standardises the cues itself: undo it for the fit's accuracy.
         let right = x
             .chunks_exact(wd)
             .zip(y)
-            .filter(|(row, &yi)| {
-                let raw: Vec<f32> = row
-                    .iter()
-                    .enumerate()
-                    .map(|(j, &v)| {
-                        if j < k {
-                            v
-                        } else {
-                            v * r.cue_scale[j - k] + r.cue_mean[j - k]
-                        }
-                    })
-                    .collect();
-                r.best(&raw) == yi
-            })
+            .filter(|(row, &yi)| r.best(row) == yi)
             .count();
         r.fit_accuracy = right as f32 / n.max(1) as f32;
         r
