@@ -4,8 +4,8 @@
 //! cost alike. Between walking and running that is the one thing that tells them apart for a
 //! style training never saw. An elderly run travels no faster than a vigorous walk and
 //! swings the legs as little, but every runner takes more steps a second than any walker:
-//! on the 300 Bandai clips the root's height bobs at 1.7–2.1 Hz in every walk of every style
-//! and at 2.2–2.8 Hz in every run (docs/evaluation.md). The discriminative layer
+//! on the 300 Bandai clips the root's height bobs at 1.75–2.08 Hz in every walk of every
+//! style and at 2.18–2.75 Hz in every run (docs/evaluation.md). The discriminative layer
 //! ([`crate::rescore`]) reads the rate as two cues beside the classes' costs.
 //!
 //! The rate is the period of the first peak of the root height's autocorrelation (after
@@ -13,7 +13,9 @@
 //! there: the highest alone is often the stride (two steps, when the left and right steps
 //! differ), an octave too low. How high that peak is says how periodic the height is: near
 //! 1 while walking or running, near 0 for a wave or a raise of the hands, whose rate then
-//! counts for nothing.
+//! counts for nothing. Input faster than 60 frames a second is read at every k-th frame
+//! (k the smallest that brings it to 60 or less): steps are far slower than that, and the
+//! cost stays that of a 60 fps series.
 
 /// Names of the cues [`cues`] returns, in order.
 pub const CUES: [&str; 2] = [
@@ -29,12 +31,22 @@ const SLOWEST: f32 = 1.2;
 const QUICKEST: f32 = 5.0;
 /// A peak this close to the highest counts as the period (see the module docs).
 const NEAR_TOP: f32 = 0.7;
+/// The highest rate a series is read at (see the module docs).
+const READ_FPS: f32 = 60.0;
 
 /// The cues ([`CUES`]) of the series `values[offset + t·stride]` for `t` in `0..frames`,
 /// sampled at `fps`. Allocation-free; `[0, 0]` when the series is too short to hold two
-/// periods of the slowest rate or does not move.
+/// periods of the slowest rate, does not move, or `fps` is not a positive number.
+///
+/// # Panics
+/// When `values` holds fewer than `offset + (frames − 1)·stride + 1` values.
 pub fn cues(values: &[f32], stride: usize, offset: usize, frames: usize, fps: f32) -> [f32; 2] {
-    let Some((peak, hz)) = rate(values, stride, offset, frames, fps) else {
+    if !(fps.is_finite() && fps > 0.0) || frames == 0 {
+        return [0.0; 2];
+    }
+    let every = (fps / READ_FPS).ceil().max(1.0) as usize;
+    let read = frames.div_ceil(every);
+    let Some((peak, hz)) = rate(values, stride * every, offset, read, fps / every as f32) else {
         return [0.0; 2];
     };
     let r = peak.max(0.0);
@@ -45,7 +57,7 @@ pub fn cues(values: &[f32], stride: usize, offset: usize, frames: usize, fps: f3
 fn rate(values: &[f32], stride: usize, offset: usize, n: usize, fps: f32) -> Option<(f32, f32)> {
     let lo = ((fps / QUICKEST).floor() as usize).max(2);
     let hi = (fps / SLOWEST).ceil() as usize;
-    if n < 2 * hi || stride == 0 || offset >= stride {
+    if n < 2 * hi || stride == 0 {
         return None;
     }
     let y = |t: usize| values[offset + t * stride] as f64;
@@ -144,12 +156,35 @@ mod tests {
     #[test]
     fn a_still_or_aperiodic_height_counts_for_nothing() {
         assert_eq!(cues(&[1.0; 200], 1, 0, 200, 30.0), [0.0, 0.0]);
-        assert_eq!(cues(&[0.0; 20], 1, 0, 20, 30.0), [0.0, 0.0], "too short");
+        let short: Vec<f32> = (0..40).map(|t| (t as f32 * 0.8).sin()).collect();
+        assert_eq!(
+            cues(&short, 1, 0, 40, 30.0),
+            [0.0, 0.0],
+            "two periods of 1.2 Hz need 50 frames"
+        );
+        assert_ne!(
+            cues(&short, 1, 0, 40, 15.0),
+            [0.0, 0.0],
+            "at 15 fps they need 25"
+        );
         // One raise and lowering of the body: no period, a low peak at most.
         let once: Vec<f32> = (0..150)
             .map(|t| (std::f32::consts::PI * t as f32 / 150.0).sin())
             .collect();
         assert!(cues(&once, 1, 0, 150, 30.0)[0] < 0.3);
+    }
+
+    #[test]
+    fn fast_input_is_read_at_60_fps() {
+        // 2.4 Hz steps at 240 fps: read at every 4th frame, found as at 60 fps.
+        let fast = bob(2.4, 6 * 240, 240.0, 0.4);
+        let slow: Vec<f32> = fast.iter().step_by(4).copied().collect();
+        assert_eq!(
+            cues(&fast, 1, 0, fast.len(), 240.0),
+            cues(&slow, 1, 0, slow.len(), 60.0)
+        );
+        let (_, hz) = rate(&slow, 1, 0, slow.len(), 60.0).unwrap();
+        assert!((hz - 2.4).abs() < 0.05, "{hz}");
     }
 
     #[test]

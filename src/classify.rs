@@ -475,14 +475,9 @@ impl Classifier {
                 .map(|g| r.classes.iter().position(|c| *c == g.label))
                 .collect::<Option<Vec<usize>>>()
                 .ok_or("rescore: a cluster's label is not one of its classes")?;
+            // `Model::validate` checked the cues and that the features hold a height.
             let height = if r.cues.is_empty() {
                 None
-            } else if r.cues.iter().map(String::as_str).ne(crate::cadence::CUES) {
-                return Err(format!(
-                    "rescore.cues is {:?}; this motionwarp computes {:?}: retrain the model",
-                    r.cues,
-                    crate::cadence::CUES
-                ));
             } else {
                 Some(c.height().ok_or(
                     "rescore reads the step rate, but the features hold no root height (`…Yposition`): retrain the model",

@@ -43,7 +43,9 @@ use std::path::{Path, PathBuf};
 /// with, and its inner-fold F1 (older rules cut at the configured threshold, as before).
 /// Version 8 added the step-rate cues of the discriminative layer
 /// ([`crate::rescore::Rescorer::cues`], [`crate::cadence`]); older layers read the costs
-/// alone and decide as before.
+/// alone and decide as before. It also added [`crate::accept::AcceptRule::lead_in`], the
+/// lead-in retry the rule was learned with; older rules spot without the retry, as they
+/// were learned.
 pub const SCHEMA_VERSION: u32 = 8;
 
 /// The oldest model file format this build reads.
@@ -655,6 +657,12 @@ impl Model {
         if let Some(r) = &self.rescore {
             let labels: Vec<String> = self.clusters.iter().map(|c| c.label.clone()).collect();
             r.validate(&labels)?;
+            if !r.cues.is_empty() && !self.feature_names.iter().any(|n| n.ends_with(".Yposition")) {
+                return Err(
+                    "rescore reads the step rate, but the features hold no root height (`…Yposition`): retrain the model"
+                        .into(),
+                );
+            }
         }
         if let Some(w) = &self.learned_weights {
             w.validate()?;

@@ -27,6 +27,15 @@ use serde::{Deserialize, Serialize};
 /// Costs below this are taken as this before the logarithm (an exact copy of a prototype).
 pub const COST_FLOOR: f32 = 1e-4;
 
+/// A standardised cue is clamped to ± this: a cue that barely varied over the examples
+/// (its scale floored) must not become a score in the hundreds on a new candidate.
+const CUE_Z: f32 = 8.0;
+
+/// Cue `v` standardised by `mean` and `scale`, clamped (see [`CUE_Z`]).
+fn standard(v: f32, mean: f32, scale: f32) -> f32 {
+    ((v - mean) / scale).clamp(-CUE_Z, CUE_Z)
+}
+
 /// Learning settings of [`Rescorer::fit`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FitConfig {
@@ -93,13 +102,19 @@ impl Rescorer {
                 "rescore: {e} cues need {e} means and {e} scales: retrain the model"
             ));
         }
-        for c in &self.cues {
-            if !crate::cadence::CUES.contains(&c.as_str()) {
-                return Err(format!(
-                    "rescore: unknown cue `{c}` (this motionwarp reads {:?}): retrain the model",
-                    crate::cadence::CUES
-                ));
-            }
+        // The classifier computes every cue, in this order.
+        if !self.cues.is_empty()
+            && self
+                .cues
+                .iter()
+                .map(String::as_str)
+                .ne(crate::cadence::CUES)
+        {
+            return Err(format!(
+                "rescore.cues is {:?}; this motionwarp computes {:?}: retrain the model",
+                self.cues,
+                crate::cadence::CUES
+            ));
         }
         if self.cue_scale.iter().any(|&s| s.is_nan() || s <= 0.0) {
             return Err("rescore: a cue scale is not positive".into());
@@ -128,6 +143,9 @@ impl Rescorer {
 
     /// The index of the class of largest score for the features `x` (one per class, from
     /// [`Rescorer::feature`], then the cues [`Rescorer::cues`] names, as measured).
+    ///
+    /// # Panics
+    /// When `x` holds fewer than one feature per class and cue.
     pub fn best(&self, x: &[f32]) -> usize {
         let k = self.classes.len();
         let mut best = (0, f32::NEG_INFINITY);
@@ -141,13 +159,16 @@ impl Rescorer {
     }
 
     /// Class `c`'s score for the features `x` (see [`Rescorer::best`]).
+    ///
+    /// # Panics
+    /// When `x` holds fewer than one feature per class and cue.
     pub fn score(&self, x: &[f32], c: usize) -> f32 {
         let k = self.classes.len();
         let w = k + self.cues.len();
         let row = &self.weights[c * w..(c + 1) * w];
         let costs: f32 = row[..k].iter().zip(x).map(|(w, x)| w * x).sum();
         let cues: f32 = (0..self.cues.len())
-            .map(|e| row[k + e] * (x[k + e] - self.cue_mean[e]) / self.cue_scale[e])
+            .map(|e| row[k + e] * standard(x[k + e], self.cue_mean[e], self.cue_scale[e]))
             .sum();
         self.bias[c] + costs + cues
     }
@@ -185,7 +206,7 @@ impl Rescorer {
                 let z = cue
                     .iter()
                     .enumerate()
-                    .map(|(j, &v)| (v - cue_mean[j]) / cue_scale[j]);
+                    .map(|(j, &v)| standard(v, cue_mean[j], cue_scale[j]));
                 cost.iter().copied().chain(z).collect::<Vec<_>>()
             })
             .collect();
@@ -369,8 +390,9 @@ mod tests {
 
     #[test]
     fn a_cue_tells_apart_classes_the_costs_do_not() {
-        // Walks and runs as near to both prototypes, in any order; the step rate (a cue
-        // around 2 Hz, far from 0 and of small spread, as measured) tells them apart.
+        // Walks and runs as near to both prototypes, in any order; the step rate (octaves
+        // from 2 Hz: walks a little below 0, runs above, as measured) tells them apart, and
+        // periodicity, the same for all, counts for nothing.
         let cues = vec!["periodicity".to_string(), "step_rate".to_string()];
         let mut x = Vec::new();
         let mut y = Vec::new();
@@ -404,10 +426,12 @@ mod tests {
         let old: Rescorer = serde_json::from_value(old).unwrap();
         assert_eq!(old, without);
         old.validate(&names(2)).unwrap();
-        // A cue the program does not compute is refused by name.
+        // A cue the program does not compute, or the cues out of order, are refused.
         let mut odd = with.clone();
         odd.cues[1] = "tempo".into();
         assert!(odd.validate(&names(2)).unwrap_err().contains("tempo"));
+        odd.cues = vec!["step_rate".into(), "periodicity".into()];
+        assert!(odd.validate(&names(2)).unwrap_err().contains("retrain"));
     }
 
     #[test]

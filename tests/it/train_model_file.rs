@@ -222,3 +222,46 @@ fn version_3_fields_round_trip_and_older_files_load() {
     let e = err(&serde_json::to_string(&bad).unwrap());
     assert!(e.contains("rescore") && e.contains("squat"), "{e}");
 }
+
+/// A version 8 layer reads the step rate beside the costs: it comes back from its file, and
+/// one whose model's features hold no root height is refused on load, not when classifying.
+#[test]
+fn version_8_step_rate_round_trips_and_needs_a_root_height() {
+    use motionwarp::bvh::Selection;
+    use motionwarp::rescore::{FitConfig, Rescorer};
+    let takes = synth::takes(&SynthConfig {
+        per_class: 3,
+        seed: 5,
+        classes: vec!["wave".into(), "squat".into()],
+        ..SynthConfig::default()
+    });
+    let sel = Selection::rotations().with_root_position();
+    let clips: Vec<_> = takes.iter().map(|t| t.data.motion(&sel).unwrap()).collect();
+    let labels: Vec<String> = takes.iter().map(|t| t.label.clone()).collect();
+    let mut with_height = fit(&clips, Some(&labels), &TrainConfig::default(), &|_, _| {}).unwrap();
+    assert!(with_height
+        .feature_names
+        .iter()
+        .any(|n| n.ends_with(".Yposition")));
+    let mut classes = labels.clone();
+    classes.sort();
+    classes.dedup();
+    let cues = motionwarp::cadence::CUES.map(String::from).to_vec();
+    let x = [
+        0.0, 1.0, 0.9, -0.1, 1.0, 0.0, 0.9, 0.3, 0.1, 0.9, 0.8, -0.2, 0.8, 0.2, 0.9, 0.2,
+    ];
+    let layer = Rescorer::fit(classes, cues, &x, &[0, 1, 0, 1], &FitConfig::default());
+    with_height.rescore = Some(layer.clone());
+    let back = load_text(&with_height.to_json()).unwrap();
+    assert_eq!(back.rescore, with_height.rescore);
+    motionwarp::classify::Classifier::try_new(&back).unwrap();
+
+    let mut without: Model = serde_json::from_str(&model_json()).unwrap();
+    assert!(!without
+        .feature_names
+        .iter()
+        .any(|n| n.ends_with(".Yposition")));
+    without.rescore = Some(layer);
+    let e = err(&without.to_json());
+    assert!(e.contains("root height"), "{e}");
+}
