@@ -96,6 +96,12 @@ pub struct AcceptRule {
     /// never saw. A segmenter using the rule cuts with it. 1 in models older than version 7.
     #[serde(default = "one")]
     pub rest_scale: f32,
+    /// The lead-in ratio the segmenter retried rejected segments with while the rule was
+    /// learned ([`crate::segment::SegmentConfig::lead_in`]); 0 in models older than
+    /// version 8, whose rules never saw such a candidate: a segmenter using the rule
+    /// retries only when the rule learned with retries.
+    #[serde(default)]
+    pub lead_in: f32,
     /// The event F1 the rule reaches on the inner folds' streams, its decisions replayed as
     /// a segmenter makes them (see [`learn`]); 0 in models older than version 7.
     #[serde(default)]
@@ -152,6 +158,9 @@ impl AcceptRule {
         }
         if !(self.rest_scale.is_finite() && self.rest_scale > 0.0) {
             return Err("accept.rest_scale must be a positive number".into());
+        }
+        if !(self.lead_in.is_finite() && self.lead_in >= 0.0) {
+            return Err("accept.lead_in must be a number ≥ 0".into());
         }
         Ok(())
     }
@@ -229,6 +238,7 @@ impl AcceptRule {
             positives,
             negatives: n - positives,
             rest_scale: 1.0,
+            lead_in: 0.0,
             f1: 0.0,
         };
         // The threshold with the best F1 over the candidates: precision over what it
@@ -403,10 +413,12 @@ mod tests {
             sure(true),
             sure(true),
         ];
+        let holds = [0, 12, 12, 25, 25, 40].map(Some).to_vec();
         let tried = Tried {
             first: 0,
             found,
             joined,
+            holds,
             truth: Vec::new(),
             pieces: Vec::new(),
             idle: false,
@@ -414,6 +426,37 @@ mod tests {
         let p: Vec<f32> = x.iter().map(|x| rule.probability(x)).collect();
         let events = tried.events(&p, rule.threshold);
         assert_eq!(events, vec![c(0, 20, 21), c(40, 50, 51)]);
+
+        // A rejected close holds its segment's own start, whatever its candidates start
+        // at: here only the try without the lead-in (115–140) was classified (the segment
+        // alone was too short to be), and the next segment joined to the held 100 is the
+        // event; a cut of continuous motion (300–340) holds nothing for the next to join.
+        let tried = Tried {
+            first: 0,
+            found: vec![
+                c(115, 140, 141),
+                c(150, 160, 161),
+                c(100, 160, 161),
+                c(300, 340, 340),
+                c(341, 350, 351),
+                c(300, 350, 351),
+            ],
+            joined: vec![0, 0, 1, 0, 0, 1],
+            holds: vec![Some(100), Some(150), Some(150), None, Some(341), Some(341)],
+            truth: Vec::new(),
+            pieces: Vec::new(),
+            idle: false,
+        };
+        let x = [
+            sure(false),
+            sure(false),
+            sure(true),
+            sure(false),
+            sure(false),
+            sure(true),
+        ];
+        let p: Vec<f32> = x.iter().map(|x| rule.probability(x)).collect();
+        assert_eq!(tried.events(&p, rule.threshold), vec![c(100, 160, 161)]);
     }
 
     #[test]
@@ -438,6 +481,7 @@ mod tests {
                 c("raise", 300, 320),
             ],
             joined: vec![0, 0, 0],
+            holds: vec![Some(0), Some(130), Some(300)],
             truth: vec![t("wave", 0, 99)],
             pieces: vec![t(PIECE, 125, 165)],
             idle: false,
@@ -573,6 +617,9 @@ struct Tried {
     first: usize,
     found: Vec<crate::score::Spotted>,
     joined: Vec<usize>,
+    /// Per candidate, the segment start its close holds when nothing is accepted
+    /// ([`crate::segment::Collected::holds`]).
+    holds: Vec<Option<i64>>,
     truth: Vec<crate::score::Truth>,
     pieces: Vec<crate::score::Truth>,
     idle: bool,
@@ -594,6 +641,7 @@ impl Tried {
                 .iter()
                 .map(|c| c.features[CUT_FEATURES + 1] as usize)
                 .collect(),
+            holds: found.iter().map(|c| c.holds).collect(),
             found: found
                 .iter()
                 .map(|c| crate::score::Spotted {
@@ -642,13 +690,12 @@ impl Tried {
             while j < self.found.len() && self.found[j].emitted == now {
                 j += 1;
             }
-            let mut alone = None;
+            // What the close holds when it accepts nothing: its segment's own start, not
+            // that of a candidate tried without its lead-in.
+            let alone = self.holds[i];
             let mut hit = false;
             for k in i..j {
                 let available = self.joined[k] == 0 || held.contains(&self.found[k].start);
-                if self.joined[k] == 0 && alone.is_none() {
-                    alone = Some(self.found[k].start);
-                }
                 if available && p[self.first + k] >= threshold {
                     out.push(self.found[k].clone());
                     hit = true;
@@ -859,6 +906,7 @@ pub fn learn_from(
             continue;
         };
         rule.rest_scale = scale;
+        rule.lead_in = lc.segment.lead_in.max(0.0);
         // What the scale and the threshold are chosen by: the events a segmenter cutting at
         // the scale and applying the rule emits on the inner folds' streams, scored as
         // `eval --stream` scores (every label on the idle performer a false positive), with

@@ -102,7 +102,8 @@ pub struct SegmentConfig {
     /// raise of the hand) is enough to have it rejected. A rejected segment is tried again
     /// from the deepest dip of its steady speed in its first half, when that speed is
     /// below this × the highest speed before the dip and × the highest after it: the
-    /// moment the transition reached the pose. 0: off.
+    /// moment the transition reached the pose. 0: off; off too with a learned rule that
+    /// was learned without it ([`crate::accept::AcceptRule::lead_in`], version 7 models).
     pub lead_in: f32,
 }
 
@@ -231,6 +232,11 @@ pub struct Collected {
     pub end: i64,
     /// Frame at which it was classified.
     pub emitted: i64,
+    /// Where the segment that closed starts, which the segmenter holds for later joins
+    /// when none of its candidates is accepted (every candidate of one close has the same;
+    /// a trimmed or joined candidate starts elsewhere); `None` for the cut of continuous
+    /// motion at `max_len`, which holds nothing.
+    pub holds: Option<i64>,
     /// [`crate::accept::FEATURES`].
     pub features: [f32; crate::accept::N_FEATURES],
 }
@@ -283,6 +289,12 @@ impl Segmenter {
         // A learned rule was learned from candidates cut at its own stillness threshold
         // (how slow a movement of an unseen style may be): cut as it was learned.
         let scale = rule.as_ref().map_or(1.0, |r| r.rest_scale);
+        // Nor retry without a lead-in where the rule never saw such a candidate (a rule
+        // of a version 7 model).
+        let lead_in = match &rule {
+            Some(r) if r.lead_in <= 0.0 => 0.0,
+            _ => config.lead_in,
+        };
         let threshold = scale * (config.rest_fraction * q90).max(config.noise_factor * q5);
         let shortest = model.clusters.iter().map(|g| g.frames).min().unwrap_or(1);
         let longest = model.clusters.iter().map(|g| g.frames).max().unwrap_or(1);
@@ -317,7 +329,7 @@ impl Segmenter {
             // pair spans at most max_len frames, so it fits too.
             ring: FrameRing::new(ch, max_len + min_rest + pad + 1),
             speeds: FrameRing::new(1, max_len + min_rest + pad + 1),
-            lead_in: config.lead_in,
+            lead_in,
             peaks: vec![0.0; max_len + min_rest + pad + 1],
             ends_raw: vec![0.0; 2 * ch],
             ends: Vec::with_capacity(2 * curves),
@@ -475,7 +487,7 @@ impl Segmenter {
                     out = out.or(self.close(index));
                 } else if last == index && (index - start + 1) as usize >= self.max_len {
                     // Continuous motion: label what there is and go on from here.
-                    let e = self.classify(start, index, index, 0);
+                    let e = self.classify(start, index, index, 0, None);
                     self.open = Some((index, index));
                     out = out.or(e);
                 }
@@ -531,7 +543,7 @@ impl Segmenter {
                     .map(|(j, f)| (j + 1, f)),
             )
         {
-            if let Some(e) = self.classify(from, end, now, joined) {
+            if let Some(e) = self.classify(from, end, now, joined, Some(start)) {
                 out = out.or(Some(e));
                 if !explore {
                     self.held = Held::default();
@@ -563,8 +575,16 @@ impl Segmenter {
     }
 
     /// Classifies frames `start..=end` (the segment closed at `now`), `joined` earlier
-    /// segments joined to the one that just closed.
-    fn classify(&mut self, start: i64, end: i64, now: i64, joined: usize) -> Option<Event> {
+    /// segments joined to the one that just closed, which starts at `holds` (see
+    /// [`Collected::holds`]).
+    fn classify(
+        &mut self,
+        start: i64,
+        end: i64,
+        now: i64,
+        joined: usize,
+        holds: Option<i64>,
+    ) -> Option<Event> {
         let len = (end - start + 1) as usize;
         let back = (now - end) as usize;
         if back + len > self.ring.len() {
@@ -621,6 +641,7 @@ impl Segmenter {
                     start,
                     end,
                     emitted: now,
+                    holds,
                     features: x,
                 });
             }

@@ -133,6 +133,7 @@ fn segmenter_push_allocates_nothing_after_construction() {
         positives: 1,
         negatives: 1,
         rest_scale: 0.5,
+        lead_in: 0.5,
         f1: 0.0,
     });
     let take = take(&model, 6, 4);
@@ -151,14 +152,21 @@ fn segmenter_push_allocates_nothing_after_construction() {
     // A rule that accepts nothing: every segment is tried again without its lead-in and
     // joined to the ones before it, and that allocates nothing either.
     model.accept.as_mut().unwrap().threshold = 1.0;
-    let mut seg = Segmenter::new(&model, &SegmentConfig::default()).unwrap();
-    let (allocated, events) = allocations_pushing(&model, &take, &mut seg);
-    assert_eq!(allocated, 0, "retries: allocations on the push path");
-    assert!(events.is_empty(), "{events:?}");
+    let mut rounds = Vec::new();
+    for lead_in in [0.0, 0.5] {
+        let cfg = SegmentConfig {
+            lead_in,
+            ..SegmentConfig::default()
+        };
+        let mut seg = Segmenter::new(&model, &cfg).unwrap();
+        let (allocated, events) = allocations_pushing(&model, &take, &mut seg);
+        assert_eq!(allocated, 0, "retries: allocations on the push path");
+        assert!(events.is_empty(), "{events:?}");
+        rounds.push(seg.rounds().0);
+    }
     assert!(
-        seg.rounds().0 > accepting,
-        "the retries must run: {} classifications against {accepting}",
-        seg.rounds().0
+        rounds[0] > accepting && rounds[1] > rounds[0],
+        "the joins and then the lead-in retries must run: {rounds:?} classifications against {accepting}"
     );
 }
 
