@@ -7,7 +7,8 @@
 //! half (angles on the shortest way round, positions straight). A performer does not jump
 //! across the stage between two gestures, so each clip's floor position (X and Z; BVH's Y
 //! is up) is carried on from where the previous one ended. A gap of 0 puts clips back
-//! to back. Sensor noise can be added to every rotation channel of the rests, and
+//! to back. Sensor noise can be added to every rotation channel of the rests (or of the
+//! clips too, as a sensor that is noisy all along would send them), and
 //! [`idle`] makes a stream of an idle performer (held poses with noise, slow drifts
 //! between them) on which every label is a false trigger.
 //!
@@ -25,6 +26,9 @@ pub struct ComposeConfig {
     /// Standard deviation, in degrees, of the sensor noise added to the rotation channels
     /// of the rests (0: the held pose is exact).
     pub noise_deg: f32,
+    /// Add the same noise to the clips' frames too: a capture whose sensor is noisy while
+    /// the performer moves as well as at rest. Off, the clips are played as recorded.
+    pub noise_clips: bool,
     /// Seconds of rest before the first clip and after the last.
     pub lead: f32,
     /// Seed of the noise.
@@ -36,6 +40,7 @@ impl Default for ComposeConfig {
         ComposeConfig {
             gap: 1.5,
             noise_deg: 0.0,
+            noise_clips: false,
             lead: 1.0,
             seed: 1,
         }
@@ -174,15 +179,19 @@ pub fn compose(clips: &[Clip<'_>], kinds: &[Channel], fps: f32, cfg: &ComposeCon
             }
         }
         let start = values.len() / w;
+        let on_clip = normal.as_ref().filter(|_| cfg.noise_clips);
         for f in c.values.chunks_exact(w) {
-            values.extend(f.iter().zip(&shift).map(|(v, d)| v + d));
+            scratch.clear();
+            scratch.extend(f.iter().zip(&shift).map(|(v, d)| v + d));
+            hold(&mut values, &scratch, 1, kinds, on_clip, &mut rng);
         }
         truth.push(Truth {
             label: c.label.to_string(),
             start: start as i64,
             end: (values.len() / w) as i64 - 1,
         });
-        last = Some(values[values.len() - w..].to_vec());
+        // The pose the rest holds is the clip's last as recorded; the rest adds its own noise.
+        last = Some(scratch.clone());
     }
     if let Some(prev) = &last {
         hold(
@@ -312,12 +321,44 @@ mod tests {
                 gap: 0.0,
                 lead: 0.0,
                 noise_deg: 1.0,
+                noise_clips: false,
                 seed: 3,
             },
         );
         assert_eq!(s.frames, 8);
         assert_eq!(s.truth[1].start, 4);
         assert_eq!(&s.values[..8], &a[..]);
+    }
+
+    #[test]
+    fn noise_on_the_clips_touches_their_angles_only() {
+        let (a, b) = (clip(0.0, 20), clip(10.0, 20));
+        let kinds = [Channel::Angle, Channel::Other];
+        let cfg = ComposeConfig {
+            gap: 0.0,
+            lead: 0.0,
+            noise_deg: 1.0,
+            noise_clips: true,
+            seed: 3,
+        };
+        let s = compose(&ab(&a, &b), &kinds, 10.0, &cfg);
+        assert_eq!(s.frames, 40);
+        let frames: Vec<&[f32]> = s.values.chunks(2).collect();
+        let angles_moved = frames.iter().zip(a.chunks(2).chain(b.chunks(2)));
+        let moved = angles_moved.filter(|(f, c)| f[0] != c[0]).count();
+        assert!(moved >= 38, "{moved} of 40 angles carry noise");
+        assert!(frames
+            .iter()
+            .zip(a.chunks(2).chain(b.chunks(2)))
+            .all(|(f, c)| f[1] == c[1]));
+        let sd = (frames
+            .iter()
+            .zip(a.chunks(2).chain(b.chunks(2)))
+            .map(|(f, c)| (f[0] - c[0]).powi(2))
+            .sum::<f32>()
+            / 40.0)
+            .sqrt();
+        assert!((0.6..1.5).contains(&sd), "noise sd {sd}");
     }
 
     #[test]

@@ -34,6 +34,10 @@ pub struct StreamArgs {
     /// Sensor noise on the rests, degrees (standard deviation per rotation channel).
     #[arg(long, default_value_t = 0.0)]
     pub noise: f32,
+    /// Add `--noise` to the clips' frames too: a sensor that is noisy while the performer
+    /// moves as well as at rest (the clips are otherwise played as recorded).
+    #[arg(long)]
+    pub noise_clips: bool,
     /// Performers per fold: the held-out clips are dealt among them, each with its own
     /// spotter (as the daemon gives each performer one).
     #[arg(long, default_value_t = 1)]
@@ -364,6 +368,7 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
                         &ComposeConfig {
                             gap,
                             noise_deg: stream.noise,
+                            noise_clips: stream.noise_clips,
                             seed: stream.seed + p as u64,
                             ..ComposeConfig::default()
                         },
