@@ -479,9 +479,7 @@ impl Classifier {
             let height = if r.cues.is_empty() {
                 None
             } else {
-                Some(c.height().ok_or(
-                    "rescore reads the step rate, but the features hold no root height (`…Yposition`): retrain the model",
-                )?)
+                Some(c.height().ok_or(crate::rescore::NEEDS_HEIGHT)?)
             };
             c.set_rescore(Some(Arc::new(Rescoring {
                 rescorer: r.clone(),
@@ -1482,13 +1480,10 @@ impl Classifier {
         best
     }
 
-    /// The feature curve of the root's height (the first `…Yposition`), if the features
-    /// hold one: what the step rate is read from ([`crate::cadence`]).
+    /// The feature curve of the root's height, if the features hold one
+    /// ([`crate::features::root_height`]).
     pub(crate) fn height(&self) -> Option<usize> {
-        self.map
-            .names()
-            .iter()
-            .position(|n| n.ends_with(".Yposition"))
+        crate::features::root_height(self.map.names())
     }
 
     /// The step-rate cues ([`crate::cadence::CUES`]) of the `m` frames mapped last, read

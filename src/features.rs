@@ -583,6 +583,13 @@ impl FeatureMap {
     }
 }
 
+/// The feature curve of the root's height among feature `names`: the first `…Yposition`
+/// (BVH's Y is up), if the features hold one. What the step rate is read from
+/// ([`crate::cadence`]).
+pub fn root_height(names: &[String]) -> Option<usize> {
+    names.iter().position(|n| n.ends_with(".Yposition"))
+}
+
 /// The weighted path length of time-major feature frames (`weights.len()` curves):
 /// `Σ_{t≥1} Σ_c w_c·|x[t,c] − x[t−1,c]|`, how much a motion moves in feature space.
 /// It does not depend on tempo (a gesture performed slower covers the same path over

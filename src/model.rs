@@ -657,11 +657,8 @@ impl Model {
         if let Some(r) = &self.rescore {
             let labels: Vec<String> = self.clusters.iter().map(|c| c.label.clone()).collect();
             r.validate(&labels)?;
-            if !r.cues.is_empty() && !self.feature_names.iter().any(|n| n.ends_with(".Yposition")) {
-                return Err(
-                    "rescore reads the step rate, but the features hold no root height (`…Yposition`): retrain the model"
-                        .into(),
-                );
+            if !r.cues.is_empty() && crate::features::root_height(&self.feature_names).is_none() {
+                return Err(crate::rescore::NEEDS_HEIGHT.into());
             }
         }
         if let Some(w) = &self.learned_weights {

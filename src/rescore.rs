@@ -27,6 +27,10 @@ use serde::{Deserialize, Serialize};
 /// Costs below this are taken as this before the logarithm (an exact copy of a prototype).
 pub const COST_FLOOR: f32 = 1e-4;
 
+/// Why a layer that reads the step rate cannot serve features without a root height.
+pub(crate) const NEEDS_HEIGHT: &str =
+    "rescore reads the step rate, but the features hold no root height (`…Yposition`): retrain the model";
+
 /// A standardised cue is clamped to ± this: a cue that barely varied over the examples
 /// (its scale floored) must not become a score in the hundreds on a new candidate.
 const CUE_Z: f32 = 8.0;
