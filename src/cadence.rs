@@ -33,6 +33,9 @@ const QUICKEST: f32 = 5.0;
 const NEAR_TOP: f32 = 0.7;
 /// The highest rate a series is read at (see the module docs).
 const READ_FPS: f32 = 60.0;
+/// Lags of the autocorrelation kept, 0 up to one past the slowest period at `READ_FPS`
+/// (⌈60 / 1.2⌉ + 1 = 51): room for every lag looked at, on the stack.
+const LAGS: usize = 52;
 
 /// The cues ([`CUES`]) of the series `values[offset + t·stride]` for `t` in `0..frames`,
 /// sampled at `fps`. Allocation-free; `[0, 0]` when the series is too short to hold two
@@ -41,12 +44,7 @@ const READ_FPS: f32 = 60.0;
 /// # Panics
 /// When `values` holds fewer than `offset + (frames − 1)·stride + 1` values.
 pub fn cues(values: &[f32], stride: usize, offset: usize, frames: usize, fps: f32) -> [f32; 2] {
-    if !(fps.is_finite() && fps > 0.0) || frames == 0 {
-        return [0.0; 2];
-    }
-    let every = (fps / READ_FPS).ceil().max(1.0) as usize;
-    let read = frames.div_ceil(every);
-    let Some((peak, hz)) = rate(values, stride * every, offset, read, fps / every as f32) else {
+    let Some((peak, hz)) = rate(values, stride, offset, frames, fps) else {
         return [0.0; 2];
     };
     let r = peak.max(0.0);
@@ -55,9 +53,15 @@ pub fn cues(values: &[f32], stride: usize, offset: usize, frames: usize, fps: f3
 
 /// The autocorrelation peak and the step rate in Hz (see the module docs).
 fn rate(values: &[f32], stride: usize, offset: usize, n: usize, fps: f32) -> Option<(f32, f32)> {
+    if !(fps.is_finite() && fps > 0.0) || n == 0 {
+        return None;
+    }
+    // Faster input is read at every `every`-th frame.
+    let every = (fps / READ_FPS).ceil().max(1.0) as usize;
+    let (stride, n, fps) = (stride * every, n.div_ceil(every), fps / every as f32);
     let lo = ((fps / QUICKEST).floor() as usize).max(2);
     let hi = (fps / SLOWEST).ceil() as usize;
-    if n < 2 * hi || stride == 0 {
+    if n < 2 * hi || stride == 0 || hi + 1 >= LAGS {
         return None;
     }
     let y = |t: usize| values[offset + t * stride] as f64;
@@ -80,46 +84,32 @@ fn rate(values: &[f32], stride: usize, offset: usize, n: usize, fps: f32) -> Opt
     if den <= 1e-12 {
         return None;
     }
-    // Normalised autocorrelation at `lag`, corrected for the shrinking overlap.
-    let ac = |lag: usize| {
+    // Normalised autocorrelation at every lag looked at, corrected for the shrinking
+    // overlap: computed once, read by both passes below.
+    let mut ac = [0f64; LAGS];
+    for (lag, v) in ac.iter_mut().enumerate().take(hi + 2).skip(lo - 1) {
         let s: f64 = (0..n - lag).map(|t| d(t) * d(t + lag)).sum();
-        s / den * nf / (n - lag) as f64
-    };
+        *v = s / den * nf / (n - lag) as f64;
+    }
     // Peaks: lags whose autocorrelation is positive and at least both neighbours'.
-    let peaks = |visit: &mut dyn FnMut(usize, f64, f64, f64) -> bool| {
-        let (mut a, mut b) = (ac(lo - 1), ac(lo));
-        for lag in lo..=hi {
-            let c = ac(lag + 1);
-            if b > 0.0 && b > a && b >= c && visit(lag, a, b, c) {
-                return;
-            }
-            (a, b) = (b, c);
-        }
-    };
-    let mut top = 0f64;
-    peaks(&mut |_, _, b, _| {
-        top = top.max(b);
-        false
-    });
+    let peak = |lag: usize| ac[lag] > 0.0 && ac[lag] > ac[lag - 1] && ac[lag] >= ac[lag + 1];
+    let top = (lo..=hi)
+        .filter(|&lag| peak(lag))
+        .map(|lag| ac[lag])
+        .fold(0f64, f64::max);
     if top <= 0.0 {
         return None;
     }
-    let mut found = None;
-    peaks(&mut |lag, a, b, c| {
-        if b < NEAR_TOP as f64 * top {
-            return false;
-        }
-        // The vertex of the parabola through the three: the period between frames.
-        let curve = a - 2.0 * b + c;
-        let shift = if curve != 0.0 {
-            0.5 * (a - c) / curve
-        } else {
-            0.0
-        };
-        found = Some((b as f32, fps / (lag as f64 + shift) as f32));
-        true
-    });
-    found
+    let lag = (lo..=hi).find(|&lag| peak(lag) && ac[lag] >= NEAR_TOP as f64 * top)?;
+    let (a, b, c) = (ac[lag - 1], ac[lag], ac[lag + 1]);
+    // The vertex of the parabola through the three: the period between frames.
+    let curve = a - 2.0 * b + c;
+    let shift = if curve != 0.0 {
+        0.5 * (a - c) / curve
+    } else {
+        0.0
+    };
+    Some((b as f32, fps / (lag as f64 + shift) as f32))
 }
 
 #[cfg(test)]
