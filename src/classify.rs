@@ -1686,7 +1686,7 @@ mod tests {
             &groups,
             &cfg,
             &train::Layers {
-                rescore: Some(Default::default()),
+                rescore: Some(crate::rescore::LearnConfig::unjudged(Default::default())),
                 accept: None,
             },
         )

@@ -40,11 +40,29 @@ fn standard(v: f32, mean: f32, scale: f32) -> f32 {
     ((v - mean) / scale).clamp(-CUE_Z, CUE_Z)
 }
 
+/// Which weights a layer may learn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Form {
+    /// Each class's score reads its own cost and the cues: a per-class scale and offset of
+    /// the nearest-prototype decision. It cannot learn "near both one-hand classes means the
+    /// two-hand class", which is the kind of relation that holds for the styles it was
+    /// learned on and not for others.
+    Diagonal,
+    /// Each class's score reads every class's cost and the cues.
+    Full,
+    /// The nearest prototype's decision, moved by the cues alone: every class's score is
+    /// one shared multiple of its own log cost plus its weighed cues, with no intercept. It
+    /// learns what the step rate says of each class, which is a fact of the body (a runner
+    /// takes more steps a second than a walker), and nothing else.
+    Cues,
+}
+
 /// Learning settings of [`Rescorer::fit`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FitConfig {
-    /// L2 penalty on the weights (per example's mean loss). Picked by leave-one-group-out
-    /// inside the training styles of each Bandai fold (four of five folds chose it).
+    /// Which weights are learned.
+    pub form: Form,
+    /// L2 penalty on the weights (per example's mean loss).
     pub l2: f32,
     /// Gradient steps (Adam).
     pub steps: usize,
@@ -55,9 +73,56 @@ pub struct FitConfig {
 impl Default for FitConfig {
     fn default() -> Self {
         FitConfig {
+            form: Form::Full,
             l2: 1e-3,
             steps: 1500,
             rate: 0.02,
+        }
+    }
+}
+
+/// How [`learn`] chooses a layer: the candidates it tries, each judged with every training
+/// group held out in turn against the nearest prototype on the same held-out examples.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LearnConfig {
+    /// The layers tried, simplest first (a tie goes to the earlier one).
+    pub candidates: Vec<FitConfig>,
+    /// Judge the candidates on held-out groups (`false`: the first candidate is learned
+    /// unjudged, what a test of the layer's mechanics wants).
+    pub judge: bool,
+}
+
+impl LearnConfig {
+    /// The one layer `fc`, learned without judging it against the nearest prototype.
+    pub fn unjudged(fc: FitConfig) -> Self {
+        LearnConfig {
+            candidates: vec![fc],
+            judge: false,
+        }
+    }
+}
+
+impl Default for LearnConfig {
+    fn default() -> Self {
+        let d = FitConfig::default();
+        LearnConfig {
+            candidates: vec![
+                FitConfig {
+                    form: Form::Cues,
+                    ..d
+                },
+                FitConfig {
+                    form: Form::Diagonal,
+                    ..d
+                },
+                FitConfig {
+                    form: Form::Full,
+                    l2: 1e-2,
+                    ..d
+                },
+                d,
+            ],
+            judge: true,
         }
     }
 }
@@ -242,7 +307,29 @@ impl Rescorer {
                 }
             }
             for i in 0..k * wd {
-                g[i] += 2.0 * cfg.l2 as f64 * p[i];
+                // The cues' form leaves its one cost scale free: shrinking it would hand
+                // the decision to the cues.
+                let scale = cfg.form == Form::Cues && i % wd == i / wd;
+                if !scale {
+                    g[i] += 2.0 * cfg.l2 as f64 * p[i];
+                }
+            }
+            if cfg.form != Form::Full {
+                // Off-diagonal cost weights start at 0 and stay there.
+                for c in 0..k {
+                    for j in (0..k).filter(|&j| j != c) {
+                        g[c * wd + j] = 0.0;
+                    }
+                }
+            }
+            if cfg.form == Form::Cues {
+                // One scale for every class's own cost (the diagonal starts equal and moves
+                // together), and no intercepts.
+                let tied = (0..k).map(|c| g[c * wd + c]).sum::<f64>() / k as f64;
+                for c in 0..k {
+                    g[c * wd + c] = tied;
+                    g[k * wd + c] = 0.0;
+                }
             }
             for i in 0..dims {
                 m1[i] = b1 * m1[i] + (1.0 - b1) * g[i];
@@ -272,15 +359,77 @@ impl Rescorer {
     }
 }
 
-/// Learns a rescorer from held-out folds: each fold's test clips are classified against
-/// its model (every cluster warped), and each class's nearest cost is one feature.
-/// `None` when there are fewer than two classes or no example.
-pub fn learn(
+/// The examples a layer learns from: one row per held-out clip, the log of each class's
+/// nearest cost to the model trained without the clip's group ([`Rescorer::feature`]),
+/// then the cues.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Examples {
+    /// The classes, sorted, in the order of each row's costs.
+    pub classes: Vec<String>,
+    /// The cues after the costs ([`crate::cadence::CUES`], or none).
+    pub cues: Vec<String>,
+    /// Row-major, `classes.len() + cues.len()` values a row.
+    pub x: Vec<f32>,
+    /// Each row's class.
+    pub y: Vec<usize>,
+    /// Each row's group: the index of the fold it was held out in.
+    pub group: Vec<usize>,
+}
+
+impl Examples {
+    /// Values per row.
+    pub fn width(&self) -> usize {
+        self.classes.len() + self.cues.len()
+    }
+
+    /// The rows.
+    pub fn rows(&self) -> std::slice::ChunksExact<'_, f32> {
+        self.x.chunks_exact(self.width())
+    }
+
+    /// The class of the nearest cost in `row`: the decision without a layer.
+    pub fn nearest(&self, row: &[f32]) -> usize {
+        let k = self.classes.len();
+        (0..k)
+            .min_by(|&a, &b| row[a].total_cmp(&row[b]))
+            .unwrap_or(0)
+    }
+
+    /// The examples of the rows `keep` says yes to.
+    fn subset(&self, keep: impl Fn(usize) -> bool) -> Examples {
+        let w = self.width();
+        let idx: Vec<usize> = (0..self.y.len()).filter(|&i| keep(i)).collect();
+        Examples {
+            classes: self.classes.clone(),
+            cues: self.cues.clone(),
+            x: idx
+                .iter()
+                .flat_map(|&i| self.x[i * w..(i + 1) * w].iter().copied())
+                .collect(),
+            y: idx.iter().map(|&i| self.y[i]).collect(),
+            group: idx.iter().map(|&i| self.group[i]).collect(),
+        }
+    }
+
+    /// The layer of settings `cfg` fitted to these examples.
+    pub fn fit(&self, cfg: &FitConfig) -> Rescorer {
+        Rescorer::fit(
+            self.classes.clone(),
+            self.cues.clone(),
+            &self.x,
+            &self.y,
+            cfg,
+        )
+    }
+}
+
+/// Each class's nearest cost and the cues of the clips each fold holds out, against that
+/// fold's model. `None` when there are fewer than two classes or no example.
+pub fn examples(
     folds: &[crate::train::HeldOut],
     clips: &[crate::motion::Motion],
     labels: &[String],
-    cfg: &FitConfig,
-) -> Result<Option<Rescorer>, String> {
+) -> Result<Option<Examples>, String> {
     use rayon::prelude::*;
     let mut classes: Vec<String> = labels.to_vec();
     classes.sort();
@@ -289,9 +438,10 @@ pub fn learn(
     if k < 2 {
         return Ok(None);
     }
-    let rows: Vec<Vec<(Vec<f32>, usize)>> = folds
+    let rows: Vec<Vec<(Vec<f32>, usize, usize)>> = folds
         .par_iter()
-        .map(|f| -> Result<Vec<(Vec<f32>, usize)>, String> {
+        .enumerate()
+        .map(|(fi, f)| -> Result<Vec<(Vec<f32>, usize, usize)>, String> {
             let mut c = crate::classify::Classifier::try_new(&f.model)?;
             let height = c.height();
             let mut out = Vec::with_capacity(f.test.len());
@@ -316,22 +466,133 @@ pub fn learn(
                     .chain(cues.into_iter().flatten())
                     .collect();
                 let y = classes.binary_search(&labels[i]).expect("a training label");
-                out.push((x, y));
+                out.push((x, y, fi));
             }
             Ok(out)
         })
         .collect::<Result<_, _>>()?;
-    let (x, y): (Vec<Vec<f32>>, Vec<usize>) = rows.into_iter().flatten().unzip();
-    if y.is_empty() {
+    let rows: Vec<(Vec<f32>, usize, usize)> = rows.into_iter().flatten().collect();
+    if rows.is_empty() {
         return Ok(None);
     }
     // Every fold's features are the same: either all rows carry the cues or none does.
-    let cues = if x[0].len() > k {
+    let cues = if rows[0].0.len() > k {
         crate::cadence::CUES.map(String::from).to_vec()
     } else {
         Vec::new()
     };
-    Ok(Some(Rescorer::fit(classes, cues, &x.concat(), &y, cfg)))
+    Ok(Some(Examples {
+        classes,
+        cues,
+        x: rows.iter().flat_map(|r| r.0.iter().copied()).collect(),
+        y: rows.iter().map(|r| r.1).collect(),
+        group: rows.iter().map(|r| r.2).collect(),
+    }))
+}
+
+/// How one candidate layer did with each training group held out in turn.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Trial {
+    /// The candidate.
+    pub config: FitConfig,
+    /// Per group: right decisions of the layer learned without the group.
+    pub right: Vec<usize>,
+}
+
+/// What [`choose`] found: the nearest prototype's and every candidate's held-out decisions
+/// per group, and the candidate chosen.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Choice {
+    /// Examples per group.
+    pub examples: Vec<usize>,
+    /// Per group: right decisions of the nearest prototype.
+    pub nearest: Vec<usize>,
+    /// Each candidate's trial, in [`LearnConfig::candidates`] order.
+    pub trials: Vec<Trial>,
+    /// The index of the candidate chosen; `None`: the nearest prototype decides.
+    pub chosen: Option<usize>,
+}
+
+/// Chooses the layer that can only help: each candidate is learned with every group of
+/// `ex` held out in turn and judged on that group against the nearest prototype. A
+/// candidate that decides worse than the nearest prototype on any held-out group is out
+/// (a new performer is one more group, and no group told it apart); of the others the one
+/// right most often overall wins, if it beats the nearest prototype at all. With fewer than
+/// two groups nothing can be judged, and the nearest prototype decides.
+pub fn choose(ex: &Examples, cfg: &LearnConfig) -> Choice {
+    use rayon::prelude::*;
+    let mut groups: Vec<usize> = ex.group.clone();
+    groups.sort_unstable();
+    groups.dedup();
+    let count = |g: usize, f: &dyn Fn(usize, &[f32]) -> bool| {
+        ex.rows()
+            .enumerate()
+            .filter(|&(i, r)| ex.group[i] == g && f(ex.y[i], r))
+            .count()
+    };
+    let examples: Vec<usize> = groups.iter().map(|&g| count(g, &|_, _| true)).collect();
+    let nearest: Vec<usize> = groups
+        .iter()
+        .map(|&g| count(g, &|y, r| ex.nearest(r) == y))
+        .collect();
+    if !cfg.judge {
+        return Choice {
+            examples,
+            nearest,
+            trials: Vec::new(),
+            chosen: (!cfg.candidates.is_empty()).then_some(0),
+        };
+    }
+    let judged = groups.len() >= 2;
+    let trials: Vec<Trial> = if judged {
+        cfg.candidates
+            .par_iter()
+            .map(|fc| Trial {
+                config: *fc,
+                right: groups
+                    .iter()
+                    .map(|&g| {
+                        let layer = ex.subset(|i| ex.group[i] != g).fit(fc);
+                        count(g, &|y, r| layer.best(r) == y)
+                    })
+                    .collect(),
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let base: usize = nearest.iter().sum();
+    let mut chosen: Option<(usize, usize)> = None;
+    for (c, t) in trials.iter().enumerate() {
+        let safe = t.right.iter().zip(&nearest).all(|(l, n)| l >= n);
+        let total: usize = t.right.iter().sum();
+        if safe && total > base && chosen.is_none_or(|(_, best)| total > best) {
+            chosen = Some((c, total));
+        }
+    }
+    Choice {
+        examples,
+        nearest,
+        trials,
+        chosen: chosen.map(|(c, _)| c),
+    }
+}
+
+/// Learns the layer from held-out folds: the [`examples`], the candidate [`choose`] picks,
+/// fitted to all of them. `None` for the layer when there is nothing to learn from or no
+/// candidate can only help; the [`Choice`] says why.
+pub fn learn(
+    folds: &[crate::train::HeldOut],
+    clips: &[crate::motion::Motion],
+    labels: &[String],
+    cfg: &LearnConfig,
+) -> Result<(Option<Rescorer>, Option<Choice>), String> {
+    let Some(ex) = examples(folds, clips, labels)? else {
+        return Ok((None, None));
+    };
+    let choice = choose(&ex, cfg);
+    let layer = choice.chosen.map(|c| ex.fit(&cfg.candidates[c]));
+    Ok((layer, Some(choice)))
 }
 
 #[cfg(test)]
@@ -450,5 +711,129 @@ mod tests {
         assert!(r.validate(&names(3)).unwrap_err().contains("c2"));
         r.bias.pop();
         assert!(r.validate(&names(2)).unwrap_err().contains("intercepts"));
+    }
+
+    /// Examples of three classes in `groups` groups of 30: 0 and 1 near themselves, 2 ("both")
+    /// nearly as near to 0 and 1 as to itself and often nearer one of them; a full layer
+    /// learns that. In the groups `odd` says yes to, class 0 moves its off-arm too: its
+    /// examples are near 0 and 1 alike, so the learned relation calls them class 2.
+    fn grouped(groups: usize, odd: impl Fn(usize) -> bool) -> Examples {
+        let (mut x, mut y, mut group) = (Vec::new(), Vec::new(), Vec::new());
+        for g in 0..groups {
+            for i in 0..30 {
+                let e = ((i * 7 + g * 3) % 11) as f32 * 0.01;
+                let (row, c) = match i % 3 {
+                    0 if odd(g) => ([0.30 + e, 0.36, 0.40], 0),
+                    0 => ([0.2 + e, 1.0, 0.8], 0),
+                    1 => ([1.0, 0.2 + e, 0.8], 1),
+                    _ if i % 2 == 0 => ([0.35 + e, 0.45, 0.4], 2),
+                    _ => ([0.45, 0.35 + e, 0.4], 2),
+                };
+                x.extend(row.iter().map(|&v: &f32| v.ln()));
+                y.push(c);
+                group.push(g);
+            }
+        }
+        Examples {
+            classes: names(3),
+            cues: Vec::new(),
+            x,
+            y,
+            group,
+        }
+    }
+
+    fn right(ex: &Examples, decide: impl Fn(&[f32]) -> usize, g: usize) -> usize {
+        ex.rows()
+            .enumerate()
+            .filter(|&(i, r)| ex.group[i] == g && decide(r) == ex.y[i])
+            .count()
+    }
+
+    #[test]
+    fn a_layer_that_helps_every_held_out_group_is_chosen() {
+        let ex = grouped(4, |_| false);
+        let c = choose(&ex, &LearnConfig::default());
+        let chosen = c.chosen.expect("a layer");
+        let t = &c.trials[chosen];
+        assert!(t.right.iter().zip(&c.nearest).all(|(l, n)| l >= n));
+        assert!(t.right.iter().sum::<usize>() > c.nearest.iter().sum::<usize>());
+        assert_eq!(c.examples, vec![30; 4]);
+    }
+
+    #[test]
+    fn a_layer_that_loses_on_one_group_is_not_chosen_and_that_group_keeps_the_nearest() {
+        // Group 3 moves its off-arm unlike the others.
+        let ex = grouped(4, |g| g == 3);
+        let near3 = right(&ex, |r| ex.nearest(r), 3);
+        // Unjudged, the full layer learned from every group loses on group 3 when that
+        // group is held out: what a new performer who moves like it would get.
+        let without3 = ex.subset(|i| ex.group[i] != 3).fit(&FitConfig::default());
+        assert!(
+            right(&ex, |r| without3.best(r), 3) < near3,
+            "the example must defeat the layer"
+        );
+        let c = choose(&ex, &LearnConfig::default());
+        for (t, chosen) in c.trials.iter().zip(0..) {
+            if t.right[3] < c.nearest[3] {
+                assert_ne!(
+                    c.chosen,
+                    Some(chosen),
+                    "{t:?} lost on group 3 and was chosen"
+                );
+            }
+        }
+        let decide = |r: &[f32]| match c.chosen {
+            Some(k) => ex.fit(&LearnConfig::default().candidates[k]).best(r),
+            None => ex.nearest(r),
+        };
+        assert!(right(&ex, decide, 3) >= near3);
+        // Unjudged, the one candidate is taken as it is.
+        let u = choose(&ex, &LearnConfig::unjudged(FitConfig::default()));
+        assert_eq!((u.chosen, u.trials.len()), (Some(0), 0));
+        // One group: nothing can be judged, and the nearest prototype decides.
+        let one = ex.subset(|i| ex.group[i] == 0);
+        assert_eq!(choose(&one, &LearnConfig::default()).chosen, None);
+    }
+
+    #[test]
+    fn a_diagonal_layer_weighs_only_each_class_own_cost() {
+        let ex = grouped(3, |_| false);
+        let d = ex.fit(&FitConfig {
+            form: Form::Diagonal,
+            ..FitConfig::default()
+        });
+        for c in 0..3 {
+            for j in (0..3).filter(|&j| j != c) {
+                assert_eq!(d.weights[c * 3 + j], 0.0);
+            }
+            assert!(d.weights[c * 3 + c] < 0.0, "a nearer class scores higher");
+        }
+        // The cues' form: one scale on every class's own cost, no intercept, and the
+        // cues weighed per class.
+        let mut cued = ex.clone();
+        cued.cues = vec!["periodicity".into(), "step_rate".into()];
+        cued.x = ex
+            .rows()
+            .zip(&ex.y)
+            .flat_map(|(r, &y)| r.iter().copied().chain([1.0, y as f32]))
+            .collect();
+        let c = cued.fit(&FitConfig {
+            form: Form::Cues,
+            ..FitConfig::default()
+        });
+        let w = 5;
+        for k in 0..3 {
+            assert_eq!(c.weights[k * w + k], c.weights[0]);
+            for j in (0..3).filter(|&j| j != k) {
+                assert_eq!(c.weights[k * w + j], 0.0);
+            }
+            assert_eq!(c.bias[k], 0.0);
+        }
+        assert!(c.weights[0] < 0.0);
+        assert!(
+            c.weights[2 * w + 4] > c.weights[4],
+            "the cue that tells class 2 is weighed"
+        );
     }
 }

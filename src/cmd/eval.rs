@@ -409,6 +409,16 @@ pub(super) fn selection_of(model: &Model) -> bvh::Selection {
     }
 }
 
+/// Whether `model` was trained with its learned layer `name` (`rescore`, `accept`) asked for:
+/// it has one, or its training settings say so (a judged layer may have been left out).
+pub(super) fn layer_asked(model: &Model, name: &str) -> bool {
+    let present = match name {
+        "rescore" => model.rescore.is_some(),
+        _ => model.accept.is_some(),
+    };
+    present || model.training.settings["layers"][name].as_bool() == Some(true)
+}
+
 fn run_model(args: &Args, path: &Path) -> Result<()> {
     let start = Instant::now();
     let model = Model::load(path)?;
@@ -467,7 +477,7 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
                     }
                     let mut m = train::fit(&clips, Some(&labels), &cfg, &|_, _| {})
                         .with_context(|| format!("training without {}", f.group))?;
-                    if model.rescore.is_some() {
+                    if layer_asked(&model, "rescore") {
                         // Learned again inside the fold, from its training groups only.
                         let layers = train::Layers {
                             rescore: Some(Default::default()),

@@ -326,13 +326,14 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
                 // alone (inner leave-one-group-out), when the model has them.
                 let relearn = !stream.no_relearn;
                 let layers = train::Layers {
-                    rescore: (relearn && model.rescore.is_some()).then(Default::default),
-                    accept: (relearn && (model.accept.is_some() || stream.learn)).then(|| {
-                        accept::LearnConfig {
+                    rescore: (relearn && super::eval::layer_asked(&model, "rescore"))
+                        .then(Default::default),
+                    accept: (relearn
+                        && (super::eval::layer_asked(&model, "accept") || stream.learn))
+                        .then(|| accept::LearnConfig {
                             segment: learn_segment.clone(),
                             ..Default::default()
-                        }
-                    }),
+                        }),
                 };
                 train::fit_layers(&mut m, &train, &labels, &inner, &cfg, &layers)
                     .map_err(anyhow::Error::msg)

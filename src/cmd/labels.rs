@@ -113,3 +113,15 @@ impl Labels {
         }
     }
 }
+
+/// The column names of a labels CSV's header.
+pub fn columns(csv_path: &Path) -> anyhow::Result<Vec<String>> {
+    let mut rdr = csv::Reader::from_path(csv_path)
+        .with_context(|| format!("{}: cannot open the labels CSV", csv_path.display()))?;
+    Ok(rdr
+        .headers()
+        .with_context(|| format!("{}: cannot read the header", csv_path.display()))?
+        .iter()
+        .map(str::to_string)
+        .collect())
+}

@@ -27,8 +27,10 @@ pub struct Args {
     #[arg(long, default_value = super::args::LABEL_COLUMN)]
     pub label_column: String,
     /// A column of `--labels` grouping the clips by performer or style (e.g. `style`): the
-    /// spotting acceptance rule is learned with each group held out in turn, so that it
-    /// does not reject styles it never saw. Without it, clips are dealt into five groups.
+    /// learned layers are learned and judged with each group held out in turn, so that they
+    /// hold on performers they never saw. Default: a column named `performer`, `subject`,
+    /// `actor`, `person`, `participant`, `player`, `style` or `session`, else a field of the
+    /// file names that groups them; with neither, the layers are not learned.
     #[arg(long)]
     pub group_column: Option<String>,
     /// Do not learn the spotting acceptance rule (the model then spots with its gates
@@ -271,10 +273,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     args.resample
         .apply(&mut clips, rate, "the first clip's rate");
     let mut groups: Vec<String> = Vec::new();
+    let group_column = match (&args.labels, &args.group_column) {
+        (Some(csv), None) => {
+            let cols = super::labels::columns(csv)?;
+            train::groups::group_column(&cols, &args.label_column).map(str::to_string)
+        }
+        (_, g) => g.clone(),
+    };
     let labels = match &args.labels {
         Some(csv) => {
-            let l =
-                super::labels::Labels::read(csv, &args.label_column, args.group_column.as_deref())?;
+            let l = super::labels::Labels::read(csv, &args.label_column, group_column.as_deref())?;
             let mut out = Vec::with_capacity(files.len());
             for f in &files {
                 let (label, group) = l.get(f)?;
@@ -334,12 +342,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             pb.set_position(done as u64);
         }
     };
-    // Each clip's group for the held-out trainings (none: dealt by index).
-    let groups = if groups.len() == clips.len() {
-        groups
-    } else {
-        Vec::new()
+    // Each clip's group for the held-out trainings.
+    let groups = match &labels {
+        Some(l) if !args.no_rescore || !args.no_accept_rule || args.learn_joint_weights => {
+            let (groups, how) = grouping(&files, l, groups, group_column.as_deref());
+            eprintln!("motionwarp: {how}");
+            groups
+        }
+        _ => Vec::new(),
     };
+    let layers_learned = !groups.is_empty();
+    if labels.is_some() && !layers_learned && args.learn_joint_weights {
+        bail!("--learn-joint-weights needs the clips' groups: pass --group-column");
+    }
     let learned = match &labels {
         Some(l) if args.learn_joint_weights => {
             let t = std::time::Instant::now();
@@ -382,25 +397,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(labels) = &labels {
         let t = std::time::Instant::now();
         let layers = train::Layers {
-            rescore: (!args.no_rescore).then(Default::default),
-            accept: (!args.no_accept_rule).then(Default::default),
+            rescore: (layers_learned && !args.no_rescore).then(Default::default),
+            accept: (layers_learned && !args.no_accept_rule).then(Default::default),
         };
-        train::fit_layers(&mut model, &clips, labels, &groups, &cfg, &layers)
+        let report = train::fit_layers(&mut model, &clips, labels, &groups, &cfg, &layers)
             .map_err(anyhow::Error::msg)?;
-        if let Some(r) = &model.rescore {
-            println!(
-                "discriminative layer: {} classes{} from {} held-out clips (fits {:.3} of them)",
-                r.classes.len(),
-                if r.cues.is_empty() {
-                    ""
-                } else {
-                    " and the step rate"
-                },
-                r.examples,
-                r.fit_accuracy
-            );
+        // Whether each layer was asked for: `eval` learns it again in its folds when it was,
+        // even where the whole set's judgement left it out.
+        model.training.settings["layers"] = serde_json::json!({
+            "rescore": layers.rescore.is_some(),
+            "accept": layers.accept.is_some(),
+        });
+        if let Some(choice) = &report.rescore {
+            println!("{}", describe_choice(choice, model.rescore.as_ref()));
         }
-        if !args.no_accept_rule {
+        if layers.accept.is_some() {
             match &model.accept {
                 Some(r) => println!(
                     "spotting acceptance rule: learned from {} candidates ({} whole gestures), stillness threshold × {} (inner-fold F1 {:.3})",
@@ -489,5 +500,101 @@ pub(crate) fn print_summary(model: &Model) {
             if to == d.len() { "" } else { " …" },
         );
         k += g.clusters;
+    }
+}
+
+/// Each clip's group for the held-out trainings, and a line saying where it came from:
+/// the named (or found) column of the labels CSV, else a field of the file names, else
+/// none (the learned layers are then left out).
+fn grouping(
+    files: &[PathBuf],
+    labels: &[String],
+    from_column: Vec<String>,
+    column: Option<&str>,
+) -> (Vec<String>, String) {
+    let count = |g: &[String]| {
+        let mut d: Vec<&String> = g.iter().collect();
+        d.sort();
+        d.dedup();
+        d.len()
+    };
+    if let Some(c) = column.filter(|_| from_column.len() == files.len()) {
+        let n = count(&from_column);
+        if n >= 2 {
+            return (
+                from_column,
+                format!("learned layers: judged with each of the {n} groups of column `{c}` held out in turn"),
+            );
+        }
+    }
+    let stems: Vec<String> = files
+        .iter()
+        .map(|f| {
+            f.file_stem()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned()
+        })
+        .collect();
+    if let Some(g) = train::groups::from_file_names(&stems, labels) {
+        let n = count(&g.groups);
+        return (
+            g.groups,
+            format!(
+                "learned layers: judged with each of the {n} groups of field {} of the file names (split at `{}`, e.g. `{}`) held out in turn; pass --group-column to choose another grouping",
+                g.field + 1,
+                g.separator,
+                stems[0]
+            ),
+        );
+    }
+    (
+        Vec::new(),
+        "learned layers: not learned. No column of the labels names a performer or style and the file names hold no such field, so they could only be checked on takes of the performers they learn from; the nearest prototype decides. Pass --group-column COLUMN to learn them".to_string(),
+    )
+}
+
+/// One line on the discriminative layer: which candidate was chosen, or why none was.
+fn describe_choice(
+    choice: &motionwarp::rescore::Choice,
+    layer: Option<&motionwarp::rescore::Rescorer>,
+) -> String {
+    let total = |v: &[usize]| v.iter().sum::<usize>();
+    let n = total(&choice.examples).max(1) as f64;
+    let near = total(&choice.nearest) as f64 / n;
+    let tried: Vec<String> = choice
+        .trials
+        .iter()
+        .map(|t| {
+            format!(
+                "{:?} l2 {}: {:.3}",
+                t.config.form,
+                t.config.l2,
+                total(&t.right) as f64 / n
+            )
+        })
+        .collect();
+    let judged = if tried.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "; on held-out groups the nearest prototype is right for {near:.3} of {} clips, {}",
+            n as usize,
+            tried.join(", ")
+        )
+    };
+    match (choice.chosen, layer) {
+        (Some(c), Some(r)) => format!(
+            "discriminative layer: {:?}, {} classes{}{judged}",
+            choice
+                .trials
+                .get(c)
+                .map_or(motionwarp::rescore::Form::Full, |t| t.config.form),
+            r.classes.len(),
+            if r.cues.is_empty() { "" } else { " and the step rate" },
+        ),
+        _ => format!(
+            "discriminative layer: none (no candidate was at least as good as the nearest prototype on every held-out group){judged}"
+        ),
     }
 }

@@ -11,7 +11,7 @@ use crate::motion::Motion;
 #[derive(Clone, Debug, Default)]
 pub struct Layers {
     /// Learn the discriminative layer.
-    pub rescore: Option<crate::rescore::FitConfig>,
+    pub rescore: Option<crate::rescore::LearnConfig>,
     /// Learn the acceptance rule.
     pub accept: Option<crate::accept::LearnConfig>,
 }
@@ -26,10 +26,19 @@ impl Layers {
     }
 }
 
+/// What [`fit_layers`] found on the way: how the discriminative layer's candidates did
+/// on held-out groups (`None` where it was not asked for or had nothing to learn from).
+#[derive(Clone, Debug, Default)]
+pub struct LayerReport {
+    /// The discriminative layer's choice ([`crate::rescore::choose`]).
+    pub rescore: Option<crate::rescore::Choice>,
+}
+
 /// Learns the asked-for `layers` of `model` (trained with `cfg` on `clips` and `labels`)
 /// and stores them in it; `groups` gives each clip's group (for example its performer
 /// style; empty or a single group: clips are dealt into groups by index). A layer with
-/// nothing to learn from is left `None`.
+/// nothing to learn from, or a discriminative layer that did worse than the nearest
+/// prototype on a held-out group, is left `None`.
 pub fn fit_layers(
     model: &mut Model,
     clips: &[Motion],
@@ -37,16 +46,19 @@ pub fn fit_layers(
     groups: &[String],
     cfg: &TrainConfig,
     layers: &Layers,
-) -> Result<(), String> {
+) -> Result<LayerReport, String> {
+    let mut report = LayerReport::default();
     if layers.rescore.is_none() && layers.accept.is_none() {
-        return Ok(());
+        return Ok(report);
     }
     let folds = held_out(clips, labels, groups, cfg).map_err(|e| e.to_string())?;
-    if let Some(fc) = &layers.rescore {
-        model.rescore = crate::rescore::learn(&folds, clips, labels, fc)?;
+    if let Some(lc) = &layers.rescore {
+        let (layer, choice) = crate::rescore::learn(&folds, clips, labels, lc)?;
+        model.rescore = layer;
+        report.rescore = choice;
     }
     if let Some(lc) = &layers.accept {
         model.accept = crate::accept::learn_from(&folds, clips, labels, lc)?;
     }
-    Ok(())
+    Ok(report)
 }

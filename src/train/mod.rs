@@ -92,6 +92,7 @@ mod cut;
 mod delta;
 mod error;
 mod gates;
+pub mod groups;
 mod held_out;
 pub mod joint_weights;
 mod layers;
@@ -104,7 +105,7 @@ pub use config::{FitOptions, FitSeconds, FitStats, Priors, TrainConfig};
 pub use error::TrainError;
 pub use held_out::{held_out, HeldOut, FALLBACK_GROUPS};
 pub use joint_weights::{LearnedWeights, WeightConfig};
-pub use layers::{fit_layers, Layers};
+pub use layers::{fit_layers, LayerReport, Layers};
 
 use crate::cluster::Dendrogram;
 use crate::features::{directness_over, path_length, FeatureMap};

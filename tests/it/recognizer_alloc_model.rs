@@ -190,7 +190,9 @@ fn spotter_push_allocates_nothing_with_either_spotting() {
     assert!(model.features.relative_positions);
     // The discriminative layer, which reads the root height's step rate beside the costs.
     let layers = train::Layers {
-        rescore: Some(Default::default()),
+        rescore: Some(motionwarp::rescore::LearnConfig::unjudged(
+            Default::default(),
+        )),
         accept: None,
     };
     train::fit_layers(
