@@ -280,7 +280,8 @@ where
 }
 
 /// How a warp cost is turned into a nearest-neighbour distance.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum CostNorm {
     /// The raw cost (a sum along the path, so it grows with the lengths).
     #[default]
@@ -353,7 +354,8 @@ where
 }
 
 /// Per-curve weighting of the warp cost.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Weights {
     /// All curves weigh 1.
     None,

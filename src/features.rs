@@ -23,7 +23,8 @@ use crate::quat::Quat;
 use serde::{Deserialize, Serialize};
 
 /// How a joint's rotation becomes features.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Rotation {
     /// The raw Euler channels, unchanged (unwrapped degrees as the loader gives them).
@@ -69,7 +70,8 @@ impl std::fmt::Display for Rotation {
 
 /// What to do with the facing direction (yaw about the vertical `Y` axis, BVH's up
 /// axis) carried by the heading joint (the root of the body).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Heading {
     /// Keep the absolute facing direction: a walk north and a walk east differ.

@@ -6,6 +6,13 @@
 //! Everything in this crate except the modules marked *I/O* is pure and synchronous
 //! (no files, sockets, threads or async), so the same engine serves the daemon, the
 //! offline tools and a game that embeds the library.
+//!
+//! Cargo features, both on by default: `daemon` (`motionwarp::daemon`: tokio,
+//! crossbeam-channel, tracing) and `cli` (the `motionwarp` binary: clap, indicatif,
+//! plotters, the log subscriber; it turns on `daemon` and the `clap::ValueEnum` derives of
+//! the option types). A game links the library with `default-features = false`:
+//! [`spotter::Spotter`], [`classify`], [`model`], [`train`], [`bvh`] and the rest need
+//! neither.
 #![warn(missing_docs)]
 
 // The engine: motions and warping (the `motionwarp-engine` package in `engine/`).
@@ -31,6 +38,7 @@ mod scratch;
 pub mod train;
 
 // Live input.
+#[cfg(feature = "daemon")]
 pub mod daemon;
 pub mod osc;
 pub mod recognizer;
@@ -42,5 +50,6 @@ pub mod stream;
 pub mod units;
 
 // The fuzz targets' entry points (fuzz/, and their bounded runs in `cargo test`).
+#[cfg(feature = "daemon")]
 #[doc(hidden)]
 pub mod fuzzing;

@@ -63,7 +63,8 @@ pub const MAX_CHANNELS: usize = 4096;
 pub const MAX_PROTOTYPE_FRAMES: usize = 10_000;
 
 /// What a candidate's score is (see [`crate::classify`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Scoring {
     /// The paper's θ: log prior plus the joint-weighted Gaussian log-likelihood of the

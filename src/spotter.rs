@@ -196,9 +196,9 @@ mod tests {
         Model::load(std::path::Path::new(path)).expect("the shipped model loads")
     }
 
-    /// What a stop asks, through the daemon's view of a spotter.
+    /// What a stop asks.
     fn pending(s: &Spotter) -> bool {
-        crate::daemon::Spotter::pending(s)
+        s.pending()
     }
 
     #[test]

@@ -2,8 +2,8 @@
 //! allocation in `mw_push`, a panic contained.
 
 use super::*;
-use mw::daemon::{make_spotter, Spotting};
 use mw::model::Model;
+use mw::spotter::{Spotter, Spotting};
 use mw::stream::Feed;
 use mw::synth::{self, StreamConfig};
 use std::ffi::CString;
@@ -228,7 +228,7 @@ fn take_and_spotted_events(
 
     let mut feed = Feed::new(&model.channels);
     feed.skeleton(&names);
-    let mut rec = make_spotter(&model, how).unwrap();
+    let mut rec = Spotter::new(&model, how).unwrap();
     let mut events = Vec::new();
     for (f, &i) in frames.iter().zip(indices) {
         if let Ok(a) = feed.frame(Some(i), f) {

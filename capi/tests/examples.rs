@@ -3,8 +3,8 @@
 //! synthetic take (`motionwarp synth --stream`) exactly as `serve`'s per-performer loop does.
 //! Without a C compiler or python3 the test says so and skips that part.
 
-use mw::daemon::{make_spotter, Spotting};
 use mw::model::Model;
+use mw::spotter::{Spotter, Spotting};
 use mw::stream::Feed;
 use mw::synth::{self, StreamConfig};
 use std::path::{Path, PathBuf};
@@ -47,7 +47,7 @@ fn serve_events(model: &Path, take: &Path) -> Vec<Line> {
     let w = d.skeleton.channel_count();
     let mut feed = Feed::new(&model.channels);
     feed.skeleton(&d.skeleton.channel_names());
-    let mut rec = make_spotter(&model, &Spotting::default()).unwrap();
+    let mut rec = Spotter::new(&model, &Spotting::default()).unwrap();
     let mut out = Vec::new();
     let mut keep = |e: mw::recognizer::Event| {
         out.push((

@@ -284,15 +284,22 @@ impl Selection {
 
 /// Command-line options that build a [`Selection`], for every subcommand that loads
 /// BVH files (`#[command(flatten)]` it into the subcommand's arguments).
-#[derive(clap::Args, Clone, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct SelectionArgs {
     /// The root position to add to the rotations: `auto` (the first joint whose position
     /// channels move; `Hips` in the Bandai data, whose `joint_Root` is still), a joint
     /// name, or `none` (rotations only).
-    #[arg(long, value_name = "auto|none|JOINT", default_value = "auto")]
+    #[cfg_attr(
+        feature = "cli",
+        arg(long, value_name = "auto|none|JOINT", default_value = "auto")
+    )]
     pub root_position: Option<String>,
     /// Keep the rotations of these joints only (comma-separated; default: all joints).
-    #[arg(long, value_delimiter = ',', value_name = "JOINT,...")]
+    #[cfg_attr(
+        feature = "cli",
+        arg(long, value_delimiter = ',', value_name = "JOINT,...")
+    )]
     pub joints: Vec<String>,
 }
 

@@ -7,6 +7,7 @@ mod common;
 
 mod bench_train;
 mod bvh;
+mod cargo_features;
 mod classify_default_model;
 mod classify_real;
 mod daemon_e2e;

@@ -43,7 +43,8 @@ use crate::motion::{derivatives_into, Motion};
 use serde::{Deserialize, Serialize};
 
 /// How curves share warping paths.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
     /// One path per curve (the paper's §3.2).
