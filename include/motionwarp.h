@@ -113,10 +113,24 @@ int mw_set_channels(mw_recognizer *r,
                     const char *const *names,
                     size_t n);
 
+// Declares the rate the sender's frames come at, in frames per second (as `/mocap/rate`
+// does for `serve`): frames sent at another rate than the model's (`1 / mw_frame_time`) are
+// resampled to it as `serve` resamples them, and events are numbered in the sender's
+// frames (`mw_push`'s `index`). 0 means the model's rate (the default). Returns 1 when
+// frames will be resampled, 0 when the rate is the model's, -1 on error (NULL `r`, `fps`
+// negative, not finite or above 10000). Declaring a different rate ends the current take
+// (its pending events come out of the next calls). Allocates: call it outside the game
+// loop, before the take's first frame.
+//
+// # Safety
+// `r` is NULL or a live pointer from `mw_open`.
+int mw_set_rate(mw_recognizer *r, double fps);
+
 // Pushes one frame: `n` raw channel values in the model's order (`mw_channel_name`), or in
-// the order given to `mw_set_channels`; `index` is the sender's frame index (gaps up to
-// 0.25 s are bridged, longer ones and jumps back restart the take; repeated and late
-// indices are dropped — all as `serve` does). Returns 1 with an event in `*out`, 0 without
+// the order given to `mw_set_channels`, at the rate given to `mw_set_rate` (the model's by
+// default); `index` is the sender's frame index (gaps up to 0.25 s are bridged, longer ones
+// and jumps back restart the take; repeated and late indices are dropped — all as `serve`
+// does). Returns 1 with an event in `*out`, 0 without
 // one, -1 on error (NULL pointer, `n` not the expected width, a NaN or infinite value).
 // Allocates nothing; its work is bounded per call (see `mw_config::budget`).
 //

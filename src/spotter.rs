@@ -14,10 +14,17 @@
 //! are raw channels in `model.channels` order at the model's frame time; a
 //! [`crate::stream::Feed`] in front maps a skeleton's own channel order by name, as the
 //! daemon and the C ABI do. Pure: no I/O, no threads.
+//!
+//! [`PerformerStream`] is that whole path for one sender, as `serve` runs it per performer
+//! and the C ABI per handle: the feed, a [`StreamRetimer`] when the sender's rate is not the
+//! model's, the spotter behind them (any [`Spot`]), and events numbered in the sender's
+//! frames.
 
 use crate::model::Model;
-use crate::recognizer::{Event, ModelClassifier, Recognizer, RecognizerConfig};
+use crate::recognizer::{Event, ModelClassifier, Recognizer, RecognizerConfig, WindowClassifier};
+use crate::retime::{self, StreamRetimer};
 use crate::segment::{SegmentConfig, Segmenter};
+use crate::stream::{DropReason, Feed, SkeletonChange};
 
 /// How a stream is cut into candidates.
 #[derive(Clone, Debug, PartialEq)]
@@ -187,6 +194,311 @@ impl Spotter {
     }
 }
 
+/// A per-performer spotter as a [`PerformerStream`] (and the daemon, as
+/// `daemon::Spotter`) drives it: the object-safe view of a [`Spotter`], a [`Recognizer`] or a
+/// [`Segmenter`], so a stream serves any [`WindowClassifier`].
+pub trait Spot: Send {
+    /// See [`Recognizer::push_indexed`].
+    fn push_indexed(&mut self, frame: &[f32], index: i64) -> Option<Event>;
+    /// See [`Recognizer::flush`] (call until `None`).
+    fn flush(&mut self) -> Option<Event>;
+    /// See [`Recognizer::reset`].
+    fn reset(&mut self);
+    /// Classification rounds run so far and the duration of the last one in µs.
+    fn rounds(&self) -> (u64, u32);
+    /// Whether [`Spot::flush`] has anything to decide (a stop flushes only those, and
+    /// counts the ones it had no time for). `true` unless the spotter knows better.
+    fn pending(&self) -> bool {
+        true
+    }
+}
+
+impl<C: WindowClassifier + Send> Spot for Recognizer<C> {
+    fn push_indexed(&mut self, frame: &[f32], index: i64) -> Option<Event> {
+        Recognizer::push_indexed(self, frame, index)
+    }
+    fn flush(&mut self) -> Option<Event> {
+        Recognizer::flush(self)
+    }
+    fn reset(&mut self) {
+        Recognizer::reset(self)
+    }
+    fn rounds(&self) -> (u64, u32) {
+        (Recognizer::rounds(self), self.last_round_us())
+    }
+    fn pending(&self) -> bool {
+        Recognizer::pending(self)
+    }
+}
+
+impl Spot for Segmenter {
+    fn push_indexed(&mut self, frame: &[f32], index: i64) -> Option<Event> {
+        Segmenter::push_indexed(self, frame, index)
+    }
+    fn flush(&mut self) -> Option<Event> {
+        Segmenter::flush(self)
+    }
+    fn reset(&mut self) {
+        Segmenter::reset(self)
+    }
+    fn rounds(&self) -> (u64, u32) {
+        Segmenter::rounds(self)
+    }
+    fn pending(&self) -> bool {
+        Segmenter::pending(self)
+    }
+}
+
+impl Spot for Spotter {
+    fn push_indexed(&mut self, frame: &[f32], index: i64) -> Option<Event> {
+        Spotter::push_indexed(self, frame, index)
+    }
+    fn flush(&mut self) -> Option<Event> {
+        Spotter::flush(self)
+    }
+    fn reset(&mut self) {
+        Spotter::reset(self)
+    }
+    fn rounds(&self) -> (u64, u32) {
+        Spotter::rounds(self)
+    }
+    fn pending(&self) -> bool {
+        Spotter::pending(self)
+    }
+}
+
+/// The daemon's spotters, one per performer whatever their type.
+impl Spot for Box<dyn Spot> {
+    fn push_indexed(&mut self, frame: &[f32], index: i64) -> Option<Event> {
+        (**self).push_indexed(frame, index)
+    }
+    fn flush(&mut self) -> Option<Event> {
+        (**self).flush()
+    }
+    fn reset(&mut self) {
+        (**self).reset()
+    }
+    fn rounds(&self) -> (u64, u32) {
+        (**self).rounds()
+    }
+    fn pending(&self) -> bool {
+        (**self).pending()
+    }
+}
+
+/// One performer's stream as `serve` reads it, from the sender's frames to events in the
+/// sender's numbering: the [`Feed`] (channels mapped by name, positions scaled; late and
+/// duplicate frames dropped, a restarted sender detected), a [`StreamRetimer`] when the
+/// sender's declared rate is not the model's (frames resampled to the model's rate, event
+/// frames mapped back to the sender's), and the spotter `S` behind them. The daemon keeps one
+/// per performer, the C ABI one per handle.
+///
+/// A change that breaks the stream (another skeleton, rate or position scale, a sender that
+/// restarted) decides what was pending first: its events go to the `out` of the call, and
+/// the spotter and retimer start afresh. [`PerformerStream::push`] allocates nothing.
+pub struct PerformerStream<S = Spotter> {
+    feed: Feed,
+    spotter: S,
+    /// Seconds per frame of the model.
+    frame_time: f32,
+    /// The rate the sender declared (`None`: the model's).
+    fps: Option<f32>,
+    /// Its frames turned to the model's rate, when it sends at another.
+    retime: Option<StreamRetimer>,
+}
+
+impl<S: std::fmt::Debug> std::fmt::Debug for PerformerStream<S> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PerformerStream")
+            .field("spotter", &self.spotter)
+            .field("frame_time", &self.frame_time)
+            .field("fps", &self.fps)
+            .field("resampled", &self.retime.is_some())
+            .finish()
+    }
+}
+
+impl<S: Spot> PerformerStream<S> {
+    /// The stream of a sender into `spotter`, for a model of the raw channels `channels`
+    /// at `frame_time` seconds per frame; frames at the model's rate and positions in its
+    /// unit until told otherwise. Allocates.
+    pub fn new(channels: &[String], frame_time: f32, spotter: S) -> Self {
+        PerformerStream {
+            feed: Feed::new(channels),
+            spotter,
+            frame_time,
+            fps: None,
+            retime: None,
+        }
+    }
+
+    /// The same, for a sender that sends `fps` frames a second (`None`: the model's rate),
+    /// before its first frame (`serve --input-fps`).
+    pub fn with_rate(mut self, fps: Option<f32>) -> Self {
+        self.fps = fps;
+        self.retime = retimer(self.feed.wanted(), self.frame_time, fps);
+        self
+    }
+
+    /// The same, for a sender whose positions are multiplied by `scale`
+    /// ([`Feed::set_position_scale`]), before its first frame.
+    pub fn with_position_scale(mut self, scale: f32) -> Self {
+        self.feed.set_position_scale(scale);
+        self
+    }
+
+    /// The feed in front: the mapping of the declared channels, the position scale.
+    pub fn feed(&self) -> &Feed {
+        &self.feed
+    }
+
+    /// The spotter behind.
+    pub fn spotter(&self) -> &S {
+        &self.spotter
+    }
+
+    /// The rate the sender declared (`None`: the model's).
+    pub fn rate(&self) -> Option<f32> {
+        self.fps
+    }
+
+    /// Whether frames are resampled to the model's rate (the declared rate differs from it).
+    pub fn resampled(&self) -> bool {
+        self.retime.is_some()
+    }
+
+    /// Declares the sender's channel order ([`Feed::skeleton`]); a different mapping ends the
+    /// take (its pending events go to `out`). Allocates.
+    pub fn skeleton(&mut self, channels: &[String], out: &mut impl FnMut(Event)) -> SkeletonChange {
+        let change = self.feed.skeleton(channels);
+        if change.changed {
+            self.restart(out);
+        }
+        change
+    }
+
+    /// Declares the rate the sender sends at, in frames per second (`None`: the model's); a
+    /// different one ends the take (its pending events go to `out`) and its frames are
+    /// resampled to the model's rate from then on. Whether the rate changed. Allocates when
+    /// it does.
+    ///
+    /// # Panics
+    /// When `fps` is not positive and finite.
+    pub fn set_rate(&mut self, fps: Option<f32>, out: &mut impl FnMut(Event)) -> bool {
+        if self.fps == fps {
+            return false;
+        }
+        self.restart(out);
+        self.fps = fps;
+        self.retime = retimer(self.feed.wanted(), self.frame_time, fps);
+        true
+    }
+
+    /// Multiplies the sender's positions by `scale` from the next frame on; a different scale
+    /// ends the take first (positions jump at a unit change, so no candidate spans it; its
+    /// pending events go to `out`). Whether the scale changed.
+    pub fn set_position_scale(&mut self, scale: f32, out: &mut impl FnMut(Event)) -> bool {
+        if self.feed.position_scale() == scale {
+            return false;
+        }
+        self.restart(out);
+        self.feed.set_position_scale(scale);
+        true
+    }
+
+    /// Takes the sender's next frame (its index, `None` for senders that number nothing):
+    /// mapped, resampled when the rate differs, spotted; the events it decides go to `out`
+    /// in the sender's numbering. A frame the feed drops is its [`DropReason`]. Allocates
+    /// nothing.
+    pub fn push(
+        &mut self,
+        index: Option<i64>,
+        values: &[f32],
+        out: &mut impl FnMut(Event),
+    ) -> Result<(), DropReason> {
+        let a = self.feed.frame(index, values)?;
+        if a.restarted {
+            restart(&mut self.spotter, &mut self.retime, out);
+        }
+        match &mut self.retime {
+            None => {
+                if let Some(e) = self.spotter.push_indexed(a.values, a.index) {
+                    out(e);
+                }
+            }
+            Some(r) => {
+                r.push(a.values, a.index);
+                while let Some((f, k)) = r.pop() {
+                    if let Some(e) = self.spotter.push_indexed(f, k) {
+                        out(sender_numbering(r, e));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The next event of what is pending ([`Spot::flush`]), in the sender's numbering; call
+    /// until `None`. The stream goes on afterwards (a pause, not a new take).
+    pub fn flush(&mut self) -> Option<Event> {
+        let e = self.spotter.flush()?;
+        Some(match &self.retime {
+            Some(r) => sender_numbering(r, e),
+            None => e,
+        })
+    }
+
+    /// Decides what is pending (its events go to `out`) and starts the spotter and the
+    /// retimer afresh, as a break in the stream does.
+    pub fn restart(&mut self, out: &mut impl FnMut(Event)) {
+        restart(&mut self.spotter, &mut self.retime, out);
+    }
+
+    /// Forgets the take without deciding anything ([`PerformerStream::flush`] it first):
+    /// the spotter, the retimer and the feed's numbering start afresh, so the next frame may
+    /// carry any index; the declared channels, rate and scale stay.
+    pub fn new_take(&mut self) {
+        self.spotter.reset();
+        if let Some(r) = &mut self.retime {
+            r.reset();
+        }
+        self.feed.new_take();
+    }
+}
+
+/// [`PerformerStream::restart`] on its parts (while its feed lends out a frame).
+fn restart<S: Spot>(
+    spotter: &mut S,
+    retime: &mut Option<StreamRetimer>,
+    out: &mut impl FnMut(Event),
+) {
+    while let Some(e) = spotter.flush() {
+        out(match retime {
+            Some(r) => sender_numbering(r, e),
+            None => e,
+        });
+    }
+    spotter.reset();
+    if let Some(r) = retime {
+        r.reset();
+    }
+}
+
+/// An event of frames at the model's rate in the numbering of the sender's frames.
+fn sender_numbering(r: &StreamRetimer, mut e: Event) -> Event {
+    e.start_frame = r.to_sender(e.start_frame);
+    e.end_frame = r.to_sender(e.end_frame);
+    e.emitted_frame = r.to_sender(e.emitted_frame);
+    e
+}
+
+/// The resampler of a sender at `fps` into a model of `channels` at `frame_time`, when that
+/// is not the model's rate.
+fn retimer(channels: &[String], frame_time: f32, fps: Option<f32>) -> Option<StreamRetimer> {
+    let input = 1.0 / fps?;
+    retime::rates_differ(input, frame_time).then(|| StreamRetimer::new(channels, input, frame_time))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -196,9 +508,9 @@ mod tests {
         Model::load(std::path::Path::new(path)).expect("the shipped model loads")
     }
 
-    /// What a stop asks.
+    /// What a stop asks, through the daemon's view of a spotter.
     fn pending(s: &Spotter) -> bool {
-        s.pending()
+        Spot::pending(s)
     }
 
     #[test]

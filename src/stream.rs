@@ -457,6 +457,13 @@ impl Feed {
         }
     }
 
+    /// Forgets the frame numbering (a new take): the next frame may carry any index. The
+    /// declared channels and the position scale stay.
+    pub fn new_take(&mut self) {
+        self.last_index = None;
+        self.next_auto = 0;
+    }
+
     /// Takes one frame; `index` is `None` for senders that number nothing (`/wek/inputs`).
     pub fn frame(
         &mut self,

@@ -1,12 +1,14 @@
-//! What an `mw_recognizer *` points to: the spotter `serve` runs for one performer, with the
-//! same feed in front of it (channel mapping by name, duplicate/late/restart handling), in
-//! safe Rust. `lib.rs` only turns C arguments into these calls.
+//! What an `mw_recognizer *` points to: the stream `serve` runs for one performer
+//! (`motionwarp::spotter::PerformerStream`: the same feed in front, with channel mapping by
+//! name and duplicate/late/restart handling, the same resampling of a sender at another
+//! rate, the same spotter, events in the sender's numbering), in safe Rust. `lib.rs` only
+//! turns C arguments into these calls.
 
 use crate::error::Failure;
 use mw::model::Model;
 use mw::recognizer::Event;
-use mw::spotter::{Spotter, Spotting};
-use mw::stream::{DropReason, Feed};
+use mw::spotter::{PerformerStream, Spotter, Spotting};
+use mw::stream::DropReason;
 use std::collections::VecDeque;
 use std::ffi::CString;
 use std::path::Path;
@@ -18,8 +20,8 @@ const QUEUE: usize = 16;
 /// A recogniser for one performer (opaque to C). Open one per tracked player.
 #[allow(non_camel_case_types)]
 pub struct mw_recognizer {
-    rec: Spotter,
-    feed: Feed,
+    /// Feed, rate change, spotter and numbering, as `serve` has them per performer.
+    stream: PerformerStream<Spotter>,
     /// The sender's channel order, once declared (kept to rebuild the feed after a take).
     declared: Option<Vec<String>>,
     /// The model's channel names, NUL-terminated for `mw_channel_name`.
@@ -50,8 +52,7 @@ impl mw_recognizer {
                 ))
             })?;
         Ok(mw_recognizer {
-            rec,
-            feed: Feed::new(&model.channels),
+            stream: PerformerStream::new(&model.channels, model.frame_time, rec),
             declared: None,
             names,
             frame_time: model.frame_time,
@@ -73,21 +74,27 @@ impl mw_recognizer {
     /// Rounds skipped because a budget could not keep up (see `RecognizerConfig::budget`;
     /// 0 with segments).
     pub(crate) fn dropped_rounds(&self) -> u64 {
-        self.rec.dropped_rounds()
+        self.stream.spotter().dropped_rounds()
     }
 
     /// Declares the sender's channel order (as `/mocap/skeleton` does for `serve`); returns
     /// how many of the model's channels it lacks (they read 0). A different order ends the
     /// current take, as in `serve`.
     pub(crate) fn declare(&mut self, channels: Vec<String>) -> usize {
-        let change = self.feed.skeleton(&channels);
-        if change.changed {
-            self.end_take();
-        }
+        let queue = &mut self.queue;
+        self.stream.skeleton(&channels, &mut |e| enqueue(queue, e));
         self.declared = Some(channels);
-        self.feed
-            .mapping()
-            .map_or(0, |m| m.missing(self.feed.wanted()).len())
+        let feed = self.stream.feed();
+        feed.mapping().map_or(0, |m| m.missing(feed.wanted()).len())
+    }
+
+    /// Declares the rate the sender's frames come at (as `/mocap/rate` does for `serve`;
+    /// `None`: the model's); a different rate ends the current take. Whether frames are
+    /// resampled to the model's rate from now on.
+    pub(crate) fn set_rate(&mut self, fps: Option<f32>) -> bool {
+        let queue = &mut self.queue;
+        self.stream.set_rate(fps, &mut |e| enqueue(queue, e));
+        self.stream.resampled()
     }
 
     /// Takes one frame; at most one event comes out (others wait for the next calls).
@@ -96,8 +103,12 @@ impl mw_recognizer {
         if let Some((i, &x)) = frame.iter().enumerate().find(|(_, x)| !x.is_finite()) {
             return Err(Failure::NotFinite(i, x));
         }
-        let a = match self.feed.frame(Some(index), frame) {
-            Ok(a) => a,
+        let queue = &mut self.queue;
+        match self
+            .stream
+            .push(Some(index), frame, &mut |e| enqueue(queue, e))
+        {
+            Ok(()) => {}
             Err(DropReason::NoSkeleton) => {
                 return Err(Failure::Width {
                     got: frame.len(),
@@ -112,17 +123,8 @@ impl mw_recognizer {
                     declared: true,
                 })
             }
-            Err(DropReason::Late | DropReason::Duplicate) => return Ok(self.queue.pop_front()),
-        };
-        if a.restarted {
-            // The sender restarted: what was pending is complete; no window spans the break.
-            while let Some(e) = self.rec.flush() {
-                queue(&mut self.queue, e);
-            }
-            self.rec.reset();
-        }
-        if let Some(e) = self.rec.push_indexed(a.values, a.index) {
-            queue(&mut self.queue, e);
+            // Dropped, as `serve` drops them; an event already queued still comes out.
+            Err(DropReason::Late | DropReason::Duplicate) => {}
         }
         Ok(self.queue.pop_front())
     }
@@ -133,29 +135,17 @@ impl mw_recognizer {
         if let Some(e) = self.queue.pop_front() {
             return Some(e);
         }
-        let e = self.rec.flush();
+        let e = self.stream.flush();
         if e.is_none() {
-            self.rec.reset();
-            self.feed = Feed::new(self.feed.wanted());
-            if let Some(d) = &self.declared {
-                self.feed.skeleton(d);
-            }
+            self.stream.new_take();
         }
         e
-    }
-
-    /// A new skeleton: emit what was pending into the queue and forget the stream.
-    fn end_take(&mut self) {
-        while let Some(e) = self.rec.flush() {
-            queue(&mut self.queue, e);
-        }
-        self.rec.reset();
     }
 }
 
 /// Queues without growing: the queue's capacity is reserved at construction (a flush releases
 /// at most two events, and every call takes one out, so it never fills in practice).
-fn queue(q: &mut VecDeque<Event>, e: Event) {
+fn enqueue(q: &mut VecDeque<Event>, e: Event) {
     if q.len() < q.capacity() {
         q.push_back(e);
     }

@@ -4,8 +4,9 @@
 //!
 //! Behind it is the spotter `motionwarp serve` runs for each performer
 //! (`motionwarp::spotter::Spotter` with `serve`'s default spotting, whole movements cut at
-//! rests; sliding windows with `mw_config::spotting`), with the same feed in front: the same
-//! events for the same frames. Every entry point catches panics and reports failures
+//! rests; sliding windows with `mw_config::spotting`), with the same feed in front and the
+//! same resampling of frames sent at another rate (`mw_set_rate`, as `/mocap/rate`): the
+//! same events for the same frames, numbered in the sender's frames. Every entry point catches panics and reports failures
 //! as -1 or NULL with a thread-local message (`mw_last_error`); `mw_push` allocates nothing.
 
 mod error;
@@ -245,10 +246,40 @@ pub unsafe extern "C" fn mw_set_channels(
     }
 }
 
+/// Declares the rate the sender's frames come at, in frames per second (as `/mocap/rate`
+/// does for `serve`): frames sent at another rate than the model's (`1 / mw_frame_time`) are
+/// resampled to it as `serve` resamples them, and events are numbered in the sender's
+/// frames (`mw_push`'s `index`). 0 means the model's rate (the default). Returns 1 when
+/// frames will be resampled, 0 when the rate is the model's, -1 on error (NULL `r`, `fps`
+/// negative, not finite or above 10000). Declaring a different rate ends the current take
+/// (its pending events come out of the next calls). Allocates: call it outside the game
+/// loop, before the take's first frame.
+///
+/// # Safety
+/// `r` is NULL or a live pointer from `mw_open`.
+#[no_mangle]
+pub unsafe extern "C" fn mw_set_rate(r: *mut mw_recognizer, fps: f64) -> c_int {
+    unsafe {
+        with_handle("mw_set_rate", r, -1, |h| {
+            // As `/mocap/rate` takes it: a positive f32 up to the highest rate, or 0.
+            let f = fps as f32;
+            if fps != 0.0 && !(f > 0.0 && f <= mw::osc::MAX_RATE) {
+                return Err(Failure::Message(format!(
+                    "mw_set_rate: fps is {fps}; expected frames per second above 0 and at \
+                     most {} (or 0: the model's rate)",
+                    mw::osc::MAX_RATE
+                )));
+            }
+            Ok(c_int::from(h.set_rate((fps != 0.0).then_some(f))))
+        })
+    }
+}
+
 /// Pushes one frame: `n` raw channel values in the model's order (`mw_channel_name`), or in
-/// the order given to `mw_set_channels`; `index` is the sender's frame index (gaps up to
-/// 0.25 s are bridged, longer ones and jumps back restart the take; repeated and late
-/// indices are dropped — all as `serve` does). Returns 1 with an event in `*out`, 0 without
+/// the order given to `mw_set_channels`, at the rate given to `mw_set_rate` (the model's by
+/// default); `index` is the sender's frame index (gaps up to 0.25 s are bridged, longer ones
+/// and jumps back restart the take; repeated and late indices are dropped — all as `serve`
+/// does). Returns 1 with an event in `*out`, 0 without
 /// one, -1 on error (NULL pointer, `n` not the expected width, a NaN or infinite value).
 /// Allocates nothing; its work is bounded per call (see `mw_config::budget`).
 ///

@@ -434,6 +434,98 @@ fn a_take_sent_as_quaternions_gives_the_events_of_its_euler_form() {
     }
 }
 
+/// The synthetic take of [`take_and_serve_events`] (at the model's 30 fps) resampled to
+/// `fps` with the library's clip resampler, one frame per row.
+fn resampled_take(names: &[String], frames: &[Vec<f32>], fps: f32) -> Vec<Vec<f32>> {
+    let model = Model::load(MODEL).unwrap();
+    let m = mw::motion::Motion::new(
+        names.to_vec(),
+        model.frame_time,
+        "take".into(),
+        frames.concat(),
+    );
+    let r = mw::retime::resample(&m, 1.0 / fps);
+    (0..r.frames()).map(|t| r.frame(t).to_vec()).collect()
+}
+
+#[test]
+fn a_120_fps_take_with_its_rate_declared_is_spotted_as_at_30_fps_in_its_own_numbering() {
+    let idx: Vec<i64> = (0..1200).collect();
+    let (names, frames, want) = take_and_serve_events(&idx);
+    assert!(want.len() >= 4, "{want:?}");
+    let frames = &frames[..idx.len()];
+    let fast = resampled_take(&names, frames, 120.0);
+    assert_eq!(fast.len(), 4 * (frames.len() - 1) + 1);
+    let fast_idx: Vec<i64> = (0..fast.len() as i64).collect();
+    // The 30 fps events with every frame number in 120 fps frames: the resampler puts a
+    // 120 fps frame on every 30 fps sample and `serve`'s stream retimer finds each fourth
+    // one again, so the spotter sees the very frames of the 30 fps take.
+    let in_120: Vec<Seen> = want
+        .iter()
+        .map(|(l, s, e, score, at)| (l.clone(), 4 * s, 4 * e, *score, 4 * at))
+        .collect();
+    unsafe {
+        let r = open();
+        assert_eq!(mw_set_rate(r, 120.0), 1, "{}", last_error());
+        assert_eq!(push_take(r, &names, &fast, &fast_idx), in_120);
+        // A flush keeps the rate: the same take again gives the same events.
+        assert_eq!(push_take(r, &names, &fast, &fast_idx), in_120);
+        // Back at the model's rate (0, or its own fps), the 30 fps take is as without a rate.
+        assert_eq!(mw_set_rate(r, 0.0), 0);
+        assert_eq!(push_take(r, &names, frames, &idx), want);
+        assert_eq!(mw_set_rate(r, 1.0 / mw_frame_time(r)), 0);
+        assert_eq!(push_take(r, &names, frames, &idx), want);
+        mw_close(r);
+
+        // Without the rate the 120 fps take reads as a motion four times slower.
+        let r = open();
+        let misread = push_take(r, &names, &fast, &fast_idx);
+        assert_ne!(misread, in_120);
+        for bad in [-30.0, f64::NAN, f64::INFINITY, 1e6] {
+            fails(mw_set_rate(r, bad), -1, "mw_set_rate: fps is");
+        }
+        fails(mw_set_rate(std::ptr::null_mut(), 120.0), -1, "r is NULL");
+        mw_close(r);
+    }
+}
+
+#[test]
+fn a_rate_declared_mid_take_ends_the_take_first() {
+    let idx: Vec<i64> = (0..600).collect();
+    let (names, frames, want) = take_and_serve_events(&idx);
+    // Up to the end of the first gesture, before it is emitted.
+    let cut = want[0].2 as usize + 1;
+    assert!(want[0].4 as usize >= cut, "{want:?}");
+    let cs: Vec<CString> = names.iter().map(|s| c(s)).collect();
+    let ptrs: Vec<*const c_char> = cs.iter().map(|s| s.as_ptr()).collect();
+    // The events of the frames up to `cut`, ended by `end` (a rate change or a flush).
+    let ended = |end: &dyn Fn(*mut mw_recognizer)| unsafe {
+        let r = open();
+        assert_eq!(mw_set_channels(r, ptrs.as_ptr(), ptrs.len()), 0);
+        let mut ev = blank();
+        let mut got = Vec::new();
+        for (t, f) in frames[..cut].iter().enumerate() {
+            if mw_push(r, f.as_ptr(), f.len(), t as i64, &mut ev) == 1 {
+                got.push(seen_c(&ev));
+            }
+        }
+        end(r);
+        while mw_flush(r, &mut ev) == 1 {
+            got.push(seen_c(&ev));
+        }
+        mw_close(r);
+        got
+    };
+    let by_flush = ended(&|_| {});
+    let by_rate = ended(&|r| unsafe {
+        assert_eq!(mw_set_rate(r, 120.0), 1);
+        // The same rate again changes nothing.
+        assert_eq!(mw_set_rate(r, 120.0), 1);
+    });
+    assert!(!by_flush.is_empty());
+    assert_eq!(by_rate, by_flush);
+}
+
 #[test]
 fn push_allocates_nothing_after_construction() {
     let n = 900;
@@ -460,6 +552,26 @@ fn push_allocates_nothing_after_construction() {
         assert_eq!(allocs() - before, 0, "allocations in mw_push");
         // The loop did real work.
         assert!(events >= 2 && events as usize <= want.len(), "{events}");
+        mw_close(r);
+    }
+    // Resampled as well: a 120 fps take with its rate declared.
+    let fast = resampled_take(&names, &frames, 120.0);
+    unsafe {
+        let r = open();
+        let cs: Vec<CString> = names.iter().map(|s| c(s)).collect();
+        let ptrs: Vec<*const c_char> = cs.iter().map(|s| s.as_ptr()).collect();
+        assert_eq!(mw_set_channels(r, ptrs.as_ptr(), ptrs.len()), 0);
+        assert_eq!(mw_set_rate(r, 120.0), 1);
+        let mut ev = blank();
+        let mut events = 0;
+        let before = allocs();
+        arm(true);
+        for (i, f) in fast.iter().enumerate() {
+            events += mw_push(r, f.as_ptr(), f.len(), i as i64, &mut ev);
+        }
+        arm(false);
+        assert_eq!(allocs() - before, 0, "allocations in mw_push at 120 fps");
+        assert!(events >= 2, "{events}");
         mw_close(r);
     }
     // The counter can fail.

@@ -37,6 +37,7 @@ fn the_checked_in_header_is_the_generated_one() {
         "const char *mw_channel_name(const mw_recognizer *r, size_t i);",
         "int mw_push(mw_recognizer *r, const float *frame, size_t n, int64_t index, mw_event *out);",
         "int mw_flush(mw_recognizer *r, mw_event *out);",
+        "int mw_set_rate(mw_recognizer *r, double fps);",
         "void mw_close(mw_recognizer *r);",
         "#define MW_SPOTTING_SEGMENTS 0",
         "#define MW_SPOTTING_WINDOWS 1",

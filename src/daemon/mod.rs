@@ -27,9 +27,8 @@ pub use allow::Cidr;
 pub use stats::{Stats, StatsSnapshot};
 
 use crate::osc;
-use crate::recognizer::{Event, Recognizer, WindowClassifier};
-use crate::retime::{self, StreamRetimer};
-use crate::stream::Feed;
+use crate::recognizer::Event;
+use crate::spotter::PerformerStream;
 use anyhow::Context;
 use crossbeam_channel::{bounded, Receiver, Sender, TrySendError};
 use limit::{held_note, shown, LogLimit};
@@ -44,76 +43,10 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime};
 use tracing::{info, warn};
 
-/// A per-performer spotter as the daemon drives it (object-safe view of a [`Recognizer`]).
-pub trait Spotter: Send {
-    /// See [`Recognizer::push_indexed`].
-    fn push_indexed(&mut self, frame: &[f32], index: i64) -> Option<Event>;
-    /// See [`Recognizer::flush`] (call until `None`).
-    fn flush(&mut self) -> Option<Event>;
-    /// See [`Recognizer::reset`].
-    fn reset(&mut self);
-    /// Classification rounds run so far and the duration of the last one in µs.
-    fn rounds(&self) -> (u64, u32);
-    /// Whether [`Spotter::flush`] has anything to decide (a stop flushes only those, and
-    /// counts the ones it had no time for). `true` unless the spotter knows better.
-    fn pending(&self) -> bool {
-        true
-    }
-}
-
-impl<C: WindowClassifier + Send> Spotter for Recognizer<C> {
-    fn push_indexed(&mut self, frame: &[f32], index: i64) -> Option<Event> {
-        Recognizer::push_indexed(self, frame, index)
-    }
-    fn flush(&mut self) -> Option<Event> {
-        Recognizer::flush(self)
-    }
-    fn reset(&mut self) {
-        Recognizer::reset(self)
-    }
-    fn rounds(&self) -> (u64, u32) {
-        (Recognizer::rounds(self), self.last_round_us())
-    }
-    fn pending(&self) -> bool {
-        Recognizer::pending(self)
-    }
-}
-
-impl Spotter for crate::segment::Segmenter {
-    fn push_indexed(&mut self, frame: &[f32], index: i64) -> Option<Event> {
-        crate::segment::Segmenter::push_indexed(self, frame, index)
-    }
-    fn flush(&mut self) -> Option<Event> {
-        crate::segment::Segmenter::flush(self)
-    }
-    fn reset(&mut self) {
-        crate::segment::Segmenter::reset(self)
-    }
-    fn rounds(&self) -> (u64, u32) {
-        crate::segment::Segmenter::rounds(self)
-    }
-    fn pending(&self) -> bool {
-        crate::segment::Segmenter::pending(self)
-    }
-}
-
-impl Spotter for crate::spotter::Spotter {
-    fn push_indexed(&mut self, frame: &[f32], index: i64) -> Option<Event> {
-        crate::spotter::Spotter::push_indexed(self, frame, index)
-    }
-    fn flush(&mut self) -> Option<Event> {
-        crate::spotter::Spotter::flush(self)
-    }
-    fn reset(&mut self) {
-        crate::spotter::Spotter::reset(self)
-    }
-    fn rounds(&self) -> (u64, u32) {
-        crate::spotter::Spotter::rounds(self)
-    }
-    fn pending(&self) -> bool {
-        crate::spotter::Spotter::pending(self)
-    }
-}
+/// A per-performer spotter as the daemon drives it: the library's [`crate::spotter::Spot`]
+/// (implemented by [`crate::recognizer::Recognizer`], [`crate::segment::Segmenter`] and
+/// [`crate::spotter::Spotter`]), under the name the daemon has always given it.
+pub use crate::spotter::Spot as Spotter;
 
 /// How the daemon cuts each performer's stream into candidates: the embeddable spotter's
 /// [`crate::spotter::Spotting`], whose default the daemon shares.
@@ -158,7 +91,7 @@ pub struct Engine {
 pub type Loader = Arc<dyn Fn(&Path) -> anyhow::Result<Engine> + Send + Sync>;
 
 /// The loader of real model files: [`crate::model::Model::load`] (which validates), one
-/// [`Recognizer`] per performer with `config`.
+/// [`crate::recognizer::Recognizer`] per performer with `config`.
 pub fn model_loader(config: crate::recognizer::RecognizerConfig) -> Loader {
     spotting_loader(Spotting::Windows(config))
 }
@@ -729,35 +662,28 @@ impl Receiver_ {
 }
 
 struct Performer {
-    feed: Feed,
-    spotter: Box<dyn Spotter>,
+    /// Feed, rate change, spotter and numbering ([`PerformerStream`]).
+    stream: PerformerStream<Box<dyn Spotter>>,
     declared: Option<Vec<String>>,
     rounds: u64,
     /// When its last message came.
     seen: Instant,
     /// Its pending gesture was decided after it went silent (cleared by its next frame).
     flushed: bool,
-    /// The rate it sends at (`None`: the model's).
-    fps: Option<f32>,
-    /// Its frames turned to the model's rate, when it sends at another.
-    retime: Option<StreamRetimer>,
     /// Frames it has taken (up to 2: all that [`Performer::stray`] asks).
     taken: u8,
 }
 
 impl Performer {
     fn new(engine: &Engine, fps: Option<f32>, position_scale: f32) -> Self {
-        let mut feed = Feed::new(&engine.channels);
-        feed.set_position_scale(position_scale);
         Performer {
-            feed,
-            spotter: (engine.make)(),
+            stream: PerformerStream::new(&engine.channels, engine.frame_time, (engine.make)())
+                .with_rate(fps)
+                .with_position_scale(position_scale),
             declared: None,
             rounds: 0,
             seen: Instant::now(),
             flushed: false,
-            fps,
-            retime: retimer(engine, fps),
             taken: 0,
         }
     }
@@ -766,51 +692,8 @@ impl Performer {
     /// bridge misconfigured, a hostile sender) leaves behind, and what a full table evicts
     /// first.
     fn stray(&self) -> bool {
-        self.declared.is_none() && self.fps.is_none() && self.taken <= 1
+        self.declared.is_none() && self.stream.rate().is_none() && self.taken <= 1
     }
-
-    /// An event of the spotter in the sender's frame numbering.
-    fn sender(&self, e: Event) -> Event {
-        match &self.retime {
-            Some(r) => sender_numbering(r, e),
-            None => e,
-        }
-    }
-
-    /// Decides its pending gesture and starts a new stream (new skeleton, rate or restart).
-    fn restart(&mut self, out: &mut Vec<Event>) {
-        restart(&mut *self.spotter, &mut self.retime, out);
-    }
-}
-
-/// [`Performer::restart`] on its parts (while its feed lends out a frame).
-fn restart(spotter: &mut dyn Spotter, retime: &mut Option<StreamRetimer>, out: &mut Vec<Event>) {
-    while let Some(e) = spotter.flush() {
-        out.push(match retime {
-            Some(r) => sender_numbering(r, e),
-            None => e,
-        });
-    }
-    spotter.reset();
-    if let Some(r) = retime {
-        r.reset();
-    }
-}
-
-/// An event of frames at the model's rate in the numbering of the sender's frames.
-fn sender_numbering(r: &StreamRetimer, mut e: Event) -> Event {
-    e.start_frame = r.to_sender(e.start_frame);
-    e.end_frame = r.to_sender(e.end_frame);
-    e.emitted_frame = r.to_sender(e.emitted_frame);
-    e
-}
-
-/// The resampler of a performer sending at `fps` into `engine`'s model, when that is not the
-/// model's rate.
-fn retimer(engine: &Engine, fps: Option<f32>) -> Option<StreamRetimer> {
-    let input = 1.0 / fps?;
-    retime::rates_differ(input, engine.frame_time)
-        .then(|| StreamRetimer::new(&engine.channels, input, engine.frame_time))
 }
 
 /// How often a worker looks for silent performers when no message comes.
@@ -888,7 +771,7 @@ impl<'a> Worker<'a> {
         let pending: Vec<(Arc<str>, Performer)> = self
             .performers
             .drain()
-            .filter(|(_, p)| p.spotter.pending())
+            .filter(|(_, p)| p.stream.spotter().pending())
             .collect();
         let total = pending.len() as u64;
         if total == 0 {
@@ -906,8 +789,8 @@ impl<'a> Worker<'a> {
                         return;
                     }
                     let mut events = Vec::new();
-                    while let Some(e) = p.spotter.flush() {
-                        events.push(p.sender(e));
+                    while let Some(e) = p.stream.flush() {
+                        events.push(e);
                     }
                     if tx.send((name, events)).is_err() {
                         return;
@@ -965,8 +848,8 @@ impl<'a> Worker<'a> {
             return;
         };
         let mut out = Vec::new();
-        while let Some(e) = p.spotter.flush() {
-            out.push(p.sender(e));
+        while let Some(e) = p.stream.flush() {
+            out.push(e);
         }
         for e in out {
             self.emit(name, e);
@@ -1077,11 +960,8 @@ impl<'a> Worker<'a> {
                     return;
                 };
                 p.seen = Instant::now();
-                let change = p.feed.skeleton(&channels);
                 let mut out = Vec::new();
-                if change.changed {
-                    p.restart(&mut out);
-                }
+                let change = p.stream.skeleton(&channels, &mut |e| out.push(e));
                 p.declared = Some(channels);
                 for e in out {
                     self.emit(&name, e);
@@ -1125,27 +1005,13 @@ impl<'a> Worker<'a> {
                     return;
                 };
                 let mut out = Vec::new();
-                match p.feed.frame(index, &values) {
-                    Ok(a) => {
+                match p.stream.push(index, &values, &mut |e| out.push(e)) {
+                    Ok(()) => {
                         p.seen = Instant::now();
                         p.flushed = false;
                         p.taken = p.taken.saturating_add(1).min(2);
                         stats.frames_taken.inc();
-                        if a.restarted {
-                            restart(&mut *p.spotter, &mut p.retime, &mut out);
-                        }
-                        match &mut p.retime {
-                            None => out.extend(p.spotter.push_indexed(a.values, a.index)),
-                            Some(r) => {
-                                r.push(a.values, a.index);
-                                while let Some((f, k)) = r.pop() {
-                                    if let Some(e) = p.spotter.push_indexed(f, k) {
-                                        out.push(sender_numbering(r, e));
-                                    }
-                                }
-                            }
-                        }
-                        let (rounds, us) = p.spotter.rounds();
+                        let (rounds, us) = p.stream.spotter().rounds();
                         if rounds != p.rounds {
                             p.rounds = rounds;
                             stats.round_us.record(us);
@@ -1167,18 +1033,15 @@ impl<'a> Worker<'a> {
                     return;
                 };
                 p.seen = Instant::now();
-                if p.fps == Some(fps) {
+                let mut out = Vec::new();
+                if !p.stream.set_rate(Some(fps), &mut |e| out.push(e)) {
                     return;
                 }
-                let mut out = Vec::new();
-                p.restart(&mut out);
-                p.fps = Some(fps);
-                p.retime = retimer(&self.engine, p.fps);
                 info!(
                     "performer {} sends {fps} fps (the model {:.0} fps){}",
                     shown(&name),
                     1.0 / self.engine.frame_time,
-                    if p.retime.is_some() {
+                    if p.stream.resampled() {
                         ": resampled"
                     } else {
                         ""
@@ -1198,14 +1061,12 @@ impl<'a> Worker<'a> {
                     return;
                 };
                 p.seen = Instant::now();
-                if p.feed.position_scale() == scale {
-                    return;
-                }
                 // Positions jump at a unit change: the movement in progress is decided before
                 // it, and windows do not span it.
                 let mut out = Vec::new();
-                p.restart(&mut out);
-                p.feed.set_position_scale(scale);
+                if !p.stream.set_position_scale(scale, &mut |e| out.push(e)) {
+                    return;
+                }
                 info!("performer {}: positions scaled by {scale}", shown(&name));
                 for e in out {
                     self.emit(&name, e);
@@ -1220,9 +1081,14 @@ impl<'a> Worker<'a> {
                         continue;
                     };
                     let declared = p.declared.take();
-                    *p = Performer::new(&self.engine, p.fps, p.feed.position_scale());
+                    *p = Performer::new(
+                        &self.engine,
+                        p.stream.rate(),
+                        p.stream.feed().position_scale(),
+                    );
                     if let Some(d) = declared {
-                        let _ = p.feed.skeleton(&d);
+                        // A fresh spotter: nothing is pending to decide.
+                        let _ = p.stream.skeleton(&d, &mut |_| {});
                         p.declared = Some(d);
                     }
                 }
