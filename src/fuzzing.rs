@@ -1,12 +1,15 @@
 //! Entry points of the fuzz targets (`fuzz/`, cargo-fuzz on nightly) and of their bounded
 //! stable runs inside `cargo test` (`tests/it/fuzz_stable.rs`). Each takes arbitrary bytes,
 //! must not panic on any, and asserts an invariant of its own: a panic here is a bug found.
+//! The spotting ones go through the default spotting, whole movements cut at rests
+//! ([`Spotting::default`], what `serve`, the C ABI and a game's [`Spotter`] run unless told).
 
 use crate::bvh;
 use crate::daemon;
 use crate::model::Model;
 use crate::osc;
-use crate::recognizer::{Recognizer, RecognizerConfig};
+use crate::recognizer::RecognizerConfig;
+use crate::spotter::{Spotter, Spotting};
 use rosc::{OscPacket, OscType};
 use std::path::Path;
 use std::sync::{Arc, OnceLock};
@@ -65,20 +68,22 @@ pub fn osc_decode(data: &[u8]) {
     let _ = osc::decode_labels(data);
 }
 
+/// The daemon's engine as `serve` loads it by default: the shipped model (the corpus model's
+/// channels; its prototypes are long enough to tell motion from rest, and it carries a
+/// learned acceptance rule), spotted by segments.
 fn engine() -> &'static Arc<daemon::Engine> {
     static ENGINE: OnceLock<Arc<daemon::Engine>> = OnceLock::new();
     ENGINE.get_or_init(|| {
-        let path =
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/corpus/model/valid-one-cluster.json");
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.json");
         Arc::new(
-            (daemon::model_loader(RecognizerConfig::default()))(&path)
-                .expect("the corpus's valid model loads"),
+            (daemon::spotting_loader(Spotting::default()))(&path).expect("the shipped model loads"),
         )
     })
 }
 
 /// The daemon's datagram path: a valid skeleton, then `data`, through the receiver's decoding
-/// and a worker's handling of every message (performer table, feed, spotter), in-process.
+/// and a worker's handling of every message (performer table, feed, rate change, the default
+/// spotter), in-process; what is pending is decided at the end.
 pub fn daemon_datagram(data: &[u8]) {
     let e = engine();
     let skeleton = osc::encode_skeleton("fuzz", &e.channels);
@@ -97,18 +102,49 @@ pub fn bvh_read(data: &[u8]) {
     let _ = d.motion(&bvh::Selection::rotations().with_root_position());
 }
 
-/// The model loader: never panics; a model that loads builds a classifier and a recogniser
-/// and classifies a window of rest.
+/// The model loader: never panics; a model that loads builds the default spotter (segments)
+/// unless its prototypes are too short to tell motion from rest (the daemon refuses such a
+/// model with that message; sliding windows must then build), and the spotter decides a
+/// movement between two rests.
 pub fn model_load(data: &[u8]) {
+    let _ = model_load_spotted(data);
+}
+
+/// [`model_load`], saying how the model was spotted (`"segments"` or `"windows"`) and how
+/// many classifications ran, when it loads.
+pub fn model_load_spotted(data: &[u8]) -> Option<(&'static str, u64)> {
     let text = String::from_utf8_lossy(data);
-    let Ok(m) = Model::from_json(&text, Path::new("fuzz.json")) else {
-        return;
+    let m = Model::from_json(&text, Path::new("fuzz.json")).ok()?;
+    let (how, mut s) = match Spotter::new(&m, &Spotting::default()) {
+        Ok(s) => ("segments", s),
+        Err(e) => {
+            assert!(
+                e.contains("too short to tell motion from rest"),
+                "a validated model builds the default spotter: {e}"
+            );
+            let w = Spotter::new(&m, &Spotting::Windows(RecognizerConfig::default()))
+                .unwrap_or_else(|e| panic!("a validated model builds a recogniser: {e}"));
+            ("windows", w)
+        }
     };
-    let mut r = Recognizer::new(&m, &RecognizerConfig::default())
-        .unwrap_or_else(|e| panic!("a validated model builds a recogniser: {e}"));
-    let frame = vec![0.0; m.channels.len()];
-    for i in 0..64 {
-        let _ = r.push_indexed(&frame, i);
+    // Rest, a movement of every channel, rest again: the movement is cut and classified.
+    let rest = vec![0.0; m.channels.len()];
+    let mut frame = rest.clone();
+    let mut i = 0;
+    let mut push = |s: &mut Spotter, f: &[f32]| {
+        let _ = s.push_indexed(f, i);
+        i += 1;
+    };
+    for _ in 0..32 {
+        push(&mut s, &rest);
     }
-    while r.flush().is_some() {}
+    for t in 0..32 {
+        frame.iter_mut().for_each(|x| *x = 2.0 * t as f32);
+        push(&mut s, &frame);
+    }
+    for _ in 0..32 {
+        push(&mut s, &frame);
+    }
+    while s.flush().is_some() {}
+    Some((how, s.rounds().0))
 }

@@ -180,6 +180,22 @@ fn bvh_reader_survives_mutated_files() {
 }
 
 #[test]
+fn the_model_seeds_reach_the_default_spotting() {
+    let seed = |name: &str| {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/corpus/model")
+            .join(name);
+        fuzzing::model_load_spotted(&std::fs::read(p).unwrap())
+    };
+    // Prototypes of 8 frames: segments, and the movement between rests is classified.
+    let (how, rounds) = seed("valid-one-cluster-8-frames.json").expect("a valid model");
+    assert_eq!(how, "segments");
+    assert!(rounds >= 1, "no segment classified");
+    // Of 4 frames, too short to tell motion from rest: sliding windows.
+    assert_eq!(seed("valid-one-cluster.json").map(|s| s.0), Some("windows"));
+}
+
+#[test]
 fn model_loader_survives_mutated_files() {
     run(fuzzing::model_load, &corpus("model"), 300, 0x30de_1004);
 }
