@@ -542,4 +542,55 @@ mod tests {
         }
         assert!(!pending(&g), "standing still: nothing open");
     }
+
+    /// One spotter's events for `m` through a [`PerformerStream`] declaring `fps`, with the
+    /// compute time left out (it is a clock reading).
+    fn streamed(model: &Model, m: &crate::motion::Motion, fps: Option<f32>) -> (bool, Vec<Event>) {
+        let spotter = Spotter::new(model, &Spotting::default()).unwrap();
+        let mut s = PerformerStream::new(&model.channels, model.frame_time, spotter).with_rate(fps);
+        let mut out = Vec::new();
+        let mut keep = |e: Event| out.push(Event { compute_us: 0, ..e });
+        s.skeleton(&m.names, &mut keep);
+        for t in 0..m.frames() {
+            s.push(Some(t as i64), m.frame(t), &mut keep).unwrap();
+        }
+        while let Some(e) = s.flush() {
+            keep(e);
+        }
+        (s.resampled(), out)
+    }
+
+    #[test]
+    fn a_stream_at_120_fps_is_spotted_as_at_the_models_rate_in_its_own_numbering() {
+        let model = model();
+        let (take, _) = crate::synth::stream_data(&crate::synth::StreamConfig {
+            gestures: 6,
+            seed: 3,
+            fps: 1.0 / model.frame_time,
+            ..crate::synth::StreamConfig::default()
+        });
+        let at30 = take.full_motion();
+        let at120 = crate::retime::resample(&at30, 1.0 / 120.0);
+        let (resampled, want) = streamed(&model, &at30, None);
+        assert!(!resampled && want.len() >= 3, "{want:?}");
+        // The model's own rate declared: nothing to resample.
+        assert_eq!(streamed(&model, &at30, Some(30.0)), (false, want.clone()));
+        // Every fourth 120 fps frame is a 30 fps sample, which the retimer finds again: the
+        // same events, bit for bit, at four times the frame numbers.
+        let in_120: Vec<Event> = want
+            .iter()
+            .map(|e| Event {
+                start_frame: 4 * e.start_frame,
+                end_frame: 4 * e.end_frame,
+                emitted_frame: 4 * e.emitted_frame,
+                ..e.clone()
+            })
+            .collect();
+        assert_eq!(
+            streamed(&model, &at120, Some(120.0)),
+            (true, in_120.clone())
+        );
+        // Undeclared, the 120 fps stream is a motion four times slower.
+        assert_ne!(streamed(&model, &at120, None).1, in_120);
+    }
 }
