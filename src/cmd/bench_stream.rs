@@ -459,6 +459,7 @@ fn file_streams(a: &StreamArgs, model: &Model) -> anyhow::Result<(Vec<Take>, Vec
     if files.is_empty() {
         bail!("{}: no .bvh files", dir.display());
     }
+    labels.check_rows(&files)?;
     let mut clips = Vec::with_capacity(files.len());
     for f in &files {
         let (label, _) = labels.get(f)?;

@@ -102,6 +102,7 @@ fn load_dataset(args: &Args, sel: &bvh::Selection) -> Result<Dataset> {
     if files.is_empty() {
         bail!("no .bvh files found in the given paths");
     }
+    labels.check_rows(&files)?;
     let loaded: Vec<(Motion, String, Option<String>)> = files
         .iter()
         .zip(bvh::load_all(&files, sel))

@@ -149,6 +149,7 @@ fn load(
     if files.is_empty() {
         bail!("no .bvh files found in the given paths");
     }
+    labels.check_rows(&files)?;
     let sel = super::eval::selection_of(model);
     files
         .par_iter()

@@ -15,6 +15,8 @@ pub struct Labels {
     by_path: HashMap<PathBuf, Entry>,
     /// `None` marks a bare name listed with two different entries: ambiguous.
     by_name: HashMap<String, Option<Entry>>,
+    /// Rows naming a file that is not there relative to the CSV: their line and `file`.
+    absent: Vec<(usize, String)>,
 }
 
 impl Labels {
@@ -51,6 +53,7 @@ impl Labels {
         let dir = csv_path.parent().unwrap_or(Path::new("."));
         let mut by_path = HashMap::new();
         let mut by_name: HashMap<String, Option<Entry>> = HashMap::new();
+        let mut absent = Vec::new();
         for (k, rec) in rdr.records().enumerate() {
             let line = k + 2;
             let rec = rec.with_context(|| format!("{}: line {line}", csv_path.display()))?;
@@ -69,8 +72,11 @@ impl Labels {
                     _ => None,
                 },
             );
-            if let Ok(c) = dir.join(&file).canonicalize() {
-                by_path.insert(c, entry.clone());
+            match dir.join(&file).canonicalize() {
+                Ok(c) => {
+                    by_path.insert(c, entry.clone());
+                }
+                Err(_) => absent.push((line, file.clone())),
             }
             if !file.contains(['/', '\\']) {
                 // The same bare name with two entries is ambiguous: remember that.
@@ -86,7 +92,37 @@ impl Labels {
             csv: csv_path.to_owned(),
             by_path,
             by_name,
+            absent,
         })
+    }
+
+    /// Refuses a row naming a file that does not exist: not relative to the CSV and, for a
+    /// bare name, not the name of any of `files` (the clips found). A typo in the CSV would
+    /// otherwise drop the row without a word, while an unlisted file is an error.
+    pub fn check_rows(&self, files: &[PathBuf]) -> anyhow::Result<()> {
+        let bad: Vec<&(usize, String)> = self
+            .absent
+            .iter()
+            .filter(|(_, f)| {
+                f.contains(['/', '\\'])
+                    || !files
+                        .iter()
+                        .any(|p| p.file_name().is_some_and(|n| n == f.as_str()))
+            })
+            .collect();
+        let Some((line, file)) = bad.first() else {
+            return Ok(());
+        };
+        bail!(
+            "{}: line {line}: `{file}` does not exist (relative to the CSV, or among the clips \
+             given){}; fix the row or remove it",
+            self.csv.display(),
+            match bad.len() - 1 {
+                0 => String::new(),
+                1 => " (and 1 more row names no file)".into(),
+                n => format!(" (and {n} more rows name no file)"),
+            }
+        )
     }
 
     /// The entry of `file`: by its path first, then by its bare name.

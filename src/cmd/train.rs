@@ -275,6 +275,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(csv) => {
             let l =
                 super::labels::Labels::read(csv, &args.label_column, args.group_column.as_deref())?;
+            l.check_rows(&files)?;
             let mut out = Vec::with_capacity(files.len());
             for f in &files {
                 let (label, group) = l.get(f)?;

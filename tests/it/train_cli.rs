@@ -139,6 +139,35 @@ fn labels_csv_problems_are_named() {
 }
 
 #[test]
+fn a_labels_row_naming_no_file_is_an_error_naming_the_csv_and_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    dataset(&dir, 9, &["wave", "bow"]);
+    let csv = dir.join("labels.csv");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let rows = text.lines().count();
+    let model = tmp.path().join("m.json");
+    let csv_s = csv.to_str().unwrap();
+    let dir_s = dir.to_str().unwrap();
+    let model_s = model.to_str().unwrap();
+    let train = ["train", dir_s, "--labels", csv_s, "--out", model_s];
+    let eval = ["eval", "--model", model_s, "--labels", csv_s, dir_s];
+    succeeded(&mw().args(train).output().unwrap());
+    // A bare name and a path, each naming a file that is not there.
+    for bad in ["wave_099.bvh", "sub/bow_001.bvh"] {
+        // header `file,label,performer`
+        std::fs::write(&csv, format!("{text}{bad},wave,p1\n")).unwrap();
+        for args in [&train[..], &eval[..]] {
+            let out = mw().args(args).output().unwrap();
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(!out.status.success(), "{args:?} {bad}: {err}");
+            let want = format!("{csv_s}: line {}: `{bad}` does not exist", rows + 1);
+            assert!(err.contains(&want), "{args:?}: {err}");
+        }
+    }
+}
+
+#[test]
 fn unlabelled_training_names_clusters() {
     let tmp = tempfile::tempdir().unwrap();
     dataset(tmp.path(), 10, &["squat", "clap"]);
