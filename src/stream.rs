@@ -388,6 +388,10 @@ pub struct Accepted<'a> {
     /// The stream restarted before this frame (new skeleton or a sender restart): windows must
     /// not span the break.
     pub restarted: bool,
+    /// Frames the sender numbered between the last frame taken and this one that never came
+    /// here (lost on the way, or dropped before the feed); 0 for senders that number nothing.
+    /// The spotter bridges short gaps, so without this count they pass unnoticed.
+    pub missed: u64,
 }
 
 impl Feed {
@@ -473,8 +477,10 @@ impl Feed {
             }
             None => return Err(DropReason::NoSkeleton),
         };
+        let numbered = index.is_some();
         let index = index.unwrap_or(self.next_auto);
         let mut restarted = false;
+        let mut missed = 0;
         if let Some(last) = self.last_index {
             if index == last {
                 return Err(DropReason::Duplicate);
@@ -484,6 +490,8 @@ impl Feed {
                     return Err(DropReason::Late);
                 }
                 restarted = true;
+            } else if numbered {
+                missed = index.saturating_sub(last).saturating_sub(1) as u64;
             }
         }
         if mapping.source.is_empty() {
@@ -499,6 +507,7 @@ impl Feed {
             index,
             values: &self.out,
             restarted,
+            missed,
         })
     }
 }
@@ -605,8 +614,22 @@ mod tests {
         );
         let gap = f.frame(Some(15), &[0.0, 6.0]).unwrap();
         assert!(!gap.restarted && gap.index == 15);
-        let r = f.frame(Some(15 - RESTART_JUMP - 1), &[0.0, 6.0]).unwrap();
-        assert!(r.restarted);
+        // 11 to 14 never came (11 was dropped for its width, not taken).
+        assert_eq!(gap.missed, 4);
+        assert_eq!(f.frame(Some(16), &[0.0, 6.0]).unwrap().missed, 0);
+        let r = f.frame(Some(16 - RESTART_JUMP - 1), &[0.0, 6.0]).unwrap();
+        assert!(r.restarted && r.missed == 0);
+    }
+
+    #[test]
+    fn frames_numbered_by_the_feed_never_miss_any() {
+        let mut f = Feed::new(&s(&["A.X"]));
+        assert_eq!(f.frame(Some(3), &[1.0]).unwrap().missed, 0);
+        assert_eq!(f.frame(None, &[1.0]).unwrap().missed, 0);
+        assert_eq!(f.frame(Some(9), &[1.0]).unwrap().missed, 4);
+        // A new skeleton starts a new numbering.
+        f.skeleton(&s(&["A.X"]));
+        assert_eq!(f.frame(Some(100), &[1.0]).unwrap().missed, 0);
     }
 
     #[test]

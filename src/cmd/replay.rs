@@ -35,9 +35,13 @@ pub struct Args {
     #[arg(long, value_name = "F")]
     pub fps: Option<f32>,
     /// Send `/mocap/rate` (the frames per second sent) with every skeleton, so the daemon
-    /// resamples to its model's rate.
-    #[arg(long)]
+    /// resamples to its model's rate (default: on; kept for scripts that pass it).
+    #[arg(long, overrides_with = "no_send_rate")]
     pub send_rate: bool,
+    /// Do not send `/mocap/rate`: the daemon takes the frames to come at its model's rate
+    /// (or its --input-fps), as from a bridge that never says its rate (default: off).
+    #[arg(long)]
+    pub no_send_rate: bool,
 }
 
 /// A playback speed.
@@ -98,8 +102,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         looped: args.looped,
         gap: args.gap.max(0.0),
         skeleton_every: args.skeleton_every,
-        send_rate: args.send_rate,
+        send_rate: !args.no_send_rate,
     };
+    if args.speed.0.is_none() {
+        eprintln!(
+            "replay: --speed max sends without pacing, faster than a daemon reads: it loses \
+             frames (serve counts them as missed)"
+        );
+    }
     let stop = AtomicBool::new(false);
     let sum = replay(&tracks, &cfg, &stop).with_context(|| format!("sending to {}", args.to))?;
     eprintln!(

@@ -329,6 +329,9 @@ struct Shared {
     input_fps: Option<f32>,
     /// The position scale performers get until they say (`ServeConfig::position_scale`).
     position_scale: f32,
+    /// Compare how fast each performer's frame numbers advance with the rate assumed for it
+    /// (off when datagrams are replayed offline, with no clock between them).
+    check_rate: bool,
     /// Set once at a stop: frames met after it are dropped unclassified.
     stop_at: OnceLock<Instant>,
     /// Set with `stop_at`: pending gestures not decided by then are dropped.
@@ -457,6 +460,7 @@ pub fn spawn(cfg: ServeConfig) -> anyhow::Result<Handle> {
         flush_after: cfg.flush_after,
         input_fps: cfg.input_fps,
         position_scale: cfg.position_scale,
+        check_rate: true,
         stop_at: OnceLock::new(),
         stop_deadline: OnceLock::new(),
     });
@@ -743,7 +747,21 @@ struct Performer {
     retime: Option<StreamRetimer>,
     /// Frames it has taken (up to 2: all that [`Performer::stray`] asks).
     taken: u8,
+    /// It declared its rate (`/mocap/rate`): its pace is not checked.
+    said_rate: bool,
+    /// The first frame index and arrival of the span its pace is measured over.
+    clock: Option<(i64, Instant)>,
+    /// Its pace was measured (once per performer).
+    timed: bool,
 }
+
+/// Wall time over which a performer's frame numbers are compared with the rate assumed for
+/// it, once.
+const PACE_SPAN: Duration = Duration::from_secs(2);
+
+/// Frame numbers advancing this many times faster or slower than the rate assumed are
+/// reported (bursts and jitter of a bridge at the right rate stay well inside).
+const PACE_TOLERANCE: f64 = 1.3;
 
 impl Performer {
     fn new(engine: &Engine, fps: Option<f32>, position_scale: f32) -> Self {
@@ -759,6 +777,9 @@ impl Performer {
             fps,
             retime: retimer(engine, fps),
             taken: 0,
+            said_rate: false,
+            clock: None,
+            timed: false,
         }
     }
 
@@ -780,6 +801,8 @@ impl Performer {
     /// Decides its pending gesture and starts a new stream (new skeleton, rate or restart).
     fn restart(&mut self, out: &mut Vec<Event>) {
         restart(&mut *self.spotter, &mut self.retime, out);
+        // A new stream may number its frames afresh: its pace is measured anew.
+        self.clock = None;
     }
 }
 
@@ -794,6 +817,28 @@ fn restart(spotter: &mut dyn Spotter, retime: &mut Option<StreamRetimer>, out: &
     spotter.reset();
     if let Some(r) = retime {
         r.reset();
+    }
+}
+
+/// How fast a performer's frame numbers advance against the clock, in frames a second,
+/// measured over the first [`PACE_SPAN`] of its frames from `clock` (its first frame's index
+/// and arrival; `fresh`: this frame starts the span again, after a silence or a restart).
+/// `Some` when the span is complete.
+fn pace_of(
+    clock: &mut Option<(i64, Instant)>,
+    index: i64,
+    now: Instant,
+    fresh: bool,
+) -> Option<f64> {
+    match *clock {
+        Some((i0, t0)) if !fresh => {
+            let dt = now.saturating_duration_since(t0);
+            (dt >= PACE_SPAN).then(|| index.saturating_sub(i0) as f64 / dt.as_secs_f64())
+        }
+        _ => {
+            *clock = Some((index, now));
+            None
+        }
     }
 }
 
@@ -828,6 +873,7 @@ struct Worker<'a> {
     missing_log: LogLimit,
     refused_log: LogLimit,
     events_log: LogLimit,
+    gap_log: LogLimit,
 }
 
 impl<'a> Worker<'a> {
@@ -848,6 +894,7 @@ impl<'a> Worker<'a> {
             missing_log: second(),
             refused_log: LogLimit::new(Duration::from_secs(10)),
             events_log: LogLimit::new(Duration::from_secs(10)),
+            gap_log: LogLimit::new(Duration::from_secs(10)),
         }
     }
 
@@ -939,6 +986,31 @@ impl<'a> Worker<'a> {
             );
         }
         dropped
+    }
+
+    /// Reports (once per performer) frame numbers that advance at another pace than the rate
+    /// assumed for a performer that never said its rate: a bridge at 120 fps read as 30 fps
+    /// gives motions four times too slow, and nothing else would say so.
+    fn check_pace(&self, name: &Arc<str>, measured: f64, fps: Option<f32>) {
+        let model = 1.0 / self.engine.frame_time as f64;
+        let assumed = fps.map_or(model, f64::from);
+        let ratio = measured / assumed;
+        if (1.0 / PACE_TOLERANCE..=PACE_TOLERANCE).contains(&ratio) {
+            return;
+        }
+        self.stats.off_pace.inc();
+        let whose = if fps.is_some() {
+            "serve --input-fps"
+        } else {
+            "the model's"
+        };
+        warn!(
+            "performer {}: its frame numbers advance {measured:.1} a second, but it is read \
+             at {assumed:.1} fps ({whose} rate; it sent no /mocap/rate): if it sends at \
+             another rate, say so with /mocap/rate or serve --input-fps (a replay faster or \
+             slower than real time also does this; counted as off_pace)",
+            shown(name)
+        );
     }
 
     /// Hands one event to the writer; a full writer queue drops it (counted), it never waits.
@@ -1121,16 +1193,31 @@ impl<'a> Worker<'a> {
                     }
                 }
                 let stats = self.stats;
+                let check_rate = self.shared.check_rate;
                 let Some(p) = self.performers.get_mut(&name) else {
                     return;
                 };
                 let mut out = Vec::new();
+                let mut gap = None;
+                let mut pace = None;
                 match p.feed.frame(index, &values) {
                     Ok(a) => {
-                        p.seen = Instant::now();
+                        let now = Instant::now();
+                        let resumed = p.flushed;
+                        p.seen = now;
                         p.flushed = false;
                         p.taken = p.taken.saturating_add(1).min(2);
                         stats.frames_taken.inc();
+                        if a.missed > 0 {
+                            stats.missed.add(a.missed);
+                            stats.gaps.inc();
+                            gap = Some((a.index, a.missed));
+                        }
+                        if check_rate && !p.said_rate && !p.timed {
+                            let fresh = resumed || a.restarted;
+                            pace = pace_of(&mut p.clock, a.index, now, fresh).map(|f| (f, p.fps));
+                            p.timed = pace.is_some();
+                        }
                         if a.restarted {
                             restart(&mut *p.spotter, &mut p.retime, &mut out);
                         }
@@ -1153,6 +1240,20 @@ impl<'a> Worker<'a> {
                     }
                     Err(reason) => stats.count_drop(reason),
                 }
+                if let Some((index, missed)) = gap {
+                    if let Some(held) = self.gap_log.allow() {
+                        warn!(
+                            "performer {}: {missed} frames before frame {index} never came \
+                             (counted as missed): sent faster than the daemon reads (replay \
+                             --speed max), or lost on the network{}",
+                            shown(&name),
+                            held_note(held)
+                        );
+                    }
+                }
+                if let Some((measured, fps)) = pace {
+                    self.check_pace(&name, measured, fps);
+                }
                 for e in out {
                     self.emit(&name, e);
                 }
@@ -1167,6 +1268,7 @@ impl<'a> Worker<'a> {
                     return;
                 };
                 p.seen = Instant::now();
+                p.said_rate = true;
                 if p.fps == Some(fps) {
                     return;
                 }
@@ -1220,7 +1322,9 @@ impl<'a> Worker<'a> {
                         continue;
                     };
                     let declared = p.declared.take();
+                    let (said_rate, timed) = (p.said_rate, p.timed);
                     *p = Performer::new(&self.engine, p.fps, p.feed.position_scale());
+                    (p.said_rate, p.timed) = (said_rate, timed);
                     if let Some(d) = declared {
                         let _ = p.feed.skeleton(&d);
                         p.declared = Some(d);
@@ -1339,6 +1443,7 @@ pub fn run_datagrams_scaled(
         flush_after: Duration::from_millis(400),
         input_fps,
         position_scale,
+        check_rate: false,
         stop_at: OnceLock::new(),
         stop_deadline: OnceLock::new(),
     });

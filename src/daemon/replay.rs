@@ -62,12 +62,13 @@ pub struct ReplayConfig {
     pub gap: f64,
     /// Skeleton repeat period in stream seconds.
     pub skeleton_every: f64,
-    /// Send `/mocap/rate` (the track's frames per second) after every skeleton.
+    /// Send `/mocap/rate` (the track's frames per second) after every skeleton, so a daemon
+    /// whose model has another rate resamples instead of reading the motion faster or slower.
     pub send_rate: bool,
 }
 
 impl ReplayConfig {
-    /// Real-time replay to `to`, once, skeleton every second.
+    /// Real-time replay to `to`, once, skeleton and rate every second.
     pub fn new(to: SocketAddr) -> Self {
         ReplayConfig {
             to,
@@ -75,7 +76,7 @@ impl ReplayConfig {
             looped: false,
             gap: 0.0,
             skeleton_every: 1.0,
-            send_rate: false,
+            send_rate: true,
         }
     }
 }
@@ -254,8 +255,11 @@ mod tests {
                 } => (performer.clone(), *index),
             })
             .collect();
+        // Each skeleton is followed by its rate (the default).
         let want: Vec<(String, Option<i64>)> = [
             ("a", None),
+            ("a", None),
+            ("b", None),
             ("b", None),
             ("a", Some(0)),
             ("b", Some(0)),
@@ -269,5 +273,18 @@ mod tests {
         .map(|(p, i)| (p.to_string(), *i))
         .collect();
         assert_eq!(order, want);
+        let rates: Vec<(String, i64)> = got
+            .iter()
+            .filter_map(|i| match i {
+                osc::Input::Rate { performer, fps } => {
+                    Some((performer.clone(), (*fps * 1000.0).round() as i64))
+                }
+                _ => None,
+            })
+            .collect();
+        assert_eq!(
+            rates,
+            [("a".to_string(), 10_000), ("b".to_string(), 20_000)]
+        );
     }
 }

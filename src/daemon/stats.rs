@@ -96,6 +96,15 @@ pub struct Stats {
     pub frames: Counter,
     /// Frames a recogniser took.
     pub frames_taken: Counter,
+    /// Frames missing from the senders' numbering: a frame whose index jumps past the last
+    /// one taken counts the frames in between (lost on the way, in a full socket buffer, or
+    /// dropped here before its performer's feed).
+    pub missed: Counter,
+    /// Gaps in the senders' numbering (each counts its frames in `missed`).
+    pub gaps: Counter,
+    /// Performers that sent no `/mocap/rate` and whose frame numbers advance at another pace
+    /// than the rate assumed for them (each logged once).
+    pub off_pace: Counter,
     /// Events emitted.
     pub events: Counter,
     /// Performers seen.
@@ -183,6 +192,9 @@ impl Stats {
             packets: self.packets.get(),
             frames: self.frames.get(),
             frames_taken: self.frames_taken.get(),
+            missed: self.missed.get(),
+            gaps: self.gaps.get(),
+            off_pace: self.off_pace.get(),
             events: self.events.get(),
             performers: self.performers.get(),
             dropped: Dropped {
@@ -258,6 +270,16 @@ pub struct StatsSnapshot {
     pub frames: u64,
     /// Frames taken by a recogniser.
     pub frames_taken: u64,
+    /// Frames the senders numbered that never reached a recogniser: the gaps in each
+    /// performer's frame indices (UDP loss, a full socket buffer, or the drops counted here
+    /// before the feed, such as `overload`). Short gaps are bridged by interpolation, so this
+    /// is the only trace they leave.
+    pub missed: u64,
+    /// Gaps in the senders' frame numbering.
+    pub gaps: u64,
+    /// Performers without a `/mocap/rate` whose frame numbers advance at another pace than
+    /// the rate assumed for them.
+    pub off_pace: u64,
     /// Events emitted.
     pub events: u64,
     /// Performers seen.
@@ -287,8 +309,8 @@ impl StatsSnapshot {
     pub fn log(&self) {
         let d = &self.dropped;
         info!(
-            "counters: packets={} frames={} taken={} events={} performers={} evicted={} \
-             silence_flushes={} write_errors={} \
+            "counters: packets={} frames={} taken={} missed={} gaps={} off_pace={} events={} \
+             performers={} evicted={} silence_flushes={} write_errors={} \
              dropped: malformed={} too_deep={} unknown_address={} bad_arguments={} \
              name_too_long={} no_skeleton={} wrong_width={} late={} duplicate={} overload={} \
              not_allowed={} performers_refused={} events={} at_stop={} pending_at_stop={} \
@@ -296,6 +318,9 @@ impl StatsSnapshot {
             self.packets,
             self.frames,
             self.frames_taken,
+            self.missed,
+            self.gaps,
+            self.off_pace,
             self.events,
             self.performers,
             self.evicted,

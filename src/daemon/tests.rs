@@ -625,3 +625,47 @@ fn the_largest_udp_datagram_is_decoded_whole() {
     );
     h.shutdown();
 }
+
+#[test]
+fn gaps_in_a_senders_numbering_are_counted_as_missed() {
+    let engine = Arc::new((probe_loader(false, Duration::ZERO))(Path::new("unused")).unwrap());
+    let mut d = vec![osc::encode_skeleton("ana", &["J.Xrotation".into()])];
+    // 0..10, then 10..20 never come, then 20..30, then 31 (30 lost) and a late 30.
+    d.extend(
+        (0..10)
+            .chain(20..30)
+            .chain([31, 30])
+            .map(|i| frame("ana", i)),
+    );
+    // A performer numbering nothing (`/wek/inputs`) misses nothing.
+    d.extend((0..5).map(|_| osc::encode_wek_inputs(&[0.5])));
+    let refs: Vec<&[u8]> = d.iter().map(Vec::as_slice).collect();
+    let snap = run_datagrams(&engine, &refs);
+    assert_eq!((snap.missed, snap.gaps), (11, 2), "{snap:?}");
+    assert_eq!(snap.frames_taken, 10 + 10 + 1 + 5);
+    assert_eq!(snap.dropped.late, 1);
+}
+
+#[test]
+fn a_performer_whose_numbers_outpace_the_assumed_rate_is_counted_once() {
+    let (cfg, _rx) = probe_config(false);
+    let h = spawn(cfg).unwrap();
+    let s = sender();
+    s.send_to(&osc::encode_rate("said", 30.0), h.local_addr())
+        .unwrap();
+    // Both number their frames about 30 times faster than 30 a second, for longer than the
+    // span the pace is measured over; only the one that said no rate is read at 30 fps.
+    let until = Instant::now() + PACE_SPAN + Duration::from_millis(300);
+    let mut i = 0;
+    while Instant::now() < until {
+        for name in ["fast", "said"] {
+            s.send_to(&frame(name, i), h.local_addr()).unwrap();
+        }
+        i += 1;
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let snap = wait_for(h.stats(), |s| s.frames_taken == 2 * i as u64);
+    assert_eq!(snap.frames_taken, 2 * i as u64, "{snap:?}");
+    assert_eq!(snap.off_pace, 1, "{snap:?}");
+    h.shutdown();
+}

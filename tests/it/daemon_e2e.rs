@@ -149,6 +149,47 @@ fn stream_is_labelled(flags: &[&str]) {
     );
 }
 
+/// A take at 120 fps (the 30 fps take resampled) replayed with no flags into the 30 fps model:
+/// replay says the file's rate, serve resamples to the model's, and the events are the 30 fps
+/// take's at four times its frame numbers (read as 30 fps, it would be a motion four times
+/// slower: `tests/it/retime.rs` measures that).
+#[test]
+fn a_120_fps_take_replayed_without_flags_is_labelled_as_its_30_fps_original() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("model.json");
+    train_model(&model);
+    let at30 = dir.path().join("take30.bvh");
+    let cfg = StreamConfig {
+        gestures: 10,
+        seed: 5,
+        ..StreamConfig::default()
+    };
+    let spans = synth::write_stream(&at30, &cfg).unwrap();
+    let d = motionwarp::bvh::read(&at30).unwrap();
+    let m = motionwarp::retime::resample(&d.full_motion(), 1.0 / 120.0);
+    let at120 = dir.path().join("take120.bvh");
+    motionwarp::bvh::write_file(&at120, &d.skeleton, &m).unwrap();
+    assert!((1.0 / motionwarp::bvh::read(&at120).unwrap().frame_time - 120.0).abs() < 0.1);
+    let label = |bvh: &Path, name: &str| {
+        let ev_path = dir.path().join(format!("{name}.jsonl"));
+        let (child, addr) = serve(&model, &ev_path);
+        replay(&[bvh], &addr, &["--performer", "ana"]);
+        stop(child);
+        spotted(&events(&ev_path), "ana")
+    };
+    let e30 = label(&at30, "at30");
+    let e120 = label(&at120, "at120");
+    let s = score(&e30, &truth(&spans), 0.5);
+    assert!(s.precision >= 0.9 && s.recall >= 0.9, "{s:?}");
+    let labels = |e: &[Spotted]| e.iter().map(|x| x.label.clone()).collect::<Vec<_>>();
+    assert_eq!(labels(&e30), labels(&e120), "{e30:?}\n{e120:?}");
+    for (a, b) in e30.iter().zip(&e120) {
+        for (x, y) in [(a.start, b.start), (a.end, b.end)] {
+            assert!((4 * x - y).abs() <= 8, "{a:?} vs {b:?}");
+        }
+    }
+}
+
 #[test]
 fn two_interleaved_performers() {
     let dir = tempfile::tempdir().unwrap();
