@@ -311,12 +311,16 @@ impl SelectionArgs {
 }
 
 /// What went wrong in a BVH file.
+///
+/// The message says everything, the I/O error's too, and no variant has a
+/// [`std::error::Error::source`]: an error chain printed whole (`{:#}`, anyhow) would
+/// otherwise say each cause twice.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum ErrorKind {
     /// The file could not be read.
     #[error("cannot read: {0}")]
-    Io(#[from] std::io::Error),
+    Io(std::io::Error),
     /// The file holds nothing.
     #[error("the file is empty")]
     Empty,
@@ -362,6 +366,9 @@ pub enum ErrorKind {
 }
 
 /// A BVH error: the file, the 1-based line where known, and what is wrong.
+///
+/// Its message holds the kind's, so the kind is not its [`std::error::Error::source`] (an
+/// error chain would say it twice).
 #[derive(Debug, thiserror::Error)]
 pub struct BvhError {
     /// The file (or the source name given to [`load_str`]).
@@ -369,8 +376,13 @@ pub struct BvhError {
     /// 1-based line, when the problem sits on one.
     pub line: Option<usize>,
     /// What is wrong.
-    #[source]
     pub kind: ErrorKind,
+}
+
+impl From<std::io::Error> for ErrorKind {
+    fn from(e: std::io::Error) -> Self {
+        ErrorKind::Io(e)
+    }
 }
 
 impl fmt::Display for BvhError {

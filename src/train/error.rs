@@ -2,6 +2,12 @@
 
 use crate::features::FeatureError;
 
+impl From<FeatureError> for TrainError {
+    fn from(e: FeatureError) -> Self {
+        TrainError::Features(e)
+    }
+}
+
 /// Why training failed.
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
@@ -51,9 +57,10 @@ pub enum TrainError {
         /// The value.
         value: f32,
     },
-    /// The feature map does not fit the channels.
+    /// The feature map does not fit the channels (the message holds the feature error's, so
+    /// it is not a `source`: an error chain would say it twice).
     #[error("features: {0}")]
-    Features(#[from] FeatureError),
+    Features(FeatureError),
     /// A setting is out of range.
     #[error("invalid setting: {0}")]
     Config(String),

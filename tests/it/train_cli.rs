@@ -183,3 +183,64 @@ fn unlabelled_training_names_clusters() {
     assert_eq!(m.clusters.len(), 2, "{:?}", m.training.dmax);
     assert!(String::from_utf8_lossy(&out.stdout).contains("(all clips): 8 clips → 2 clusters"));
 }
+
+/// Each cause of an error is said once: the BVH error's message held its kind's and the I/O
+/// error's, which the error chain then printed again (`"abc" is not a number: "abc" is not a
+/// number`, `cannot read: No such file…` three times).
+#[test]
+fn each_cause_of_an_error_is_said_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    dataset(tmp.path(), 3, &["wave"]);
+    let good = std::fs::read_to_string(tmp.path().join("wave_001.bvh")).unwrap();
+    let motion = good
+        .lines()
+        .position(|l| l.starts_with("Frame Time"))
+        .unwrap();
+    // The first value of the third frame line.
+    let bad_line = motion + 4;
+    let text: Vec<String> = good
+        .lines()
+        .enumerate()
+        .map(|(i, l)| match i + 1 == bad_line {
+            true => format!("abc {}", l.split_once(' ').unwrap().1),
+            false => l.to_string(),
+        })
+        .collect();
+    let nan = tmp.path().join("nan.bvh");
+    std::fs::write(&nan, text.join("\n") + "\n").unwrap();
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.json");
+    let missing = tmp.path().join("nope.bvh");
+    let runs: [(Vec<&std::ffi::OsStr>, String, &str); 3] = [
+        (
+            vec![
+                "classify".as_ref(),
+                "--model".as_ref(),
+                model.as_ref(),
+                nan.as_os_str(),
+            ],
+            format!("nan.bvh:{bad_line}: \"abc\" is not a number"),
+            "is not a number",
+        ),
+        (
+            vec!["replay".as_ref(), missing.as_os_str()],
+            "nope.bvh: cannot read: No such file".into(),
+            "No such file",
+        ),
+        (
+            vec!["inspect".as_ref(), nan.as_os_str()],
+            format!("nan.bvh:{bad_line}: \"abc\" is not a number"),
+            "is not a number",
+        ),
+    ];
+    for (args, want, once) in runs {
+        let out = mw().args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?}: {err}");
+        assert!(err.contains(&want), "{args:?}: {err}");
+        assert_eq!(
+            err.matches(once).count(),
+            1,
+            "{args:?}: said more than once: {err}"
+        );
+    }
+}
