@@ -519,20 +519,33 @@ fn readme_tour_runs_as_written() {
         "classify --json: {stdout}"
     );
     assert!(stdout.contains("accuracy"), "eval: {stdout}");
-    for (file, what) in [("events.jsonl", "windows"), ("segments.jsonl", "segments")] {
+    let events_of = |file: &str, what: &str| {
         let text = std::fs::read_to_string(work.join(file)).unwrap();
-        let events: Vec<serde_json::Value> = text
+        let events: Vec<(String, i64)> = text
             .lines()
-            .map(|l| serde_json::from_str(l).unwrap())
+            .map(|l| {
+                let e: serde_json::Value = serde_json::from_str(l).unwrap();
+                let label = e["label"].as_str().unwrap().to_string();
+                assert!(
+                    motionwarp::synth::CLASSES.contains(&label.as_str()),
+                    "{label}"
+                );
+                (label, e["start_frame"].as_i64().unwrap())
+            })
             .collect();
         assert!(
             !events.is_empty(),
             "the {what} daemon emitted nothing\n{stderr}"
         );
-        for e in &events {
-            let label = e["label"].as_str().unwrap();
-            assert!(motionwarp::synth::CLASSES.contains(&label), "{label}");
-        }
+        events
+    };
+    // The 120 fps replay gives the 30 fps replay's gestures, at four times its frame numbers.
+    let at30 = events_of("events.jsonl", "30 fps");
+    let at120 = events_of("at120.jsonl", "120 fps");
+    let labels = |e: &[(String, i64)]| e.iter().map(|x| x.0.clone()).collect::<Vec<_>>();
+    assert_eq!(labels(&at30), labels(&at120), "{at30:?}\n{at120:?}");
+    for (a, b) in at30.iter().zip(&at120) {
+        assert!((4 * a.1 - b.1).abs() <= 8, "{at30:?}\n{at120:?}");
     }
     // And the stage step's labels reached the OSC port as /mocap/label messages.
     osc_in.set_nonblocking(true).unwrap();
