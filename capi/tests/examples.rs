@@ -110,6 +110,25 @@ fn has(program: &str) -> bool {
     Command::new(program).arg("--version").output().is_ok()
 }
 
+/// Compiles the C example with the docs' command into `dir`, against the library in `libs`.
+fn compile_c(cc: &str, dir: &Path, libs: &Path) -> PathBuf {
+    let exe = dir.join("replay");
+    run(Command::new(cc)
+        .args([
+            "-std=c99",
+            "-Wall",
+            "-Werror",
+            "-Iinclude",
+            "examples/c/replay.c",
+        ])
+        .arg(format!("-L{}", libs.display()))
+        .arg("-lmotionwarp")
+        .arg("-o")
+        .arg(&exe)
+        .current_dir(ROOT));
+    exe
+}
+
 #[test]
 fn the_c_and_python_examples_label_a_take_as_serve_does() {
     let dir = tempfile::tempdir().unwrap();
@@ -134,20 +153,7 @@ fn the_c_and_python_examples_label_a_take_as_serve_does() {
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
     if has(&cc) {
         // The docs' command, with this build's library directory.
-        let exe = dir.path().join("replay");
-        run(Command::new(&cc)
-            .args([
-                "-std=c99",
-                "-Wall",
-                "-Werror",
-                "-Iinclude",
-                "examples/c/replay.c",
-            ])
-            .arg(format!("-L{}", libs.display()))
-            .arg("-lmotionwarp")
-            .arg("-o")
-            .arg(&exe)
-            .current_dir(ROOT));
+        let exe = compile_c(&cc, dir.path(), &libs);
         let got = run(Command::new(&exe)
             .arg(&model)
             .arg(&take)
@@ -165,6 +171,95 @@ fn the_c_and_python_examples_label_a_take_as_serve_does() {
             .arg(libs.join("libmotionwarp.so"))
             .current_dir(ROOT));
         assert_eq!(parse(&got), want, "examples/python/replay.py");
+    } else {
+        println!("skipped the Python example: no python3 on this machine");
+    }
+}
+
+/// Takes the examples cannot label are refused, exit status 1 and a message naming the file
+/// and why: another skeleton (the model's channels missing, which would read 0), another
+/// frame rate than the model's (read faster or slower), a value that is not a number.
+#[test]
+fn the_c_and_python_examples_refuse_a_take_they_cannot_label() {
+    let dir = tempfile::tempdir().unwrap();
+    let take = dir.path().join("take.bvh");
+    synth::write_stream(
+        &take,
+        &StreamConfig {
+            gestures: 2,
+            ..StreamConfig::default()
+        },
+    )
+    .unwrap();
+    let text = std::fs::read_to_string(&take).unwrap();
+    let other = dir.path().join("other.bvh");
+    std::fs::write(
+        &other,
+        "HIERARCHY\nROOT Pelvis\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n  \
+         End Site\n  {\n    OFFSET 0 1 0\n  }\n}\nMOTION\nFrames: 2\nFrame Time: 0.0333333\n\
+         1 2 3\n4 5 6\n",
+    )
+    .unwrap();
+    let fast = dir.path().join("fast.bvh");
+    let time = text.lines().find(|l| l.starts_with("Frame Time:")).unwrap();
+    std::fs::write(&fast, text.replace(time, "Frame Time: 0.00833333")).unwrap();
+    let nan = dir.path().join("nan.bvh");
+    let (head, tail) = text.split_at(text.find(time).unwrap() + time.len() + 1);
+    std::fs::write(
+        &nan,
+        format!("{head}abc{}", &tail[tail.find(' ').unwrap()..]),
+    )
+    .unwrap();
+    let cases = [
+        (
+            &other,
+            "lacks 51 of the model's 51 channels: Hips.Zrotation",
+        ),
+        (&fast, "120.000 fps, the model 30.000 fps"),
+        (&nan, "abc"),
+    ];
+    let model = Path::new(ROOT).join("models/default.json");
+    let libs = lib_dir(dir.path());
+    let refused = |cmd: &mut Command, bvh: &Path, want: &str| {
+        let out = cmd.output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{cmd:?}: {err}");
+        let named = format!("replay: {}: ", bvh.display());
+        assert!(
+            err.starts_with(&named) && err.contains(want),
+            "{cmd:?}: {err}"
+        );
+        assert!(out.stdout.is_empty(), "{cmd:?}");
+    };
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    if has(&cc) {
+        let exe = compile_c(&cc, dir.path(), &libs);
+        for (bvh, want) in cases {
+            refused(
+                Command::new(&exe)
+                    .arg(&model)
+                    .arg(bvh)
+                    .env("LD_LIBRARY_PATH", &libs),
+                bvh,
+                want,
+            );
+        }
+    } else {
+        println!("skipped the C example: no C compiler ({cc}) on this machine");
+    }
+    if has("python3") {
+        for (bvh, want) in cases {
+            refused(
+                Command::new("python3")
+                    .arg("examples/python/replay.py")
+                    .arg(&model)
+                    .arg(bvh)
+                    .arg(libs.join("libmotionwarp.so"))
+                    .current_dir(ROOT),
+                bvh,
+                want,
+            );
+        }
     } else {
         println!("skipped the Python example: no python3 on this machine");
     }
