@@ -3,10 +3,12 @@
 mod cmd;
 mod plot;
 
-use clap::Parser;
+use clap::{CommandFactory, FromArgMatches};
 
 fn main() -> std::process::ExitCode {
-    let cli = cmd::Cli::parse();
+    let matches = cmd::Cli::command().get_matches();
+    let mut cli = cmd::Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    cmd::note_given(&mut cli, &matches);
     match cmd::run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

@@ -38,28 +38,6 @@ pub struct Args {
     /// warps onto most cheaply (leave-one-out without `--hold-out-column`).
     #[arg(long)]
     pub knn: bool,
-    /// The warp of `--knn` (the band counts frames after `--downsample`).
-    #[command(flatten)]
-    pub warp: WarpArgs,
-    /// The feature map of `--knn`.
-    #[command(flatten)]
-    pub features: FeatureArgs,
-    /// Keep joints whose channels never move (by default they are dropped: they cost
-    /// time and carry nothing).
-    #[arg(long)]
-    pub keep_constant: bool,
-    /// Distance used by `--knn`: the raw warp cost or the cost per frame.
-    #[arg(long, value_enum, default_value = "none")]
-    pub norm: CostNorm,
-    /// Per-curve weights for `--knn`: `none`, `std` (1 / the curve's standard deviation
-    /// over all clips, i.e. z-normalisation, floored by `--std-floor`) or `joint-std`
-    /// (one such weight per joint, from the RMS deviation of its curves).
-    #[arg(long, value_enum, default_value = "none")]
-    pub weights: Weights,
-    /// Floor of the deviation in `--weights`, as a fraction of the median curve
-    /// deviation (0: plain z-normalisation, which blows up near-constant curves).
-    #[arg(long, default_value_t = 0.0)]
-    pub std_floor: f32,
     /// Keep every N-th frame (after the feature map) to make the study affordable.
     #[arg(long, default_value_t = 1)]
     pub downsample: usize,
@@ -83,7 +61,54 @@ pub struct Args {
     /// Spotting on composed streams (`--stream` and its options).
     #[command(flatten)]
     pub streams: super::eval_stream::StreamArgs,
+    // Last: the heading they set would otherwise carry over to the flags after them.
+    /// The warp of `--knn` (the band counts frames after `--downsample`); a model brings
+    /// its own.
+    #[command(flatten, next_help_heading = KNN_HEADING)]
+    pub warp: WarpArgs,
+    /// The feature map of `--knn`; a model brings its own.
+    #[command(flatten, next_help_heading = KNN_HEADING)]
+    pub features: FeatureArgs,
+    /// Keep joints whose channels never move (by default they are dropped: they cost
+    /// time and carry nothing).
+    #[arg(long, help_heading = KNN_HEADING)]
+    pub keep_constant: bool,
+    /// Distance used by `--knn`: the raw warp cost or the cost per frame.
+    #[arg(long, value_enum, default_value = "none", help_heading = KNN_HEADING)]
+    pub norm: CostNorm,
+    /// Per-curve weights for `--knn`: `none`, `std` (1 / the curve's standard deviation
+    /// over all clips, i.e. z-normalisation, floored by `--std-floor`) or `joint-std`
+    /// (one such weight per joint, from the RMS deviation of its curves).
+    #[arg(long, value_enum, default_value = "none", help_heading = KNN_HEADING)]
+    pub weights: Weights,
+    /// Floor of the deviation in `--weights`, as a fraction of the median curve
+    /// deviation (0: plain z-normalisation, which blows up near-constant curves).
+    #[arg(long, default_value_t = 0.0, help_heading = KNN_HEADING)]
+    pub std_floor: f32,
+    /// The flags of [`KNN_ONLY`] the command line gave (filled in by `cmd::note_given`).
+    #[arg(skip)]
+    pub given_knn_only: Vec<&'static str>,
 }
+
+/// The `--help` heading of the settings only `--knn` reads.
+const KNN_HEADING: &str = "With --knn (a model brings its own)";
+
+/// The settings only `--knn` reads (argument id, flag): with `--model` they would be
+/// ignored while `--help` shows their defaults, so `eval` refuses them.
+pub const KNN_ONLY: [(&str, &str); 12] = [
+    ("measure", "--measure"),
+    ("band", "--band"),
+    ("mode", "--mode"),
+    ("rotation", "--rotation"),
+    ("heading", "--heading"),
+    ("center", "--center"),
+    ("root_position", "--root-position"),
+    ("joints", "--joints"),
+    ("keep_constant", "--keep-constant"),
+    ("norm", "--norm"),
+    ("weights", "--weights"),
+    ("std_floor", "--std-floor"),
+];
 
 /// Labelled clips loaded from BVH files and a labels CSV.
 struct Dataset {
@@ -154,6 +179,13 @@ fn downsample(m: &Motion, k: usize) -> Motion {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if !args.knn && !args.given_knn_only.is_empty() {
+        bail!(
+            "{} only with --knn: a model brings its own warp and features (retrained folds \
+             use the model's settings; change one with --train-set KEY=VALUE)",
+            args.given_knn_only.join(", ")
+        );
+    }
     if args.model.is_none() || args.streams.stream {
         anyhow::ensure!(
             args.units.position_scale.is_none() && args.units.position_unit.is_none(),
@@ -445,6 +477,7 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
             let mut probes = Vec::new();
             let open =
                 eval::leave_one_group_out::<_, _, _, anyhow::Error>(&data.labels, groups, |f| {
+                    let fold_start = Instant::now();
                     let clips: Vec<Motion> =
                         f.train.iter().map(|&i| data.motions[i].clone()).collect();
                     let labels: Vec<String> =
@@ -491,11 +524,12 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
                         proto_pred[i] = p;
                     }
                     if !args.json {
+                        // This fold's time (training and testing), not the run's so far.
                         eprintln!(
                             "held out {}: {} clusters, {:.0} s",
                             f.group,
                             m.clusters.len(),
-                            start.elapsed().as_secs_f64()
+                            fold_start.elapsed().as_secs_f64()
                         );
                     }
                     Ok(o)

@@ -59,6 +59,18 @@ pub enum Command {
     Generate(generate::Args),
 }
 
+/// Records which flags the command line gave that a defaulted field cannot tell apart from
+/// its default: `eval`'s `--knn` settings, refused without `--knn`.
+pub fn note_given(cli: &mut Cli, matches: &clap::ArgMatches) {
+    if let (Command::Eval(a), Some(m)) = (&mut cli.command, matches.subcommand_matches("eval")) {
+        a.given_knn_only = eval::KNN_ONLY
+            .iter()
+            .filter(|(id, _)| m.value_source(id) == Some(clap::parser::ValueSource::CommandLine))
+            .map(|&(_, flag)| flag)
+            .collect();
+    }
+}
+
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Inspect(a) => inspect::run(a),

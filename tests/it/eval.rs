@@ -258,4 +258,19 @@ fn model_leave_one_performer_out_on_synthetic_clips() {
         .unwrap();
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("no training setting `no_such`"));
+    // The settings of --knn are refused with a model, which brings its own (they were
+    // ignored while --help showed their defaults as if they applied).
+    let knn_only = bin()
+        .arg("eval")
+        .arg("--model")
+        .arg(&model)
+        .arg("--labels")
+        .arg(data.join("labels.csv"))
+        .args(["--band", "3", "--rotation", "euler"])
+        .arg(&data)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&knn_only.stderr);
+    assert!(!knn_only.status.success(), "{err}");
+    assert!(err.contains("--band, --rotation only with --knn"), "{err}");
 }
