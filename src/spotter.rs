@@ -415,8 +415,13 @@ impl<S: Spot> PerformerStream<S> {
         index: Option<i64>,
         values: &[f32],
         out: &mut impl FnMut(Event),
-    ) -> Result<(), DropReason> {
+    ) -> Result<Taken, DropReason> {
         let a = self.feed.frame(index, values)?;
+        let taken = Taken {
+            index: a.index,
+            missed: a.missed,
+            restarted: a.restarted,
+        };
         if a.restarted {
             restart(&mut self.spotter, &mut self.retime, out);
         }
@@ -435,7 +440,7 @@ impl<S: Spot> PerformerStream<S> {
                 }
             }
         }
-        Ok(())
+        Ok(taken)
     }
 
     /// The next event of what is pending ([`Spot::flush`]), in the sender's numbering; call
@@ -464,6 +469,19 @@ impl<S: Spot> PerformerStream<S> {
         }
         self.feed.new_take();
     }
+}
+
+/// What [`PerformerStream::push`] says of a frame it took.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Taken {
+    /// The frame's index in the sender's numbering (the feed's own for senders that number
+    /// nothing).
+    pub index: i64,
+    /// Frames the sender numbered since the last one taken that never came
+    /// ([`crate::stream::Accepted::missed`]).
+    pub missed: u64,
+    /// The stream restarted before it (what was pending was decided first).
+    pub restarted: bool,
 }
 
 /// [`PerformerStream::restart`] on its parts (while its feed lends out a frame).

@@ -108,7 +108,7 @@ impl mw_recognizer {
             .stream
             .push(Some(index), frame, &mut |e| enqueue(queue, e))
         {
-            Ok(()) => {}
+            Ok(_) => {}
             Err(DropReason::NoSkeleton) => {
                 return Err(Failure::Width {
                     got: frame.len(),

@@ -283,6 +283,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let labels = match &args.labels {
         Some(csv) => {
             let l = super::labels::Labels::read(csv, &args.label_column, group_column.as_deref())?;
+            l.check_rows(&files)?;
             let mut out = Vec::with_capacity(files.len());
             for f in &files {
                 let (label, group) = l.get(f)?;

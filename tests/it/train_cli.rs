@@ -139,6 +139,35 @@ fn labels_csv_problems_are_named() {
 }
 
 #[test]
+fn a_labels_row_naming_no_file_is_an_error_naming_the_csv_and_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    dataset(&dir, 9, &["wave", "bow"]);
+    let csv = dir.join("labels.csv");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let rows = text.lines().count();
+    let model = tmp.path().join("m.json");
+    let csv_s = csv.to_str().unwrap();
+    let dir_s = dir.to_str().unwrap();
+    let model_s = model.to_str().unwrap();
+    let train = ["train", dir_s, "--labels", csv_s, "--out", model_s];
+    let eval = ["eval", "--model", model_s, "--labels", csv_s, dir_s];
+    succeeded(&mw().args(train).output().unwrap());
+    // A bare name and a path, each naming a file that is not there.
+    for bad in ["wave_099.bvh", "sub/bow_001.bvh"] {
+        // header `file,label,performer`
+        std::fs::write(&csv, format!("{text}{bad},wave,p1\n")).unwrap();
+        for args in [&train[..], &eval[..]] {
+            let out = mw().args(args).output().unwrap();
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(!out.status.success(), "{args:?} {bad}: {err}");
+            let want = format!("{csv_s}: line {}: `{bad}` does not exist", rows + 1);
+            assert!(err.contains(&want), "{args:?}: {err}");
+        }
+    }
+}
+
+#[test]
 fn unlabelled_training_names_clusters() {
     let tmp = tempfile::tempdir().unwrap();
     dataset(tmp.path(), 10, &["squat", "clap"]);
@@ -153,4 +182,65 @@ fn unlabelled_training_names_clusters() {
     assert!(m.labels().all(|l| l.starts_with("cluster-")));
     assert_eq!(m.clusters.len(), 2, "{:?}", m.training.dmax);
     assert!(String::from_utf8_lossy(&out.stdout).contains("(all clips): 8 clips → 2 clusters"));
+}
+
+/// Each cause of an error is said once: the BVH error's message held its kind's and the I/O
+/// error's, which the error chain then printed again (`"abc" is not a number: "abc" is not a
+/// number`, `cannot read: No such file…` three times).
+#[test]
+fn each_cause_of_an_error_is_said_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    dataset(tmp.path(), 3, &["wave"]);
+    let good = std::fs::read_to_string(tmp.path().join("wave_001.bvh")).unwrap();
+    let motion = good
+        .lines()
+        .position(|l| l.starts_with("Frame Time"))
+        .unwrap();
+    // The first value of the third frame line.
+    let bad_line = motion + 4;
+    let text: Vec<String> = good
+        .lines()
+        .enumerate()
+        .map(|(i, l)| match i + 1 == bad_line {
+            true => format!("abc {}", l.split_once(' ').unwrap().1),
+            false => l.to_string(),
+        })
+        .collect();
+    let nan = tmp.path().join("nan.bvh");
+    std::fs::write(&nan, text.join("\n") + "\n").unwrap();
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.json");
+    let missing = tmp.path().join("nope.bvh");
+    let runs: [(Vec<&std::ffi::OsStr>, String, &str); 3] = [
+        (
+            vec![
+                "classify".as_ref(),
+                "--model".as_ref(),
+                model.as_ref(),
+                nan.as_os_str(),
+            ],
+            format!("nan.bvh:{bad_line}: \"abc\" is not a number"),
+            "is not a number",
+        ),
+        (
+            vec!["replay".as_ref(), missing.as_os_str()],
+            "nope.bvh: cannot read: No such file".into(),
+            "No such file",
+        ),
+        (
+            vec!["inspect".as_ref(), nan.as_os_str()],
+            format!("nan.bvh:{bad_line}: \"abc\" is not a number"),
+            "is not a number",
+        ),
+    ];
+    for (args, want, once) in runs {
+        let out = mw().args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?}: {err}");
+        assert!(err.contains(&want), "{args:?}: {err}");
+        assert_eq!(
+            err.matches(once).count(),
+            1,
+            "{args:?}: said more than once: {err}"
+        );
+    }
 }
