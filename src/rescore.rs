@@ -245,7 +245,7 @@ impl Rescorer {
     /// Fits the weights to examples `x` (`y.len()` rows of one feature per class, then
     /// one per cue of `cues`) of classes `y` by gradient descent on the mean log loss plus
     /// [`FitConfig::l2`]. Deterministic. Starts from "the nearest class wins" (a negative
-    /// diagonal, the cues unweighed).
+    /// diagonal at the scale that fits that decision best, the cues unweighed).
     pub fn fit(
         classes: Vec<String>,
         cues: Vec<String>,
@@ -281,8 +281,9 @@ impl Rescorer {
             .collect();
         let dims = k * wd + k;
         let mut p = vec![0f64; dims];
+        let start = nearest_scale(&z_rows, y, k, wd);
         for c in 0..k {
-            p[c * wd + c] = -5.0;
+            p[c * wd + c] = -start;
         }
         let (mut m1, mut m2) = (vec![0f64; dims], vec![0f64; dims]);
         let mut g = vec![0f64; dims];
@@ -357,6 +358,35 @@ impl Rescorer {
         r.fit_accuracy = right as f32 / n.max(1) as f32;
         r
     }
+}
+
+/// The scale `s` at which "class `c` scores `−s · x_c`" (the nearest prototype's decision)
+/// fits the examples best, on a grid of quarter octaves from 1 to 256: where the descent of
+/// [`Rescorer::fit`] starts. The log costs of a class and its neighbours differ by tenths, so
+/// that decision is sure of itself only at scales in the tens, farther than a few thousand
+/// small steps reach from a fixed start.
+fn nearest_scale(rows: &[f32], y: &[usize], k: usize, wd: usize) -> f64 {
+    let loss = |s: f64| -> f64 {
+        rows.chunks_exact(wd)
+            .zip(y)
+            .map(|(r, &yi)| {
+                let top = r[..k]
+                    .iter()
+                    .map(|&v| -s * v as f64)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                let sum: f64 = r[..k].iter().map(|&v| (-s * v as f64 - top).exp()).sum();
+                top + sum.ln() + s * r[yi] as f64
+            })
+            .sum()
+    };
+    (0..=32)
+        .map(|i| 2f64.powf(i as f64 / 4.0))
+        .map(|s| (s, loss(s)))
+        .fold(
+            (1.0, f64::INFINITY),
+            |best, (s, l)| if l < best.1 { (s, l) } else { best },
+        )
+        .0
 }
 
 /// The examples a layer learns from: one row per held-out clip, the log of each class's

@@ -244,3 +244,41 @@ fn each_cause_of_an_error_is_said_once() {
         );
     }
 }
+
+#[test]
+fn train_finds_the_performers_or_learns_no_layer_and_says_which() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("clips");
+    dataset(&dir, 3, &["wave", "squat", "bow"]);
+    let train = |csv: &Path, out: &Path| {
+        let o = mw()
+            .args(["train", dir.to_str().unwrap(), "--labels"])
+            .arg(csv)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap();
+        succeeded(&o);
+        (
+            Model::load(out).unwrap(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    // The synthetic labels have a `performer` column: the layers are judged on its groups.
+    let (m, err) = train(&dir.join("labels.csv"), &tmp.path().join("a.json"));
+    assert!(err.contains("groups of column `performer`"), "{err}");
+    assert_eq!(m.training.settings["layers"]["rescore"], true);
+    // Without it, and with file names that hold only the label and a take number, no
+    // grouping is found: no layer is learned, and stderr says why.
+    let csv = std::fs::read_to_string(dir.join("labels.csv")).unwrap();
+    let bare: String = csv
+        .lines()
+        .map(|l| l.rsplit_once(',').unwrap().0.to_string() + "\n")
+        .collect();
+    let bare_csv = dir.join("bare.csv");
+    std::fs::write(&bare_csv, bare).unwrap();
+    let (m, err) = train(&bare_csv, &tmp.path().join("b.json"));
+    assert!(err.contains("not learned"), "{err}");
+    assert!(m.rescore.is_none() && m.accept.is_none());
+    assert_eq!(m.training.settings["layers"]["rescore"], false);
+}
