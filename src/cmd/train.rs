@@ -595,7 +595,7 @@ fn describe_choice(
             if r.cues.is_empty() { "" } else { " and the step rate" },
         ),
         _ => format!(
-            "discriminative layer: none (no candidate was at least as good as the nearest prototype on every held-out group){judged}"
+            "discriminative layer: none, the nearest prototype decides (no candidate beat it on the held-out groups without losing to it on one){judged}"
         ),
     }
 }
