@@ -443,15 +443,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| "writing the model".to_string())?;
     print_summary(&model);
     if let Some(svg) = &args.dendrogram {
-        let names: Vec<String> = files
-            .iter()
-            .map(|f| {
-                f.file_stem()
-                    .unwrap_or_default()
-                    .to_string_lossy()
-                    .into_owned()
-            })
-            .collect();
+        let names = stems(&files);
         crate::plot::dendrogram::draw(&trees, &names, svg)?;
         println!("wrote {}", svg.display());
     }
@@ -504,6 +496,19 @@ pub(crate) fn print_summary(model: &Model) {
     }
 }
 
+/// The files' names without folder or extension.
+fn stems(files: &[PathBuf]) -> Vec<String> {
+    files
+        .iter()
+        .map(|f| {
+            f.file_stem()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned()
+        })
+        .collect()
+}
+
 /// Each clip's group for the held-out trainings, and a line saying where it came from:
 /// the named (or found) column of the labels CSV, else a field of the file names, else
 /// none (the learned layers are then left out).
@@ -528,15 +533,7 @@ fn grouping(
             );
         }
     }
-    let stems: Vec<String> = files
-        .iter()
-        .map(|f| {
-            f.file_stem()
-                .unwrap_or_default()
-                .to_string_lossy()
-                .into_owned()
-        })
-        .collect();
+    let stems = stems(files);
     if let Some(g) = train::groups::from_file_names(&stems, labels) {
         let n = count(&g.groups);
         return (
