@@ -7,8 +7,12 @@
 //! close to the one-hand raises (its other arm barely differs from a rest pose), and a
 //! vigorous walk close to a run; a class whose clips vary more has larger costs for its
 //! own members. Weights over all classes' costs learn those relations: "near both the
-//! left-hand and the right-hand raise means both hands". On the Bandai clips held out by
-//! style it takes clip accuracy from 0.883 to about 0.94 (docs/evaluation.md).
+//! left-hand and the right-hand raise means both hands".
+//!
+//! Such relations hold for the performers they were learned on and may not for the next one,
+//! so [`choose`] keeps a form of the layer only where it did no worse than the nearest
+//! prototype on every training group held out in turn, and prefers the simplest form: the
+//! step-rate cues alone on the nearest prototype's decision ([`Form::Cues`]).
 //!
 //! The examples it learns from must look like what it will be asked about, so they are
 //! costs of clips of a training group *held out* from the model they are measured against
