@@ -70,7 +70,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // The game's skeleton may name and order its channels differently: map by name once.
     let pose_source = synth::skeleton();
     let mut feed = Feed::new(&model.channels);
-    feed.skeleton(&pose_source.channel_names());
+    // Another skeleton (more than a tenth of the model's channels missing) is refused.
+    if let Some(refused) = feed.skeleton(&pose_source.channel_names()).refused {
+        return Err(refused.into());
+    }
 
     let fps = 1.0 / model.frame_time;
     let (take, truth) = synth::stream_data(&StreamConfig {

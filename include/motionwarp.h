@@ -102,7 +102,11 @@ const char *mw_channel_name(const mw_recognizer *r, size_t i);
 // in that order, matched to the model's channels by name (extra ones ignored). A joint may
 // be sent as a quaternion, "Joint.Qw", "Joint.Qx", "Joint.Qy", "Joint.Qz" (any length and
 // sign), instead of the model's Euler channels, or the other way round: it is converted. Returns how
-// many of the model's channels the declaration lacks (they read 0), or -1 on error.
+// many of the model's channels the declaration lacks (they read 0), or -1 on error. A
+// declaration lacking more than a tenth of the model's channels is another skeleton and is
+// refused (-1, `mw_last_error` names the missing joints; retrain on that skeleton, or map its
+// joints onto the model's by name), and `mw_push` then refuses frames until a usable order is
+// declared.
 // Declaring a different order ends the current take (its pending events come out of the
 // next calls). Allocates: call it outside the game loop.
 //
@@ -131,7 +135,8 @@ int mw_set_rate(mw_recognizer *r, double fps);
 // default); `index` is the sender's frame index (gaps up to 0.25 s are bridged, longer ones
 // and jumps back restart the take; repeated and late indices are dropped — all as `serve`
 // does). Returns 1 with an event in `*out`, 0 without
-// one, -1 on error (NULL pointer, `n` not the expected width, a NaN or infinite value).
+// one, -1 on error (NULL pointer, `n` not the expected width, a NaN or infinite value, the
+// order `mw_set_channels` declared refused).
 // Allocates nothing; its work is bounded per call (see `mw_config::budget`).
 //
 // # Safety

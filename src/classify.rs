@@ -106,15 +106,14 @@ impl Verdict {
 /// Why a motion could not be classified at all.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ClassifyError {
-    /// The motion lacks a channel the model needs.
-    #[error("{motion}: has no channel `{channel}`, which the model needs (it was trained on {count} channels)")]
-    MissingChannel {
+    /// The motion lacks more than [`crate::stream::MAX_MISSING_SHARE`] of the model's
+    /// channels: another skeleton (fewer missing channels read 0, as in a stream).
+    #[error("{motion}: {why}")]
+    Skeleton {
         /// The motion's source.
         motion: String,
-        /// The missing channel.
-        channel: String,
-        /// Channels the model needs.
-        count: usize,
+        /// What it lacks.
+        why: crate::stream::Unusable,
     },
     /// The motion's frame rate is not the model's.
     #[error("{motion}: frame time {found} s, but the model was trained at {expected} s per frame (resample the input)")]
@@ -1530,24 +1529,29 @@ impl Classifier {
                 expected: self.frame_time,
             });
         }
-        let mut idx = Vec::with_capacity(self.channels.len());
-        for ch in &self.channels {
-            match m.index_of(ch) {
-                Some(k) => idx.push(k),
-                None => {
-                    return Err(ClassifyError::MissingChannel {
-                        motion: m.source.clone(),
-                        channel: ch.clone(),
-                        count: self.channels.len(),
-                    })
-                }
+        let idx: Vec<Option<usize>> = self.channels.iter().map(|c| m.index_of(c)).collect();
+        let missing: Vec<&str> = idx
+            .iter()
+            .zip(&self.channels)
+            .filter(|(k, _)| k.is_none())
+            .map(|(_, c)| c.as_str())
+            .collect();
+        crate::stream::check_missing(&missing, self.channels.len()).map_err(|why| {
+            ClassifyError::Skeleton {
+                motion: m.source.clone(),
+                why,
             }
-        }
+        })?;
         let mut raw = std::mem::take(&mut self.raw);
         raw.clear();
         for t in 0..m.frames() {
             let f = m.frame(t);
             for &k in &idx {
+                // A channel missing (at most the share allowed) reads 0, as in a stream.
+                let Some(k) = k else {
+                    raw.push(0.0);
+                    continue;
+                };
                 if !f[k].is_finite() {
                     self.raw = raw;
                     return Err(ClassifyError::NotFinite {

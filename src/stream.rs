@@ -307,6 +307,82 @@ impl Mapping {
     }
 }
 
+/// Largest share of the model's channels a skeleton (a sender's declaration, a clip's
+/// hierarchy) may lack and still be used: up to this share the missing channels read 0 (the
+/// rest value of an Euler angle), so a skeleton without a finger or a toe still classifies;
+/// beyond it the skeleton is another skeleton, whose zeros would be classified as the model's
+/// gestures, and it is refused ([`check_skeleton`]). 0.1: more than 10 % missing is refused.
+pub const MAX_MISSING_SHARE: f64 = 0.1;
+
+/// Most missing joints an [`Unusable`] message names; the rest are counted.
+const NAMED_JOINTS: usize = 8;
+
+/// A skeleton lacking more than [`MAX_MISSING_SHARE`] of the model's channels.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Unusable {
+    /// The model's channels the skeleton lacks.
+    pub missing: usize,
+    /// The model's channels.
+    pub of: usize,
+    /// The joints of the missing channels, in the model's order (each once).
+    pub joints: Vec<String>,
+}
+
+impl fmt::Display for Unusable {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "the skeleton lacks {} of the model's {} channels (more than {} % is refused), \
+             in the joints ",
+            self.missing,
+            self.of,
+            MAX_MISSING_SHARE * 100.0
+        )?;
+        for (i, j) in self.joints.iter().take(NAMED_JOINTS).enumerate() {
+            let j: String = j.chars().take(48).collect();
+            write!(f, "{}{j}", if i == 0 { "" } else { ", " })?;
+        }
+        if self.joints.len() > NAMED_JOINTS {
+            write!(f, " and {} more", self.joints.len() - NAMED_JOINTS)?;
+        }
+        f.write_str(
+            ": it is another skeleton than the model's; retrain on that skeleton, or map its \
+             joints onto the model's by name",
+        )
+    }
+}
+
+impl std::error::Error for Unusable {}
+
+/// Whether a skeleton lacking `missing` (channel names) of the model's `of` channels may be
+/// used: refused when more than [`MAX_MISSING_SHARE`] of them are missing.
+pub fn check_missing(missing: &[&str], of: usize) -> Result<(), Unusable> {
+    if (missing.len() as f64) <= MAX_MISSING_SHARE * of as f64 {
+        return Ok(());
+    }
+    let mut joints: Vec<String> = Vec::new();
+    for m in missing {
+        let j = m.rsplit_once('.').map_or(*m, |(j, _)| j);
+        if !joints.iter().any(|k| k == j) {
+            joints.push(j.to_string());
+        }
+    }
+    Err(Unusable {
+        missing: missing.len(),
+        of,
+        joints,
+    })
+}
+
+/// Whether the channels `declared` (a sender's or a clip's, by name; joints in the other
+/// rotation form count as present, see [`Mapping`]) may feed a model of the channels `wanted`.
+pub fn check_skeleton(declared: &[String], wanted: &[String]) -> Result<(), Unusable> {
+    check_missing(
+        &Mapping::new(declared, wanted).missing(wanted),
+        wanted.len(),
+    )
+}
+
 /// Why a frame was not taken.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum DropReason {
@@ -318,15 +394,19 @@ pub enum DropReason {
     Late,
     /// The frame index equals the last one taken.
     Duplicate,
+    /// The declared skeleton was refused: it lacks more than [`MAX_MISSING_SHARE`] of the
+    /// model's channels. Frames are dropped until a usable skeleton is declared.
+    UnusableSkeleton,
 }
 
 impl DropReason {
     /// Every reason, for counters.
-    pub const ALL: [DropReason; 4] = [
+    pub const ALL: [DropReason; 5] = [
         DropReason::NoSkeleton,
         DropReason::WrongWidth,
         DropReason::Late,
         DropReason::Duplicate,
+        DropReason::UnusableSkeleton,
     ];
 
     /// Stable short name for counters and logs.
@@ -336,6 +416,7 @@ impl DropReason {
             DropReason::WrongWidth => "wrong_width",
             DropReason::Late => "late",
             DropReason::Duplicate => "duplicate",
+            DropReason::UnusableSkeleton => "unusable_skeleton",
         }
     }
 }
@@ -353,7 +434,12 @@ pub struct SkeletonChange {
     pub changed: bool,
     /// Model channels this sender lacks, reported on the first declaration that lacks them (and
     /// again only if the set changes), so a bridge repeating its skeleton does not flood the log.
+    /// Only for a skeleton taken (lacking at most [`MAX_MISSING_SHARE`]).
     pub newly_missing: Option<Vec<String>>,
+    /// The skeleton was refused ([`check_skeleton`]): its frames are dropped
+    /// ([`DropReason::UnusableSkeleton`]) until a usable one is declared. Reported on each
+    /// new declaration, not on its repeats.
+    pub refused: Option<Unusable>,
 }
 
 /// A frame index jump backwards larger than this many frames is a restarted sender (a bridge
@@ -369,6 +455,8 @@ pub struct Feed {
     mapping: Option<Mapping>,
     declared: Vec<String>,
     reported_missing: Option<Vec<String>>,
+    /// The declared skeleton was refused: frames are dropped until another is declared.
+    refused: bool,
     last_index: Option<i64>,
     next_auto: i64,
     out: Vec<f32>,
@@ -402,6 +490,7 @@ impl Feed {
             mapping: None,
             declared: Vec::new(),
             reported_missing: None,
+            refused: false,
             last_index: None,
             next_auto: 0,
             out: vec![0.0; wanted.len()],
@@ -432,24 +521,37 @@ impl Feed {
         self.mapping.as_ref()
     }
 
-    /// Takes a skeleton declaration. Repeats of the same skeleton change nothing.
+    /// Takes a skeleton declaration. Repeats of the same skeleton change nothing. A skeleton
+    /// lacking more than [`MAX_MISSING_SHARE`] of the model's channels is refused
+    /// ([`SkeletonChange::refused`]): the previous mapping is forgotten and every frame is
+    /// dropped until a usable skeleton comes.
     pub fn skeleton(&mut self, channels: &[String]) -> SkeletonChange {
-        if self.mapping.is_some() && self.declared == channels {
+        if (self.mapping.is_some() || self.refused) && self.declared == channels {
             return SkeletonChange::default();
         }
         let m = Mapping::new(channels, &self.wanted);
-        let missing: Vec<String> = m
-            .missing(&self.wanted)
-            .into_iter()
-            .map(String::from)
-            .collect();
+        let missing = m.missing(&self.wanted);
+        if let Err(u) = check_missing(&missing, self.wanted.len()) {
+            let changed = self.mapping.is_some() || !self.refused;
+            self.declared = channels.to_vec();
+            self.mapping = None;
+            self.refused = true;
+            self.last_index = None;
+            return SkeletonChange {
+                changed,
+                newly_missing: None,
+                refused: Some(u),
+            };
+        }
+        let missing: Vec<String> = missing.into_iter().map(String::from).collect();
         let newly_missing = (!missing.is_empty()
             && self.reported_missing.as_ref() != Some(&missing))
         .then(|| missing.clone());
         if !missing.is_empty() {
             self.reported_missing = Some(missing);
         }
-        let changed = self.mapping.as_ref() != Some(&m);
+        let changed = self.refused || self.mapping.as_ref() != Some(&m);
+        self.refused = false;
         self.declared = channels.to_vec();
         self.mapping = Some(m);
         if changed {
@@ -458,7 +560,13 @@ impl Feed {
         SkeletonChange {
             changed,
             newly_missing,
+            refused: None,
         }
+    }
+
+    /// Whether the declared skeleton was refused (its frames are dropped).
+    pub fn refused(&self) -> bool {
+        self.refused
     }
 
     /// Forgets the frame numbering (a new take): the next frame may carry any index. The
@@ -474,6 +582,9 @@ impl Feed {
         index: Option<i64>,
         values: &[f32],
     ) -> Result<Accepted<'_>, DropReason> {
+        if self.refused {
+            return Err(DropReason::UnusableSkeleton);
+        }
         let identity;
         let mapping = match &self.mapping {
             Some(m) if m.width == values.len() => m,
@@ -652,16 +763,80 @@ mod tests {
         assert_eq!(g.frame(None, &[10.0, 10.0]).unwrap().values, &[1.0, 10.0]);
     }
 
+    /// The channels `J0.Xrotation` … of `joints` joints, three each.
+    fn body(joints: usize) -> Vec<String> {
+        (0..joints)
+            .flat_map(|j| ["Z", "X", "Y"].map(|a| format!("J{j}.{a}rotation")))
+            .collect()
+    }
+
     #[test]
     fn missing_channels_reported_once_and_repeats_change_nothing() {
-        let mut f = Feed::new(&s(&["A.X", "B.Y"]));
-        let first = f.skeleton(&s(&["A.X"]));
-        assert_eq!(first.newly_missing, Some(s(&["B.Y"])));
-        assert!(first.changed);
-        assert_eq!(f.skeleton(&s(&["A.X"])), SkeletonChange::default());
+        // 30 channels, one missing (3 %): taken, the missing one reads 0.
+        let wanted = body(10);
+        let mut f = Feed::new(&wanted);
+        let some: Vec<String> = wanted[1..].to_vec();
+        let first = f.skeleton(&some);
+        assert_eq!(first.newly_missing, Some(vec![wanted[0].clone()]));
+        assert!(first.changed && first.refused.is_none());
+        assert_eq!(f.skeleton(&some), SkeletonChange::default());
         // a different skeleton lacking the same channel re-maps but does not re-report
-        let other = f.skeleton(&s(&["Q.Q", "A.X"]));
-        assert!(other.changed && other.newly_missing.is_none());
-        assert_eq!(f.frame(Some(0), &[7.0, 1.0]).unwrap().values, &[1.0, 0.0]);
+        let mut other = s(&["Q.Q"]);
+        other.extend(some.iter().cloned());
+        let ch = f.skeleton(&other);
+        assert!(ch.changed && ch.newly_missing.is_none() && ch.refused.is_none());
+        let frame: Vec<f32> = (0..other.len()).map(|i| i as f32).collect();
+        let a = f.frame(Some(0), &frame).unwrap();
+        assert_eq!(a.values[0], 0.0);
+        assert_eq!(a.values[1], 1.0);
+    }
+
+    #[test]
+    fn a_skeleton_missing_most_channels_is_refused_until_a_usable_one_comes() {
+        let wanted = body(20);
+        let mut f = Feed::new(&wanted);
+        // A usable skeleton first, and a frame taken.
+        assert!(f.skeleton(&wanted).refused.is_none());
+        assert!(f.frame(Some(0), &[1.0; 60]).is_ok());
+        // Another skeleton: only J0 and J1 of the model's joints, plus its own.
+        let mut other: Vec<String> = wanted[..6].to_vec();
+        other.extend(s(&["Hips.Zrotation", "Hips.Xrotation"]));
+        let ch = f.skeleton(&other);
+        assert!(ch.changed && ch.newly_missing.is_none());
+        let u = ch.refused.expect("refused");
+        assert_eq!((u.missing, u.of, u.joints.len()), (54, 60, 18));
+        assert_eq!(u.joints[0], "J2");
+        let text = u.to_string();
+        assert!(
+            text.contains("lacks 54 of the model's 60 channels"),
+            "{text}"
+        );
+        assert!(text.contains("J2, J3, J4"), "{text}");
+        assert!(text.contains("and 10 more"), "{text}");
+        assert!(
+            text.contains("retrain on that skeleton, or map its joints"),
+            "{text}"
+        );
+        assert!(f.refused());
+        // Its frames, and frames of the model's width, are dropped.
+        assert_eq!(
+            f.frame(Some(1), &[0.0; 8]).unwrap_err(),
+            DropReason::UnusableSkeleton
+        );
+        assert_eq!(
+            f.frame(Some(2), &[0.0; 60]).unwrap_err(),
+            DropReason::UnusableSkeleton
+        );
+        // Its repeats change nothing and are not reported again.
+        assert_eq!(f.skeleton(&other), SkeletonChange::default());
+        // A usable skeleton is taken again.
+        let ch = f.skeleton(&wanted);
+        assert!(ch.changed && ch.refused.is_none());
+        assert!(f.frame(Some(0), &[1.0; 60]).is_ok());
+        // The share: 6 of 60 missing (10 %) is taken, 7 is not.
+        assert!(check_missing(&["a.X"; 6], 60).is_ok());
+        assert!(check_missing(&["a.X"; 7], 60).is_err());
+        assert!(check_skeleton(&wanted[3..], &wanted).is_ok());
+        assert!(check_skeleton(&wanted[7..], &wanted).is_err());
     }
 }

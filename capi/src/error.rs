@@ -32,6 +32,8 @@ pub(crate) enum Failure {
     NotFinite(usize, f32),
     /// An earlier call panicked on this handle; its state cannot be trusted.
     Poisoned,
+    /// The channels `mw_set_channels` declared were refused (too many of the model's missing).
+    Refused,
     /// Anything else, already worded.
     Message(String),
 }
@@ -56,6 +58,10 @@ impl fmt::Display for Failure {
             Failure::NotFinite(i, x) => {
                 write!(f, "mw_push: value {i} is {x}, expected a finite number")
             }
+            Failure::Refused => f.write_str(
+                "mw_push: the channels given to mw_set_channels were refused (they lack too \
+                 many of the model's channels); declare a usable order first",
+            ),
             Failure::Poisoned => f.write_str(
                 "this recogniser panicked in an earlier call and cannot be used: mw_close it",
             ),

@@ -79,13 +79,20 @@ impl mw_recognizer {
 
     /// Declares the sender's channel order (as `/mocap/skeleton` does for `serve`); returns
     /// how many of the model's channels it lacks (they read 0). A different order ends the
-    /// current take, as in `serve`.
-    pub(crate) fn declare(&mut self, channels: Vec<String>) -> usize {
+    /// current take, as in `serve`. A declaration lacking more than
+    /// `motionwarp::stream::MAX_MISSING_SHARE` of the model's channels is refused (the
+    /// message names the missing joints), and frames are refused until a usable one comes.
+    pub(crate) fn declare(&mut self, channels: Vec<String>) -> Result<usize, Failure> {
         let queue = &mut self.queue;
         self.stream.skeleton(&channels, &mut |e| enqueue(queue, e));
+        let feed = self.stream.feed();
+        if let Err(u) = mw::stream::check_skeleton(&channels, feed.wanted()) {
+            self.declared = Some(channels);
+            return Err(Failure::Message(format!("mw_set_channels: {u}")));
+        }
         self.declared = Some(channels);
         let feed = self.stream.feed();
-        feed.mapping().map_or(0, |m| m.missing(feed.wanted()).len())
+        Ok(feed.mapping().map_or(0, |m| m.missing(feed.wanted()).len()))
     }
 
     /// Declares the rate the sender's frames come at (as `/mocap/rate` does for `serve`;
@@ -123,6 +130,7 @@ impl mw_recognizer {
                     declared: true,
                 })
             }
+            Err(DropReason::UnusableSkeleton) => return Err(Failure::Refused),
             // Dropped, as `serve` drops them; an event already queued still comes out.
             Err(DropReason::Late | DropReason::Duplicate) => {}
         }

@@ -164,16 +164,32 @@ fn bad_arguments_give_minus_one_or_null_and_say_why() {
         fails(mw_set_channels(r, list.as_ptr(), 2), -1, "names[1] is NULL");
         fails(mw_set_channels(r, list.as_ptr(), 0), -1, "n is 0");
         fails(mw_set_channels(null_r, list.as_ptr(), 1), -1, "r is NULL");
-        // One declared channel: 50 of the model's are missing, frames are one value wide.
-        assert_eq!(mw_set_channels(r, list.as_ptr(), 1), 50);
+        // One declared channel: 50 of the model's are missing, another skeleton: refused,
+        // with the joints named, and its frames too.
+        fails(
+            mw_set_channels(r, list.as_ptr(), 1),
+            -1,
+            "lacks 50 of the model's 51 channels",
+        );
+        let text = last_error();
+        assert!(text.contains("retrain on that skeleton"), "{text}");
+        assert!(text.contains("in the joints Hips, "), "{text}");
+        fails(
+            mw_push(r, frame.as_ptr(), 1, 0, &mut ev),
+            -1,
+            "mw_set_channels were refused",
+        );
+        // 46 of the model's channels, 5 missing (under a tenth): taken, frames 46 wide.
+        let names: Vec<*const c_char> = (5..n).map(|i| mw_channel_name(r, i)).collect();
+        assert_eq!(mw_set_channels(r, names.as_ptr(), names.len()), 5);
         fails(
             mw_push(r, frame.as_ptr(), n, 0, &mut ev),
             -1,
-            "frame of 51 values, but mw_set_channels declared 1 channels",
+            "frame of 51 values, but mw_set_channels declared 46 channels",
         );
-        assert_eq!(mw_push(r, frame.as_ptr(), 1, 0, &mut ev), 0);
+        assert_eq!(mw_push(r, frame.as_ptr(), 46, 0, &mut ev), 0);
         // A failed call leaves the handle usable.
-        assert_eq!(mw_push(r, frame.as_ptr(), 1, 1, &mut ev), 0);
+        assert_eq!(mw_push(r, frame.as_ptr(), 46, 1, &mut ev), 0);
         mw_close(r);
         mw_close(std::ptr::null_mut());
     }

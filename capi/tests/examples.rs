@@ -213,7 +213,8 @@ fn the_c_and_python_examples_refuse_a_take_they_cannot_label() {
     let cases = [
         (
             &other,
-            "lacks 51 of the model's 51 channels: Hips.Zrotation",
+            "lacks 51 of the model's 51 channels (more than 10 % is refused), in the joints \
+             Hips, Spine",
         ),
         (&fast, "120.000 fps, the model 30.000 fps"),
         (&nan, "abc"),

@@ -429,7 +429,13 @@ fn file_streams(a: &StreamArgs, model: &Model) -> anyhow::Result<(Vec<Take>, Vec
     let Some(dir) = &a.clips else {
         let names = synth::skeleton().channel_names();
         let mut feed = Feed::new(&model.channels);
-        let missing = feed.skeleton(&names).newly_missing.unwrap_or_default();
+        let change = feed.skeleton(&names);
+        if let Some(u) = change.refused {
+            bail!(
+                "the synthetic skeleton: {u}; give the model's clips with --clips DIR --labels CSV"
+            );
+        }
+        let missing = change.newly_missing.unwrap_or_default();
         if !missing.is_empty() {
             bail!(
                 "the model takes {} channels the synthetic skeleton lacks ({}…): give its \

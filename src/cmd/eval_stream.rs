@@ -156,6 +156,8 @@ fn load(
         .map(|f| -> Result<RawClip> {
             let (label, group) = labels.get(f)?;
             let data = bvh::read(f)?;
+            motionwarp::stream::check_skeleton(&data.skeleton.channel_names(), &model.channels)
+                .map_err(|u| anyhow::anyhow!("{}: {u}", f.display()))?;
             let values = data.channels_named(&model.channels).map_err(|c| {
                 anyhow::anyhow!("{}: has no channel `{c}`, which the model needs", f.display())
             })?;

@@ -1038,17 +1038,7 @@ impl<'a> Worker<'a> {
                 for e in out {
                     self.emit(&name, e);
                 }
-                if let Some(missing) = change.newly_missing {
-                    if let Some(held) = self.missing_log.allow() {
-                        warn!(
-                            "performer {} lacks {} of the model's channels; they read 0: {}{}",
-                            shown(&name),
-                            missing.len(),
-                            limit::cut(&missing.join(", ")),
-                            held_note(held)
-                        );
-                    }
-                }
+                self.report_skeleton(&name, change);
             }
             Work::Frame(name, index, values, queued) => {
                 queued.fetch_sub(1, Ordering::Relaxed);
@@ -1193,12 +1183,39 @@ impl<'a> Worker<'a> {
                     (p.said_rate, p.timed) = (said_rate, timed);
                     if let Some(d) = declared {
                         // A fresh spotter: nothing is pending to decide.
-                        let _ = p.stream.skeleton(&d, &mut |_| {});
+                        let change = p.stream.skeleton(&d, &mut |_| {});
                         p.declared = Some(d);
+                        self.report_skeleton(&name, change);
                     }
                 }
             }
             Work::Shutdown => {}
+        }
+    }
+
+    /// Logs (rate-limited) what a skeleton declaration lacks: a few channels, which read 0, or
+    /// so many that the skeleton is refused and its frames are dropped (counted as
+    /// `unusable_skeleton`).
+    fn report_skeleton(&self, name: &str, change: crate::stream::SkeletonChange) {
+        if let Some(u) = change.refused {
+            if let Some(held) = self.missing_log.allow() {
+                warn!(
+                    "performer {} refused: {u}; its frames are dropped (counted as \
+                     unusable_skeleton) until it declares a usable skeleton{}",
+                    shown(name),
+                    held_note(held)
+                );
+            }
+        } else if let Some(missing) = change.newly_missing {
+            if let Some(held) = self.missing_log.allow() {
+                warn!(
+                    "performer {} lacks {} of the model's channels; they read 0: {}{}",
+                    shown(name),
+                    missing.len(),
+                    limit::cut(&missing.join(", ")),
+                    held_note(held)
+                );
+            }
         }
     }
 }

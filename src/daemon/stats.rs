@@ -127,6 +127,9 @@ pub struct Stats {
     pub late: Counter,
     /// Frames dropped: same index as the last one taken.
     pub duplicate: Counter,
+    /// Frames dropped: their performer's skeleton was refused (it lacks more than
+    /// [`crate::stream::MAX_MISSING_SHARE`] of the model's channels).
+    pub unusable_skeleton: Counter,
     /// Frames dropped because a worker's queue was full, or the performer already held its
     /// fair share of it.
     pub overload: Counter,
@@ -183,6 +186,7 @@ impl Stats {
             DropReason::WrongWidth => self.wrong_width.inc(),
             DropReason::Late => self.late.inc(),
             DropReason::Duplicate => self.duplicate.inc(),
+            DropReason::UnusableSkeleton => self.unusable_skeleton.inc(),
         };
     }
 
@@ -207,6 +211,7 @@ impl Stats {
                 wrong_width: self.wrong_width.get(),
                 late: self.late.get(),
                 duplicate: self.duplicate.get(),
+                unusable_skeleton: self.unusable_skeleton.get(),
                 overload: self.overload.get(),
                 not_allowed: self.not_allowed.get(),
                 performers_refused: self.performers_refused.get(),
@@ -247,6 +252,8 @@ pub struct Dropped {
     pub late: u64,
     /// Duplicate.
     pub duplicate: u64,
+    /// The performer's skeleton was refused (it lacks too many of the model's channels).
+    pub unusable_skeleton: u64,
     /// Worker queue full, or the performer's fair share of it.
     pub overload: u64,
     /// Source address outside `--allow`.
@@ -312,7 +319,8 @@ impl StatsSnapshot {
             "counters: packets={} frames={} taken={} missed={} gaps={} off_pace={} events={} \
              performers={} evicted={} silence_flushes={} write_errors={} \
              dropped: malformed={} too_deep={} unknown_address={} bad_arguments={} \
-             name_too_long={} no_skeleton={} wrong_width={} late={} duplicate={} overload={} \
+             name_too_long={} no_skeleton={} wrong_width={} late={} duplicate={} \
+             unusable_skeleton={} overload={} \
              not_allowed={} performers_refused={} events={} at_stop={} pending_at_stop={} \
              rounds={} round_p50_us={} round_p99_us={}",
             self.packets,
@@ -335,6 +343,7 @@ impl StatsSnapshot {
             d.wrong_width,
             d.late,
             d.duplicate,
+            d.unusable_skeleton,
             d.overload,
             d.not_allowed,
             d.performers_refused,

@@ -669,3 +669,47 @@ fn a_performer_whose_numbers_outpace_the_assumed_rate_is_counted_once() {
     assert_eq!(snap.off_pace, 1, "{snap:?}");
     h.shutdown();
 }
+
+#[test]
+fn a_skeleton_lacking_most_of_the_models_channels_is_refused_and_its_frames_counted() {
+    let model = corpus("model/valid-one-cluster.json");
+    let channels = crate::model::Model::load(&model).unwrap().channels;
+    assert_eq!(channels.len(), 51);
+    let h = serve(&model);
+    let s = sender();
+    let to = h.local_addr();
+    // Another skeleton: its own joints and only the model's hips.
+    let mut other: Vec<String> = channels[..3].to_vec();
+    other.extend((0..40).map(|i| format!("joint_{i}.Zrotation")));
+    s.send_to(&osc::encode_skeleton("cmu", &other), to).unwrap();
+    for t in 0..5 {
+        s.send_to(&osc::encode_frame("cmu", t, &vec![0.5; other.len()]), to)
+            .unwrap();
+    }
+    // Frames of the model's width are refused as well while the skeleton stands.
+    s.send_to(&osc::encode_frame("cmu", 5, &[0.5; 51]), to)
+        .unwrap();
+    let snap = wait_for(h.stats(), |s| s.dropped.unusable_skeleton == 6);
+    assert_eq!(
+        (snap.dropped.unusable_skeleton, snap.frames_taken),
+        (6, 0),
+        "{snap:?}"
+    );
+    // One channel of 51 missing: taken as before (it reads 0), and the same performer's
+    // frames are taken again.
+    let most: Vec<String> = channels[1..].to_vec();
+    s.send_to(&osc::encode_skeleton("cmu", &most), to).unwrap();
+    for t in 0..3 {
+        s.send_to(&osc::encode_frame("cmu", t, &[0.5; 50]), to)
+            .unwrap();
+    }
+    let snap = wait_for(h.stats(), |s| s.frames_taken == 3);
+    assert_eq!(
+        (snap.dropped.unusable_skeleton, snap.frames_taken),
+        (6, 3),
+        "{snap:?}"
+    );
+    // The receiver is alive and the table did not grow.
+    assert_eq!(snap.performers, 1, "{snap:?}");
+    h.shutdown();
+}

@@ -282,3 +282,57 @@ fn train_finds_the_performers_or_learns_no_layer_and_says_which() {
     assert!(m.rescore.is_none() && m.accept.is_none());
     assert_eq!(m.training.settings["layers"]["rescore"], false);
 }
+
+#[test]
+fn classify_refuses_another_skeleton_naming_its_missing_joints_and_takes_one_lacking_a_hand() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = SynthConfig {
+        per_class: 1,
+        seed: 3,
+        classes: vec!["wave".into()],
+        ..SynthConfig::default()
+    };
+    let files = synth::write_dataset(tmp.path(), &cfg).unwrap();
+    let text = std::fs::read_to_string(&files[0]).unwrap();
+    assert!(text.contains("ROOT Hips") && text.contains("JOINT Hand_L"));
+    // Every joint renamed: another skeleton.
+    let other = tmp.path().join("other.bvh");
+    std::fs::write(
+        &other,
+        text.replace("ROOT ", "ROOT cmu_")
+            .replace("JOINT ", "JOINT cmu_"),
+    )
+    .unwrap();
+    // One hand renamed: 3 of the model's 51 channels missing.
+    let handless = tmp.path().join("handless.bvh");
+    std::fs::write(&handless, text.replace("JOINT Hand_L", "JOINT Glove_L")).unwrap();
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.json");
+    let out = mw()
+        .args(["classify", "--model", model])
+        .arg(&other)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    for says in [
+        "other.bvh",
+        "lacks 51 of the model's 51 channels",
+        "in the joints Hips, Spine, Chest",
+        "more",
+        "retrain on that skeleton, or map its joints onto the model's by name",
+    ] {
+        assert!(err.contains(says), "{says:?} in {err}");
+    }
+    let out = mw()
+        .args(["classify", "--model", model, "--json"])
+        .arg(&handless)
+        .output()
+        .unwrap();
+    let stdout = stdout_of(&out);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("handless.bvh"), "{stdout}");
+}
