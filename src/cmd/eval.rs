@@ -485,6 +485,14 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
             let mut proto_pred = vec![None; data.motions.len()];
             let mut clusters = Vec::new();
             let mut probes = Vec::new();
+            let fold_count = {
+                let mut g: Vec<&String> = groups.iter().collect();
+                g.sort();
+                g.dedup();
+                g.len()
+            };
+            let stage = super::progress::Stage::new("eval: folds", "");
+            let mut folds_done = 0;
             let open =
                 eval::leave_one_group_out::<_, _, _, anyhow::Error>(&data.labels, groups, |f| {
                     let fold_start = Instant::now();
@@ -535,15 +543,18 @@ fn run_model(args: &Args, path: &Path) -> Result<()> {
                     }
                     if !args.json {
                         // This fold's time (training and testing), not the run's so far.
-                        eprintln!(
+                        stage.println(&format!(
                             "held out {}: {} clusters, {:.0} s",
                             f.group,
                             m.clusters.len(),
                             fold_start.elapsed().as_secs_f64()
-                        );
+                        ));
                     }
+                    folds_done += 1;
+                    stage.update(folds_done, fold_count);
                     Ok(o)
                 })?;
+            stage.finish();
             let closed =
                 eval::leave_one_group_out::<_, _, _, anyhow::Error>(&data.labels, groups, |f| {
                     Ok(f.test.iter().map(|&i| closed_pred[i].clone()).collect())

@@ -311,6 +311,12 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
         /// threshold and the inner event F1 (no rule: `None`).
         rule: Option<(f32, f32, f32)>,
     }
+    let stage = super::progress::Stage::new("eval --stream: folds", "");
+    let folds_done = std::sync::atomic::AtomicUsize::new(0);
+    let fold_done = || {
+        let done = folds_done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        stage.update(done, groups.len());
+    };
     let folds: Vec<FoldOut> = groups
         .par_iter()
         .map(|g| -> Result<FoldOut> {
@@ -446,6 +452,7 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
                 idle_events = events.len();
                 idle_minutes = (v.len() / w) as f64 / fps as f64 / 60.0;
             }
+            fold_done();
             Ok(FoldOut {
                 rows,
                 idle_events,
@@ -458,6 +465,7 @@ pub fn run(args: &super::eval::Args, stream: &StreamArgs, training: &[String]) -
             })
         })
         .collect::<Result<_>>()?;
+    stage.finish();
 
     let mut json_folds = Vec::new();
     let mut pooled: Vec<StreamScore> = vec![StreamScore::default(); stream.gap.len()];

@@ -15,6 +15,7 @@ pub mod generate;
 pub mod inspect;
 mod labels;
 pub mod plot;
+mod progress;
 mod rate;
 pub mod replay;
 pub mod serve;

@@ -6,7 +6,6 @@ use motionwarp::bvh::{self, Selection};
 use motionwarp::model::Model;
 use motionwarp::motion::Motion;
 use motionwarp::train::{self, Priors, TrainConfig};
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `motionwarp train`.
@@ -325,24 +324,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         cfg.channels = Some(ch);
     }
 
-    let bar = std::io::stderr().is_terminal().then(|| {
-        let pb = indicatif::ProgressBar::new(0);
-        pb.set_style(
-            indicatif::ProgressStyle::with_template(
-                "δ matrix {bar:40} {pos}/{len} pairs  {elapsed_precise} elapsed, ETA {eta}",
-            )
-            .expect("a valid template"),
-        );
-        pb
-    });
-    let progress = |done: usize, total: usize| {
-        if let Some(pb) = &bar {
-            if pb.length() != Some(total as u64) {
-                pb.set_length(total as u64);
-            }
-            pb.set_position(done as u64);
-        }
-    };
+    let delta = super::progress::Stage::many("train: δ matrix", "pairs");
+    let progress = |done: usize, total: usize| delta.update(done, total);
     // Each clip's group for the held-out trainings.
     let groups = match &labels {
         Some(l) if !args.no_rescore || !args.no_accept_rule || args.learn_joint_weights => {
@@ -391,9 +374,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &train::FitOptions::default(),
         &progress,
     )?;
-    if let Some(pb) = &bar {
-        pb.finish_and_clear();
-    }
+    delta.finish();
     model.learned_weights = learned;
     if let Some(labels) = &labels {
         let t = std::time::Instant::now();
@@ -401,8 +382,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             rescore: (layers_learned && !args.no_rescore).then(Default::default),
             accept: (layers_learned && !args.no_accept_rule).then(Default::default),
         };
-        let report = train::fit_layers(&mut model, &clips, labels, &groups, &cfg, &layers)
-            .map_err(anyhow::Error::msg)?;
+        let stage = super::progress::Stage::new("train: held-out models", "");
+        let report = train::fit_layers_with_progress(
+            &mut model,
+            &clips,
+            labels,
+            &groups,
+            &cfg,
+            &layers,
+            &|done, total| stage.update(done, total),
+        )
+        .map_err(anyhow::Error::msg)?;
+        stage.finish();
         // Whether each layer was asked for: `eval` learns it again in its folds when it was,
         // even where the whole set's judgement left it out.
         model.training.settings["layers"] = serde_json::json!({

@@ -30,7 +30,21 @@ pub fn held_out(
     groups: &[String],
     cfg: &TrainConfig,
 ) -> Result<Vec<HeldOut>, TrainError> {
+    held_out_with_progress(clips, labels, groups, cfg, &|_, _| {})
+}
+
+/// [`held_out`], calling `progress(done, total)` (from worker threads) once before the first
+/// training, `(0, total)`, and once as each held-out group's model is trained (or skipped),
+/// `total` being the number of groups. Progress changes nothing in the models.
+pub fn held_out_with_progress(
+    clips: &[Motion],
+    labels: &[String],
+    groups: &[String],
+    cfg: &TrainConfig,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Vec<HeldOut>, TrainError> {
     use rayon::prelude::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
     let mut names: Vec<&String> = groups.iter().collect();
     names.sort();
     names.dedup();
@@ -46,17 +60,23 @@ pub fn held_out(
     let mut names: Vec<&String> = groups.iter().collect();
     names.sort();
     names.dedup();
+    let total = names.len();
+    let done = AtomicUsize::new(0);
+    progress(0, total);
+    let tick = || progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
     let folds: Vec<Option<HeldOut>> = names
         .par_iter()
         .map(|&g| -> Result<Option<HeldOut>, TrainError> {
             let (train, test): (Vec<usize>, Vec<usize>) =
                 (0..clips.len()).partition(|&i| &groups[i] != g);
             if train.is_empty() {
+                tick();
                 return Ok(None);
             }
             let c: Vec<Motion> = train.iter().map(|&i| clips[i].clone()).collect();
             let l: Vec<String> = train.iter().map(|&i| labels[i].clone()).collect();
             let model = fit(&c, Some(&l), cfg, &|_, _| {})?;
+            tick();
             Ok(Some(HeldOut {
                 group: g.clone(),
                 model,

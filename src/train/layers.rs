@@ -3,7 +3,7 @@
 //! and spotting's acceptance rule ([`crate::accept`]). Training them apart would train
 //! the held-out models twice.
 
-use super::{held_out, TrainConfig};
+use super::TrainConfig;
 use crate::model::Model;
 use crate::motion::Motion;
 
@@ -47,11 +47,28 @@ pub fn fit_layers(
     cfg: &TrainConfig,
     layers: &Layers,
 ) -> Result<LayerReport, String> {
+    fit_layers_with_progress(model, clips, labels, groups, cfg, layers, &|_, _| {})
+}
+
+/// [`fit_layers`], calling `progress(done, total)` (from worker threads) as the held-out
+/// models are trained ([`super::held_out_with_progress`]: one call per held-out group, the
+/// longest part of the work); not called when no layer is asked for. Progress changes
+/// nothing in the model.
+pub fn fit_layers_with_progress(
+    model: &mut Model,
+    clips: &[Motion],
+    labels: &[String],
+    groups: &[String],
+    cfg: &TrainConfig,
+    layers: &Layers,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<LayerReport, String> {
     let mut report = LayerReport::default();
     if layers.rescore.is_none() && layers.accept.is_none() {
         return Ok(report);
     }
-    let folds = held_out(clips, labels, groups, cfg).map_err(|e| e.to_string())?;
+    let folds = super::held_out_with_progress(clips, labels, groups, cfg, progress)
+        .map_err(|e| e.to_string())?;
     if let Some(lc) = &layers.rescore {
         let (layer, choice) = crate::rescore::learn(&folds, clips, labels, lc)?;
         model.rescore = layer;

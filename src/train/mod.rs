@@ -103,9 +103,9 @@ mod tests;
 
 pub use config::{FitOptions, FitSeconds, FitStats, Priors, TrainConfig};
 pub use error::TrainError;
-pub use held_out::{held_out, HeldOut, FALLBACK_GROUPS};
+pub use held_out::{held_out, held_out_with_progress, HeldOut, FALLBACK_GROUPS};
 pub use joint_weights::{LearnedWeights, WeightConfig};
-pub use layers::{fit_layers, LayerReport, Layers};
+pub use layers::{fit_layers, fit_layers_with_progress, LayerReport, Layers};
 
 use crate::cluster::Dendrogram;
 use crate::features::{directness_over, path_length, FeatureMap};

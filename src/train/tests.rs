@@ -94,3 +94,38 @@ fn equal_lengths_warp_symmetrically() {
         }
     }
 }
+
+/// The held-out trainings report each group as it is trained, and progress changes nothing
+/// in the models they make.
+#[test]
+fn held_out_progress_counts_every_group_and_changes_nothing() {
+    let cfg = crate::synth::SynthConfig {
+        per_class: 3,
+        seed: 11,
+        classes: vec!["wave".into(), "squat".into()],
+        ..Default::default()
+    };
+    let (clips, labels): (Vec<Motion>, Vec<String>) =
+        crate::synth::generate(&cfg).into_iter().unzip();
+    let groups: Vec<String> = (0..clips.len()).map(|i| format!("g{}", i % 3)).collect();
+    let tc = TrainConfig::default();
+    let seen = std::sync::Mutex::new(Vec::new());
+    let with = held_out_with_progress(&clips, &labels, &groups, &tc, &|d, t| {
+        seen.lock().unwrap().push((d, t))
+    })
+    .unwrap();
+    let mut seen = seen.into_inner().unwrap();
+    seen.sort();
+    assert_eq!(seen, vec![(0, 3), (1, 3), (2, 3), (3, 3)]);
+    let without = held_out(&clips, &labels, &groups, &tc).unwrap();
+    let bare = |m: &Model| {
+        let mut v = serde_json::to_value(m).unwrap();
+        v["training"] = serde_json::Value::Null;
+        v
+    };
+    assert_eq!(with.len(), without.len());
+    for (a, b) in with.iter().zip(&without) {
+        assert_eq!((&a.group, &a.test), (&b.group, &b.test));
+        assert_eq!(bare(&a.model), bare(&b.model));
+    }
+}

@@ -39,8 +39,25 @@ fn train_then_classify_json_with_a_bad_file() {
         assert!(stdout.contains(&format!("{l}: 4 clips")), "{stdout}");
     }
     assert!(stdout.contains("D_max"), "{stdout}");
-    // Not a terminal: no progress bar on stderr.
-    assert!(!String::from_utf8_lossy(&out.stderr).contains("pairs"));
+    // Not a terminal: no progress bar on stderr, but a plain line per stage.
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !stderr.contains('\r') && !stderr.contains('\u{1b}'),
+        "{stderr}"
+    );
+    assert!(stderr.contains("train: δ matrix 18/18 pairs ("), "{stderr}");
+    assert!(stderr.contains("train: held-out models 1/"), "{stderr}");
+    let last = stderr
+        .lines()
+        .rfind(|l| l.starts_with("train: held-out models "))
+        .unwrap();
+    let (done, total) = last["train: held-out models ".len()..]
+        .split_once(' ')
+        .unwrap()
+        .0
+        .split_once('/')
+        .unwrap();
+    assert_eq!(done, total, "{stderr}");
     let m = Model::load(&model).unwrap();
     assert_eq!(m.training.clips, 12);
     assert!(!m.training.created.is_empty());
