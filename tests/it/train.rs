@@ -362,8 +362,10 @@ fn closed_set_never_rejects_and_agrees_with_open_set_winners() {
     }
 }
 
+/// One missing channel of many reads 0 and the motion is classified (as a stream's would be);
+/// more than a tenth missing is another skeleton: an error naming the motion and the joints.
 #[test]
-fn missing_channel_is_an_error_naming_it() {
+fn missing_channels_beyond_a_tenth_are_an_error_naming_the_joints() {
     let (motions, labels) = clips(3, 51, &["wave", "bow"]);
     let model = fit(
         &motions,
@@ -375,9 +377,18 @@ fn missing_channel_is_an_error_naming_it() {
     let mut clf = Classifier::new(&model);
     let mut m = motions[0].clone();
     m.names[2] = "Nope.Xrotation".into();
+    assert!(clf.classify_motion(&m).is_ok());
+    let joint = |n: &str| n.rsplit_once('.').unwrap().0.to_string();
+    let first = joint(&m.names[0]);
+    let half = m.names.len() / 2;
+    for n in m.names.iter_mut().take(half) {
+        *n = format!("Nope_{n}");
+    }
     let e = clf.classify_motion(&m).unwrap_err().to_string();
     assert!(
-        e.contains(&motions[0].names[2]) && e.contains(&m.source),
+        e.contains(&m.source)
+            && e.contains(&format!("in the joints {first}"))
+            && e.contains("retrain on that skeleton"),
         "{e}"
     );
 }
