@@ -37,6 +37,7 @@ def find(o, k):
             x = find(v, k)
             if x is not None: return x
     return None
-print(sys.argv[2], "accuracy", find(r, "accuracy"), "closed", find(r, "closed_accuracy"))
+print(sys.argv[2], "accuracy", find(r, "accuracy"), "closed set", find(r, "closed_set_accuracy"),
+      "nearest prototype", find(r, "nearest_prototype_accuracy"))
 PY
 done

@@ -574,11 +574,12 @@ fn describe_choice(
     };
     match (choice.chosen, layer) {
         (Some(c), Some(r)) => format!(
-            "discriminative layer: {:?}, {} classes{}{judged}",
+            "discriminative layer: {}{} classes{}{judged}",
+            // Unjudged, there are no trials to name the form by.
             choice
                 .trials
                 .get(c)
-                .map_or(motionwarp::rescore::Form::Full, |t| t.config.form),
+                .map_or(String::new(), |t| format!("{:?}, ", t.config.form)),
             r.classes.len(),
             if r.cues.is_empty() { "" } else { " and the step rate" },
         ),
